@@ -1,0 +1,67 @@
+"""``haru play`` and ``haru demo``."""
+
+from __future__ import annotations
+
+import typer
+
+__all__ = ["register"]
+
+
+def play(
+    left: str = typer.Option("s1", help="Haru's (left) player: s1, s2, random or a model .zip."),
+    right: str = typer.Option(
+        "human", help="The right player: human (keyboard, needs the window), s1, s2, random or a model."
+    ),
+    points: int = typer.Option(21, min=1, max=21, help="Points to win."),
+    headless: bool = typer.Option(False, help="No window and no pacing: play as fast as possible."),
+    seed: int | None = typer.Option(None, help="Game and scripted players' seed."),
+    fullscreen: bool = typer.Option(False, help="Fill the screen with the window."),
+) -> None:
+    """Play Pong against Haru (left, orange). The human is right (green).
+
+    Keys: Up/Down or W/S move, Space serves, P gives +0.1 and N gives -0.1 feedback
+    on Haru's play, Esc ends the round.
+    """
+    from study.game.match import MatchConfig, play_match
+    from study.game.players import make_player
+
+    if headless and right == "human":
+        raise ValueError("--headless has no keyboard; give --right s1, s2, random or a model")
+    config = MatchConfig(points=points, paced=not headless, seed=seed)
+    haru = make_player(left, seed=seed)
+    if headless:
+        trajectory = play_match(
+            haru, make_player(right, seed=None if seed is None else seed + 1), config=config
+        )
+    else:
+        from study.game.window import play_in_window
+
+        trajectory = play_in_window(haru, right, config=config, fullscreen=fullscreen)
+    score_left, score_right = trajectory.final_score
+    print(f"left {score_left} - {score_right} right")
+    if trajectory.feedback:
+        print(f"feedback given: {len(trajectory.feedback)}")
+
+
+def demo(
+    points: int = typer.Option(5, min=1, max=21, help="Points to win."),
+    seed: int = typer.Option(0, help="Seed."),
+) -> None:
+    """Run the embedded demo: a headless scripted match, Strategy 1 against Strategy 2."""
+    from study.game.match import MatchConfig, play_match
+    from study.game.players import make_player
+
+    trajectory = play_match(
+        make_player("s1", seed=seed),
+        make_player("s2", seed=seed + 1),
+        config=MatchConfig(points=points, seed=seed),
+    )
+    score_left, score_right = trajectory.final_score
+    print(f"demo: Haru (Strategy 1, left) vs simulated player (Strategy 2, right), {len(trajectory)} frames")
+    print(f"left {score_left} - {score_right} right")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``play`` and ``demo``."""
+    app.command()(play)
+    app.command()(demo)

@@ -1,0 +1,1 @@
+"""The real two-player Pong game: adapter, players, match runner and window."""

@@ -1,0 +1,272 @@
+"""Runs a match between two players, paced at 60 Hz or headless, on one code path.
+
+The runner knows nothing of databases, faces or windows: it emits events to
+listeners (``MatchListener``) and asks feedback sources for evaluative feedback on
+Haru (the left paddle) each frame. It returns a ``Trajectory``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from study.game.players import Player
+from study.game.pong import STATE_DIM, PongGame
+
+__all__ = [
+    "MatchConfig",
+    "Frame",
+    "FeedbackEvent",
+    "Trajectory",
+    "MatchListener",
+    "FeedbackSource",
+    "play_match",
+    "FEEDBACK_VALUES",
+]
+
+FEEDBACK_VALUES = (0.1, -0.1)
+
+
+@dataclass(frozen=True, slots=True)
+class MatchConfig:
+    """How a match is played."""
+
+    points: int = 21  # points to win (the ROM itself stops at 21)
+    paced: bool = False  # True: real time at ``fps``; False: as fast as possible
+    fps: float = 60.0
+    seed: int | None = None
+    max_frames: int | None = None  # stop (interrupted) after this many frames
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.points <= 21:
+            raise ValueError(f"points={self.points}: points to win must be 1..21")
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """One recorded frame."""
+
+    index: int
+    time: float  # seconds since the match began
+    state_left: np.ndarray
+    state_right: np.ndarray
+    action_left: int
+    action_right: int
+    reward_left: float
+    reward_right: float
+    score_left: int
+    score_right: int
+
+
+@dataclass(frozen=True, slots=True)
+class FeedbackEvent:
+    """Evaluative feedback on Haru: +0.1 or -0.1 at a frame, with Haru's ego state."""
+
+    frame: int
+    value: float
+    state: np.ndarray
+    simulated: bool = False
+
+
+@dataclass
+class Trajectory:
+    """A match as columns: per-frame arrays plus the feedback events."""
+
+    time: np.ndarray
+    state_left: np.ndarray  # (n, STATE_DIM), Haru's ego states
+    state_right: np.ndarray  # (n, STATE_DIM), the human's ego states
+    action_left: np.ndarray
+    action_right: np.ndarray
+    reward_left: np.ndarray
+    reward_right: np.ndarray
+    score_left: np.ndarray
+    score_right: np.ndarray
+    feedback: list[FeedbackEvent] = field(default_factory=list)
+    left_name: str = ""
+    right_name: str = ""
+    interrupted: bool = False
+    late_frames: int = 0  # paced mode: frames that started after their slot ended
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    @property
+    def final_score(self) -> tuple[int, int]:
+        if not len(self):
+            return 0, 0
+        return int(self.score_left[-1]), int(self.score_right[-1])
+
+    def demonstrations(self, side: str = "right") -> tuple[np.ndarray, np.ndarray]:
+        """(ego states, actions) of one side: the right side's are Haru's demonstrations."""
+        if side == "right":
+            return self.state_right, self.action_right
+        return self.state_left, self.action_left
+
+
+class MatchListener(Protocol):
+    """Receives the match's events; ``wants_stop`` lets a window end the match."""
+
+    def on_frame(self, frame: Frame) -> None: ...
+    def on_point(self, scorer: str, score_left: int, score_right: int) -> None: ...
+    def on_feedback(self, event: FeedbackEvent) -> None: ...
+    def on_end(self, trajectory: Trajectory) -> None: ...
+
+
+class FeedbackSource(Protocol):
+    """Gives +0.1, -0.1 or None (no feedback) on Haru's behaviour this frame."""
+
+    simulated: bool
+
+    def poll(self, frame: int, haru_state: np.ndarray, haru_action: int) -> float | None: ...
+
+
+class _Columns:
+    """Growable per-frame columns (amortised appends, no per-frame allocation)."""
+
+    def __init__(self, capacity: int = 4096) -> None:
+        self.n = 0
+        self.time = np.zeros(capacity)
+        self.states = np.zeros((capacity, 2, STATE_DIM), dtype=np.float32)
+        self.ints = np.zeros((capacity, 4), dtype=np.int16)  # actions, scores
+        self.rewards = np.zeros((capacity, 2), dtype=np.float32)
+
+    def append(self, t, sl, sr, al, ar, rl, rr, pl, pr) -> None:
+        if self.n == len(self.time):
+            grow = len(self.time)
+            self.time = np.concatenate([self.time, np.zeros(grow)])
+            self.states = np.concatenate([self.states, np.zeros_like(self.states[:grow])])
+            self.ints = np.concatenate([self.ints, np.zeros_like(self.ints[:grow])])
+            self.rewards = np.concatenate([self.rewards, np.zeros_like(self.rewards[:grow])])
+        i = self.n
+        self.time[i] = t
+        self.states[i, 0] = sl
+        self.states[i, 1] = sr
+        self.ints[i] = (al, ar, pl, pr)
+        self.rewards[i] = (rl, rr)
+        self.n += 1
+
+    def trajectory(self, **kw) -> Trajectory:
+        n = self.n
+        return Trajectory(
+            time=self.time[:n].copy(),
+            state_left=self.states[:n, 0].copy(),
+            state_right=self.states[:n, 1].copy(),
+            action_left=self.ints[:n, 0].astype(np.int8),
+            action_right=self.ints[:n, 1].astype(np.int8),
+            reward_left=self.rewards[:n, 0].copy(),
+            reward_right=self.rewards[:n, 1].copy(),
+            score_left=self.ints[:n, 2].astype(np.int16),
+            score_right=self.ints[:n, 3].astype(np.int16),
+            **kw,
+        )
+
+
+def play_match(
+    left: Player,
+    right: Player,
+    *,
+    config: MatchConfig | None = None,
+    listeners: tuple = (),
+    feedback_sources: tuple = (),
+    game: PongGame | None = None,
+    clock=time.perf_counter,
+    sleep=time.sleep,
+) -> Trajectory:
+    """Play until one side has ``config.points`` points; Haru is ``left``.
+
+    A listener with a true ``wants_stop`` attribute (for example a closed window)
+    ends the match early, marked interrupted.
+    """
+    cfg = config or MatchConfig()
+    own_game = game is None
+    game = game or PongGame(seed=cfg.seed)
+    game.reset(cfg.seed)
+    left.reset()
+    right.reset()
+    cols = _Columns()
+    feedback: list[FeedbackEvent] = []
+    period = 1.0 / cfg.fps
+    start = clock()
+    deadline = start
+    late = 0
+    interrupted = False
+    frame = 0
+    try:
+        while True:
+            if cfg.paced:
+                now = clock()
+                if now > deadline + period:
+                    late += 1
+                    deadline = now
+                elif now < deadline:
+                    sleep(deadline - now)
+                deadline += period
+            sl, sr = game.state("left"), game.state("right")
+            al, ar = left.act(sl), right.act(sr)
+            for source in feedback_sources:
+                value = source.poll(frame, sl, al)
+                if value:
+                    event = FeedbackEvent(frame, float(value), sl, bool(source.simulated))
+                    feedback.append(event)
+                    for listener in listeners:
+                        listener.on_feedback(event)
+            result = game.step(al, ar)
+            t = clock() - start
+            cols.append(
+                t,
+                sl,
+                sr,
+                al,
+                ar,
+                result.reward_left,
+                result.reward_right,
+                result.score_left,
+                result.score_right,
+            )
+            if listeners:
+                rec = Frame(
+                    frame,
+                    t,
+                    sl,
+                    sr,
+                    al,
+                    ar,
+                    result.reward_left,
+                    result.reward_right,
+                    result.score_left,
+                    result.score_right,
+                )
+                for listener in listeners:
+                    listener.on_frame(rec)
+                if result.reward_left or result.reward_right:
+                    scorer = "left" if result.reward_left > 0 else "right"
+                    for listener in listeners:
+                        listener.on_point(scorer, result.score_left, result.score_right)
+            frame += 1
+            if max(result.score_left, result.score_right) >= cfg.points or result.game_over:
+                break
+            if cfg.max_frames is not None and frame >= cfg.max_frames:
+                interrupted = True
+                break
+            if any(getattr(listener, "wants_stop", False) for listener in listeners):
+                interrupted = True
+                break
+    except BaseException:
+        interrupted = True
+        raise
+    finally:
+        trajectory = cols.trajectory(
+            feedback=feedback,
+            left_name=getattr(left, "name", ""),
+            right_name=getattr(right, "name", ""),
+            interrupted=interrupted,
+            late_frames=late,
+        )
+        for listener in listeners:
+            listener.on_end(trajectory)
+        if own_game:
+            game.close()
+    return trajectory

@@ -1,0 +1,268 @@
+"""Players: anything that turns an ego state into an action, once per frame.
+
+All players see the ego state of their own side (``pong.STATE_FIELDS``), so the same
+player can be put on either side. Scripted players are simulated humans: their
+reaction delay and noise set their skill, and they always serve within the
+120-frame serve limit.
+"""
+
+from __future__ import annotations
+
+import collections
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from study.game.pong import HOME_Y, PADDLE_HEIGHT, PADDLE_X, PLAY_HEIGHT, Action, observation
+
+__all__ = [
+    "Player",
+    "ScriptedConfig",
+    "Strategy1",
+    "Strategy2",
+    "RandomPlayer",
+    "PolicyPlayer",
+    "ModelFileError",
+    "make_player",
+    "predict_intercept",
+    "file_sha256",
+    "SCRIPTED",
+]
+
+SERVE_LIMIT_FRAMES = 120
+PADDLE_FACE_X = PADDLE_X["left"] + 4.0  # ego frame: the own paddle's face
+COAST_FRAMES = 2.0  # a released paddle keeps moving about this many frames' worth
+
+
+@runtime_checkable
+class Player(Protocol):
+    """Chooses an ``Action`` for its own side each frame."""
+
+    name: str
+    simulated: bool
+
+    def reset(self) -> None:
+        """Forget everything from the last round."""
+
+    def act(self, state: np.ndarray) -> int:
+        """The action for this frame, given this side's ego state."""
+
+
+@dataclass(frozen=True, slots=True)
+class ScriptedConfig:
+    """Skill of a simulated human."""
+
+    reaction_frames: int = 4  # the player acts on the state this many frames old
+    noise: float = 0.05  # chance per frame of a random move instead of the intended one
+    aim_sd: float = 2.0  # sd (pixels) of where on the paddle the player aims, drawn per rally
+    serve_frames: int = 30  # frames waited before serving (must stay under 120)
+    seed: int | None = None
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.serve_frames < SERVE_LIMIT_FRAMES - self.reaction_frames:
+            raise ValueError(
+                f"serve_frames={self.serve_frames} must be below "
+                f"{SERVE_LIMIT_FRAMES - self.reaction_frames} or the serve limit costs a point"
+            )
+        if not 0.0 <= self.noise <= 1.0:
+            raise ValueError(f"noise={self.noise} must be a probability in [0, 1]")
+
+
+def predict_intercept(state: np.ndarray) -> float:
+    """Where (ball y) the ball will cross the own paddle's face, bouncing off the walls."""
+    bx, by, dx, dy = (float(v) for v in state[:4])
+    if dx >= 0:
+        return by
+    t = (bx - PADDLE_FACE_X) / -dx
+    y = by + dy * max(t, 0.0)
+    span = PLAY_HEIGHT
+    y = y % (2 * span)
+    return float(span * 2 - y if y > span else y)
+
+
+class _Scripted:
+    """Shared machinery: delay line, noise, serving, moving towards a target y."""
+
+    name = "scripted"
+    simulated = True
+
+    def __init__(self, config: ScriptedConfig | None = None) -> None:
+        self.config = config or ScriptedConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self.rng = np.random.default_rng(self.config.seed)
+        self.delay: collections.deque[np.ndarray] = collections.deque(
+            maxlen=max(self.config.reaction_frames + 1, 3)
+        )
+        self.waiting = 0
+        self.aim = 0.0
+        self.last_dx = 0.0
+
+    def target(self, state: np.ndarray) -> float | None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def act(self, state: np.ndarray) -> int:
+        self.delay.append(np.asarray(state))
+        lag = min(len(self.delay) - 1, self.config.reaction_frames)
+        # The ball is seen with the reaction delay; one's own paddle is felt at once.
+        seen = np.array(state, dtype=np.float32, copy=True)
+        seen[[0, 1, 2, 3, 6]] = self.delay[-1 - lag][[0, 1, 2, 3, 6]]
+        before = self.delay[-3] if len(self.delay) >= 3 else state
+        if seen[6] < 0.5:  # no ball: serve after a human-like pause
+            self.waiting += 1
+            if self.waiting >= self.config.serve_frames:
+                self.waiting = 0
+                return int(Action.FIRE)
+            return int(Action.NOOP)
+        self.waiting = 0
+        if np.sign(seen[2]) != np.sign(self.last_dx):
+            self.aim = float(self.rng.normal(0.0, self.config.aim_sd))
+        self.last_dx = float(seen[2])
+        if self.rng.random() < self.config.noise:
+            return int(self.rng.integers(0, 4))
+        goal = self.target(seen)
+        if goal is None:
+            return int(Action.NOOP)
+        # The paddle coasts after a key is let go: steer where it will stop, not where it is.
+        speed = (float(seen[4]) - float(before[4])) / 2.0
+        gap = goal + self.aim - (float(seen[4]) + COAST_FRAMES * speed)
+        if abs(gap) <= PADDLE_HEIGHT / 4:
+            return int(Action.NOOP)
+        return int(Action.DOWN if gap > 0 else Action.UP)
+
+
+class Strategy1(_Scripted):
+    """Follows the ball while it approaches, and goes back home after each return."""
+
+    name = "s1"
+
+    def __init__(self, config: ScriptedConfig | None = None, *, home_y: float = HOME_Y) -> None:
+        self.home_y = home_y
+        super().__init__(config)
+
+    def target(self, state: np.ndarray) -> float | None:
+        if state[2] >= 0:
+            return self.home_y
+        # A player follows where the ball is now, extrapolating over its own delay.
+        return float(state[1] + state[3] * self.config.reaction_frames)
+
+
+class Strategy2(_Scripted):
+    """Keeps still; moves fast to the predicted intercept only when the ball comes near.
+
+    After the hit the paddle stays where it met the ball.
+    """
+
+    name = "s2"
+
+    def __init__(self, config: ScriptedConfig | None = None, *, trigger_x: float = 80.0) -> None:
+        self.trigger_x = trigger_x
+        super().__init__(config)
+
+    def target(self, state: np.ndarray) -> float | None:
+        if state[2] < 0 and state[0] < self.trigger_x:
+            return predict_intercept(state)
+        return None
+
+
+class RandomPlayer:
+    """Uniformly random actions (it serves by chance, usually within the limit)."""
+
+    name = "random"
+    simulated = True
+
+    def __init__(self, seed: int | None = None) -> None:
+        self.seed = seed
+        self.reset()
+
+    def reset(self) -> None:
+        self.rng = np.random.default_rng(self.seed)
+
+    def act(self, state: np.ndarray) -> int:
+        return int(self.rng.integers(0, 4))
+
+
+class ModelFileError(ValueError):
+    """A model file that is missing, changed since it was made, or not a model."""
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+class PolicyPlayer:
+    """A stable-baselines3 PPO policy, acting on ``pong.observation`` every ``frame_skip`` frames.
+
+    The model's sidecar ``<model>.json`` (written by ``haru train``) must carry the
+    file's sha256; a file that changed since is refused. The schedules stored in
+    the zip are replaced on load, so no pickled code from the file is run.
+    """
+
+    simulated = True
+
+    def __init__(self, path: str | Path, *, deterministic: bool = True) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise ModelFileError(f"model file {self.path} not found; train one with 'haru train'")
+        sidecar = self.path.with_suffix(".json")
+        if not sidecar.is_file():
+            raise ModelFileError(
+                f"{self.path} has no sidecar {sidecar.name}; only models made by 'haru train' load"
+            )
+        self.meta = json.loads(sidecar.read_text())
+        self.sha256 = file_sha256(self.path)
+        if self.meta.get("sha256") != self.sha256:
+            raise ModelFileError(
+                f"{self.path} changed since it was made (sha256 {self.sha256[:12]} != "
+                f"{str(self.meta.get('sha256'))[:12]} in {sidecar.name}); retrain or restore it"
+            )
+        from stable_baselines3 import PPO
+
+        self.model = PPO.load(
+            self.path,
+            device="cpu",
+            custom_objects={"lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0},
+        )
+        self.frame_skip = int(self.meta.get("frame_skip", 4))
+        self.deterministic = deterministic
+        self.name = str(self.meta.get("name", self.path.stem))
+        self.reset()
+
+    def reset(self) -> None:
+        self.count = 0
+        self.action = int(Action.NOOP)
+
+    def act(self, state: np.ndarray) -> int:
+        if self.count % self.frame_skip == 0:
+            action, _ = self.model.predict(observation(state), deterministic=self.deterministic)
+            self.action = int(action)
+        self.count += 1
+        return self.action
+
+
+SCRIPTED = {"s1": Strategy1, "s2": Strategy2}
+
+
+def make_player(spec: str, *, seed: int | None = None, config: ScriptedConfig | None = None):
+    """A player from its command-line name: ``s1``, ``s2``, ``random`` or a model path.
+
+    (``human`` needs a window; ``study.game.window`` makes that one.)
+    """
+    if spec in SCRIPTED:
+        cfg = config or ScriptedConfig(seed=seed)
+        return SCRIPTED[spec](cfg)
+    if spec == "random":
+        return RandomPlayer(seed)
+    if spec.endswith(".zip") or Path(spec).exists():
+        return PolicyPlayer(spec)
+    raise ValueError(f"unknown player {spec!r}; use s1, s2, random, human or a model .zip path")
