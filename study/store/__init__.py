@@ -1,1 +1,1 @@
-"""study.store package."""
+"""The study store: one SQLite database per study (``db``), writes (``records``), reads (``read``)."""

@@ -1,0 +1,200 @@
+"""The study database: one SQLite file, its connection settings and its migrations.
+
+``open_db`` creates a database or brings an older one up to ``SCHEMA_VERSION``. Every
+migration applied is recorded in the database itself (table ``schema_migrations`` and
+``PRAGMA user_version``), inside the same transaction as its changes. Connections use
+the WAL journal, foreign keys, a busy timeout and full sync on commit, so a commit that
+returned survives a kill of the process (and a power cut).
+
+Writes go through ``write(conn)``, a ``BEGIN IMMEDIATE`` transaction that turns
+SQLite's failures (locked, read-only, disk full) into one-line ``StoreError`` messages.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sqlite3
+from collections.abc import Iterator
+from datetime import UTC, datetime
+from pathlib import Path
+
+from study.store.schema import MIGRATIONS
+
+__all__ = [
+    "StoreError",
+    "SCHEMA_VERSION",
+    "DEFAULT_DB",
+    "open_db",
+    "migrate",
+    "schema_version",
+    "db_path",
+    "write",
+    "now",
+    "explain",
+]
+
+SCHEMA_VERSION = len(MIGRATIONS)
+DEFAULT_DB = "study.db"
+BUSY_TIMEOUT_S = 30.0
+
+
+class StoreError(ValueError):
+    """A store problem the user can fix: the message says what and how."""
+
+
+def now() -> str:
+    """The current UTC time as ISO 8601 text, the form every stored time has."""
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
+
+
+def db_path(conn: sqlite3.Connection) -> str:
+    """The file behind ``conn`` (``:memory:`` for an in-memory database)."""
+    for row in conn.execute("PRAGMA database_list"):
+        if row[1] == "main":
+            return row[2] or ":memory:"
+    return "?"
+
+
+def explain(exc: sqlite3.Error, path: str, doing: str) -> StoreError:
+    """A ``StoreError`` that says what went wrong with ``path`` and how to fix it."""
+    text = str(exc).lower()
+    if "locked" in text or "busy" in text:
+        return StoreError(
+            f"{doing} {path}: the database stayed locked by another process for over "
+            f"{BUSY_TIMEOUT_S:.0f} s; finish or close the other haru process and try again"
+        )
+    if "readonly" in text or "read-only" in text:
+        return StoreError(
+            f"{doing} {path}: the file or its folder is read-only; make both writable "
+            "(chmod u+w) or give --db a writable path (data already saved is kept)"
+        )
+    if "full" in text:
+        return StoreError(
+            f"{doing} {path}: the disk (or the database's size limit) is full; free some space "
+            "and try again (data already saved is kept)"
+        )
+    if "unable to open" in text or "cannot open" in text:
+        return StoreError(
+            f"{doing} {path}: cannot open the file; check that its folder exists and is writable"
+        )
+    if "not a database" in text or "malformed" in text:
+        return StoreError(
+            f"{doing} {path}: this is not a healthy SQLite database ({exc}); restore it from a backup "
+            "or give --db the study's .db file"
+        )
+    if isinstance(exc, sqlite3.IntegrityError):
+        return StoreError(f"{doing} {path}: {exc}; check the ids given")
+    return StoreError(f"{doing} {path}: {exc}")
+
+
+@contextlib.contextmanager
+def write(conn: sqlite3.Connection, doing: str = "cannot write to") -> Iterator[sqlite3.Connection]:
+    """One write transaction (``BEGIN IMMEDIATE`` ... ``COMMIT``); rolled back on any error."""
+    try:
+        conn.execute("BEGIN IMMEDIATE")
+    except sqlite3.Error as exc:
+        raise explain(exc, db_path(conn), doing) from exc
+    try:
+        yield conn
+        conn.execute("COMMIT")
+    except BaseException as exc:
+        with contextlib.suppress(sqlite3.Error):
+            conn.execute("ROLLBACK")
+        if isinstance(exc, sqlite3.Error):
+            raise explain(exc, db_path(conn), doing) from exc
+        raise
+
+
+def schema_version(conn: sqlite3.Connection) -> int:
+    """The schema version the database says it has (0 for a new file)."""
+    return int(conn.execute("PRAGMA user_version").fetchone()[0])
+
+
+def migrate(conn: sqlite3.Connection, target: int = SCHEMA_VERSION) -> list[int]:
+    """Apply the migrations up to ``target``, each in its own transaction; the versions applied."""
+    if not 0 <= target <= SCHEMA_VERSION:
+        raise StoreError(f"schema version {target} does not exist; this code knows 1..{SCHEMA_VERSION}")
+    path = db_path(conn)
+    applied: list[int] = []
+    while True:
+        with write(conn, "cannot migrate"):
+            version = schema_version(conn)
+            if version > SCHEMA_VERSION:
+                raise StoreError(
+                    f"{path} has schema version {version} but this haru knows only up to "
+                    f"{SCHEMA_VERSION}; update haru-study (pip install -U) before using this database"
+                )
+            if version >= target:
+                return applied
+            name, statements = MIGRATIONS[version]
+            for statement in statements:
+                conn.execute(statement)
+            conn.execute(
+                "INSERT INTO schema_migrations (version, name, applied_at) VALUES (?, ?, ?)",
+                (version + 1, name, now()),
+            )
+            conn.execute(f"PRAGMA user_version = {version + 1}")
+        applied.append(version + 1)
+
+
+def _connect(path: str, *, readonly: bool, busy_timeout: float) -> sqlite3.Connection:
+    if path == ":memory:":
+        uri = "file::memory:"
+    else:
+        uri = Path(path).resolve().as_uri() + ("?mode=ro" if readonly else "?mode=rwc")
+    conn = sqlite3.connect(uri, uri=True, timeout=busy_timeout, isolation_level=None, check_same_thread=False)
+    conn.row_factory = sqlite3.Row
+    conn.execute(f"PRAGMA busy_timeout = {int(busy_timeout * 1000)}")
+    conn.execute("PRAGMA foreign_keys = ON")
+    if not readonly and path != ":memory:":
+        mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+        if str(mode).lower() != "wal":
+            raise sqlite3.OperationalError(f"cannot switch the journal to WAL (got {mode})")
+    conn.execute("PRAGMA synchronous = FULL")
+    return conn
+
+
+def open_db(
+    path: str | Path = DEFAULT_DB,
+    *,
+    create: bool = True,
+    readonly: bool = False,
+    busy_timeout: float = BUSY_TIMEOUT_S,
+) -> sqlite3.Connection:
+    """Open (creating or migrating) the study database at ``path``.
+
+    ``create=False`` refuses a missing file; ``readonly=True`` opens without writing and
+    refuses a database whose schema is not this code's ``SCHEMA_VERSION``.
+    """
+    text = str(path)
+    if text != ":memory:":
+        file = Path(text)
+        if file.is_dir():
+            raise StoreError(f"{text} is a folder; give --db the study's .db file (e.g. {file / DEFAULT_DB})")
+        if (not create or readonly) and not file.exists():
+            raise StoreError(f"no database at {text}; give --db the study's .db file (default {DEFAULT_DB})")
+        if not file.parent.exists():
+            raise StoreError(
+                f"cannot create {text}: the folder {file.parent} does not exist; create it first"
+            )
+    try:
+        conn = _connect(text, readonly=readonly, busy_timeout=busy_timeout)
+    except sqlite3.Error as exc:
+        raise explain(exc, text, "cannot open") from exc
+    try:
+        if readonly:
+            version = schema_version(conn)
+            if version != SCHEMA_VERSION:
+                raise StoreError(
+                    f"{text} has schema version {version}, this haru uses {SCHEMA_VERSION}; "
+                    f"open it once for writing (haru db check --db {text}) to migrate it"
+                )
+        else:
+            migrate(conn)
+    except sqlite3.Error as exc:
+        conn.close()
+        raise explain(exc, text, "cannot open") from exc
+    except BaseException:
+        conn.close()
+        raise
+    return conn

@@ -1,0 +1,150 @@
+"""The schema as a list of migrations: version ``i + 1`` is ``MIGRATIONS[i]``.
+
+Never edit a migration that has shipped; add a new one at the end. Times are ISO 8601
+UTC text. Ego states (``study.game.pong.STATE_FIELDS``) are stored as 7 little-endian
+float32 values in one BLOB (28 bytes). Identifying data is never stored: participants
+are pseudonymous ids, and no names are asked for.
+"""
+
+from __future__ import annotations
+
+__all__ = ["MIGRATIONS", "SESSION_STATUSES", "ROUND_STATUSES", "MODEL_KINDS"]
+
+SESSION_STATUSES = ("registered", "running", "paused", "complete", "abandoned")
+ROUND_STATUSES = ("running", "complete", "interrupted")
+MODEL_KINDS = ("scripted", "ppo", "gail", "gailhf")
+
+
+def _in(values: tuple[str, ...]) -> str:
+    return "(" + ", ".join(f"'{v}'" for v in values) + ")"
+
+
+_V1 = [
+    """CREATE TABLE schema_migrations (
+        version INTEGER PRIMARY KEY,
+        name TEXT NOT NULL,
+        applied_at TEXT NOT NULL
+    )""",
+    """CREATE TABLE protocols (
+        id INTEGER PRIMARY KEY,
+        name TEXT NOT NULL,
+        sha256 TEXT NOT NULL UNIQUE,
+        yaml_text TEXT NOT NULL,
+        created_at TEXT NOT NULL
+    )""",
+    """CREATE TABLE participants (
+        participant TEXT PRIMARY KEY,
+        demographics TEXT NOT NULL DEFAULT '{}',
+        consent_time TEXT,
+        simulated INTEGER NOT NULL CHECK (simulated IN (0, 1)),
+        created_at TEXT NOT NULL
+    )""",
+    f"""CREATE TABLE sessions (
+        id INTEGER PRIMARY KEY,
+        participant TEXT NOT NULL REFERENCES participants(participant),
+        protocol_id INTEGER REFERENCES protocols(id),
+        condition_order TEXT NOT NULL,
+        seed INTEGER NOT NULL,
+        status TEXT NOT NULL CHECK (status IN {_in(SESSION_STATUSES)}),
+        simulated INTEGER NOT NULL CHECK (simulated IN (0, 1)),
+        created_at TEXT NOT NULL,
+        updated_at TEXT NOT NULL,
+        finished_at TEXT
+    )""",
+    "CREATE INDEX sessions_participant ON sessions(participant)",
+    """CREATE TABLE session_steps (
+        session_id INTEGER NOT NULL REFERENCES sessions(id),
+        step TEXT NOT NULL,
+        seq INTEGER NOT NULL,
+        done_at TEXT NOT NULL,
+        PRIMARY KEY (session_id, step)
+    )""",
+    f"""CREATE TABLE models (
+        id INTEGER PRIMARY KEY,
+        kind TEXT NOT NULL CHECK (kind IN {_in(MODEL_KINDS)}),
+        path TEXT NOT NULL,
+        sha256 TEXT NOT NULL,
+        config TEXT NOT NULL DEFAULT '{{}}',
+        data TEXT NOT NULL DEFAULT '{{}}',
+        metrics TEXT NOT NULL DEFAULT '{{}}',
+        created_at TEXT NOT NULL
+    )""",
+    f"""CREATE TABLE rounds (
+        id INTEGER PRIMARY KEY,
+        session_id INTEGER NOT NULL REFERENCES sessions(id),
+        condition TEXT NOT NULL,
+        round_index INTEGER NOT NULL,
+        agent TEXT NOT NULL,
+        model_id INTEGER REFERENCES models(id),
+        model_sha256 TEXT,
+        score_left INTEGER,
+        score_right INTEGER,
+        winner TEXT CHECK (winner IN ('haru', 'human', 'tie')),
+        status TEXT NOT NULL CHECK (status IN {_in(ROUND_STATUSES)}),
+        started_at TEXT NOT NULL,
+        finished_at TEXT
+    )""",
+    "CREATE INDEX rounds_session ON rounds(session_id)",
+    """CREATE TABLE frames (
+        round_id INTEGER NOT NULL REFERENCES rounds(id),
+        idx INTEGER NOT NULL,
+        t REAL NOT NULL,
+        state_left BLOB NOT NULL,
+        state_right BLOB NOT NULL,
+        action_left INTEGER NOT NULL,
+        action_right INTEGER NOT NULL,
+        reward_left REAL NOT NULL,
+        reward_right REAL NOT NULL,
+        score_left INTEGER NOT NULL,
+        score_right INTEGER NOT NULL,
+        PRIMARY KEY (round_id, idx)
+    ) WITHOUT ROWID""",
+    """CREATE TABLE feedback (
+        id INTEGER PRIMARY KEY,
+        round_id INTEGER NOT NULL REFERENCES rounds(id),
+        frame INTEGER NOT NULL,
+        value REAL NOT NULL,
+        state BLOB NOT NULL,
+        simulated INTEGER NOT NULL CHECK (simulated IN (0, 1)),
+        given_at TEXT NOT NULL
+    )""",
+    "CREATE INDEX feedback_round ON feedback(round_id)",
+    """CREATE TABLE answers (
+        session_id INTEGER NOT NULL REFERENCES sessions(id),
+        condition TEXT NOT NULL,
+        instrument TEXT NOT NULL,
+        item TEXT NOT NULL,
+        value INTEGER NOT NULL,
+        answered_at TEXT NOT NULL,
+        PRIMARY KEY (session_id, condition, instrument, item)
+    )""",
+    """CREATE TABLE training_runs (
+        id INTEGER PRIMARY KEY,
+        model_id INTEGER REFERENCES models(id),
+        method TEXT NOT NULL,
+        strategy TEXT,
+        seed INTEGER NOT NULL,
+        config TEXT NOT NULL DEFAULT '{}',
+        created_at TEXT NOT NULL
+    )""",
+    """CREATE TABLE curve_points (
+        run_id INTEGER NOT NULL REFERENCES training_runs(id),
+        step INTEGER NOT NULL,
+        episode_reward REAL NOT NULL,
+        PRIMARY KEY (run_id, step)
+    ) WITHOUT ROWID""",
+]
+
+# Version 2: who is writing a round (pid, host, process start), so that a round left
+# 'running' by a process that died can be told apart from one still being played.
+_V2 = [
+    "ALTER TABLE rounds ADD COLUMN writer_pid INTEGER",
+    "ALTER TABLE rounds ADD COLUMN writer_host TEXT",
+    "ALTER TABLE rounds ADD COLUMN writer_start TEXT",
+    "CREATE INDEX rounds_status ON rounds(status)",
+]
+
+MIGRATIONS: list[tuple[str, list[str]]] = [
+    ("initial schema", _V1),
+    ("rounds record their writer process", _V2),
+]
