@@ -57,7 +57,7 @@ class ScriptedConfig:
     """Skill of a simulated human."""
 
     reaction_frames: int = 4  # the player acts on the state this many frames old
-    noise: float = 0.05  # chance per frame of a random move instead of the intended one
+    noise: float = 0.05  # chance per steering frame of a slip (a random move) instead of the intended one
     aim_sd: float = 2.0  # sd (pixels) of where on the paddle the player aims, drawn per rally
     serve_frames: int = 30  # frames waited before serving (must stay under 120)
     seed: int | None = None
@@ -123,14 +123,14 @@ class _Scripted:
         if np.sign(seen[2]) != np.sign(self.last_dx):
             self.aim = float(self.rng.normal(0.0, self.config.aim_sd))
         self.last_dx = float(seen[2])
-        if self.rng.random() < self.config.noise:
-            return int(self.rng.integers(0, 4))
         goal = self.target(seen)
         if goal is None:
             return int(Action.NOOP)
         # The paddle coasts after a key is let go: steer where it will stop, not where it is.
         speed = (float(seen[4]) - float(before[4])) / 2.0
         gap = goal + self.aim - (float(seen[4]) + COAST_FRAMES * speed)
+        if self.rng.random() < self.config.noise:  # a slip while steering
+            return int(self.rng.choice((Action.NOOP, Action.UP, Action.DOWN)))
         if abs(gap) <= PADDLE_HEIGHT / 4:
             return int(Action.NOOP)
         return int(Action.DOWN if gap > 0 else Action.UP)

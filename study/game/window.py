@@ -1,0 +1,223 @@
+"""The pygame window: the game frame scaled up, both scores, and Haru's face panel.
+
+``GameWindow`` is at once a match listener (it draws each frame and acknowledges
+feedback), a feedback source (P gives +0.1, N gives -0.1 on Haru's play; each press is
+delivered on the first frame after it is seen) and the keyboard of ``KeyboardPlayer``.
+Esc or closing the window ends the round (marked interrupted).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from study.game.match import FeedbackEvent, Frame, MatchConfig, Trajectory, play_match
+from study.game.players import Player, make_player
+from study.game.pong import Action, PongGame
+from study.robot.backends import FaceState
+from study.robot.robot import Emotion, Robot
+
+__all__ = ["GameWindow", "KeyboardPlayer", "draw_face", "play_in_window", "FEEDBACK_KEYS"]
+
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+import pygame  # noqa: E402
+
+SCALE = 3
+PANEL_W = 300
+TOP_BAR = 40
+FEEDBACK_KEYS = {pygame.K_p: 0.1, pygame.K_n: -0.1, pygame.K_KP_PLUS: 0.1, pygame.K_KP_MINUS: -0.1}
+UP_KEYS = (pygame.K_UP, pygame.K_w)
+DOWN_KEYS = (pygame.K_DOWN, pygame.K_s)
+ORANGE, GREEN, WHITE, INK = (213, 130, 74), (92, 186, 92), (236, 236, 236), (30, 30, 40)
+ACK_FRAMES = 45
+
+
+def draw_face(surface: pygame.Surface, rect: pygame.Rect, emotion: Emotion) -> None:
+    """Haru's face: two large square eyes above a mouth, shaped by ``emotion``."""
+    pygame.draw.rect(surface, (245, 245, 240), rect, border_radius=24)
+    cx, cy, w = rect.centerx, rect.top + rect.height * 0.38, rect.width
+    eye = int(w * 0.28)
+    for dx in (-1, 1):
+        box = pygame.Rect(0, 0, eye, eye)
+        box.center = (int(cx + dx * w * 0.22), int(cy))
+        pygame.draw.rect(surface, INK, box, border_radius=10)
+        pupil_h = eye // 2
+        if emotion in (Emotion.HAPPY, Emotion.EXCITED):
+            # smiling eyes: an upward arc
+            arc = box.inflate(-eye // 4, -eye // 4)
+            pygame.draw.arc(surface, WHITE, arc, 0.2, np.pi - 0.2, 6)
+        else:
+            pupil = pygame.Rect(0, 0, eye // 3, pupil_h)
+            pupil.center = box.center
+            if emotion in (Emotion.SAD, Emotion.DISAPPOINTED):
+                pupil.move_ip(0, eye // 6)
+                lid = pygame.Rect(box.left, box.top, box.width, box.height // 3)
+                pygame.draw.rect(surface, (245, 245, 240), lid)
+            pygame.draw.rect(surface, WHITE, pupil, border_radius=6)
+    mouth = pygame.Rect(0, 0, int(w * 0.4), int(rect.height * 0.16))
+    mouth.center = (cx, int(rect.top + rect.height * 0.72))
+    if emotion in (Emotion.HAPPY, Emotion.EXCITED):
+        pygame.draw.arc(surface, INK, mouth.move(0, -mouth.height // 2), np.pi, 2 * np.pi, 6)
+        if emotion is Emotion.EXCITED:
+            pygame.draw.ellipse(surface, INK, mouth.inflate(-mouth.width // 2, 0))
+    elif emotion in (Emotion.SAD, Emotion.DISAPPOINTED):
+        pygame.draw.arc(surface, INK, mouth.move(0, mouth.height // 2), 0, np.pi, 6)
+    else:
+        pygame.draw.line(surface, INK, mouth.midleft, mouth.midright, 6)
+
+
+class GameWindow:
+    """A real window for one round; see the module docstring for the keys."""
+
+    simulated = False
+
+    def __init__(
+        self,
+        game: PongGame,
+        *,
+        face: FaceState | None = None,
+        caption: str = "Pong with Haru",
+        fullscreen: bool = False,
+        draw: bool = True,
+    ) -> None:
+        pygame.display.init()
+        pygame.font.init()
+        self.game = game
+        self.face = face or FaceState()
+        self.draw_enabled = draw
+        size = (160 * SCALE + PANEL_W, 210 * SCALE + TOP_BAR)
+        flags = pygame.FULLSCREEN | pygame.SCALED if fullscreen else 0
+        self.screen = pygame.display.set_mode(size, flags)
+        pygame.display.set_caption(caption)
+        self.font = pygame.font.Font(None, 34)
+        self.small = pygame.font.Font(None, 24)
+        self.pressed: set[int] = set()
+        self.pending: list[float] = []
+        self.ack: tuple[float, int] | None = None
+        self.wants_stop = False
+        self.scores = (0, 0)
+
+    # keyboard -----------------------------------------------------------------
+    def pump(self) -> None:
+        """Read the window's events: held keys, feedback presses, quit."""
+        for event in pygame.event.get():
+            if event.type == pygame.QUIT:
+                self.wants_stop = True
+            elif event.type == pygame.KEYDOWN:
+                self.pressed.add(event.key)
+                if event.key == pygame.K_ESCAPE:
+                    self.wants_stop = True
+                elif event.key in FEEDBACK_KEYS:
+                    self.pending.append(FEEDBACK_KEYS[event.key])
+            elif event.type == pygame.KEYUP:
+                self.pressed.discard(event.key)
+
+    def poll(self, frame: int, haru_state: np.ndarray, haru_action: int) -> float | None:
+        """Feedback source: the oldest key press not yet delivered."""
+        return self.pending.pop(0) if self.pending else None
+
+    # listener -----------------------------------------------------------------
+    def on_frame(self, frame: Frame) -> None:
+        self.scores = (frame.score_left, frame.score_right)
+        if self.ack is not None and frame.index - self.ack[1] > ACK_FRAMES:
+            self.ack = None
+        if self.draw_enabled:
+            self.draw()
+        self.pump()
+
+    def on_point(self, scorer: str, score_left: int, score_right: int) -> None:
+        pass
+
+    def on_feedback(self, event: FeedbackEvent) -> None:
+        self.ack = (event.value, event.frame)
+
+    def on_end(self, trajectory: Trajectory) -> None:
+        if self.draw_enabled:
+            self.draw()
+
+    # drawing ------------------------------------------------------------------
+    def draw(self) -> None:
+        screen = self.screen
+        screen.fill((20, 20, 28))
+        rgb = self.game.rgb()
+        frame = pygame.image.frombuffer(rgb.tobytes(), (rgb.shape[1], rgb.shape[0]), "RGB")
+        screen.blit(pygame.transform.scale(frame, (160 * SCALE, 210 * SCALE)), (0, TOP_BAR))
+        left, right = self.scores
+        screen.blit(self.font.render(f"Haru {left}", True, ORANGE), (16, 8))
+        you = self.font.render(f"You {right}", True, GREEN)
+        screen.blit(you, (160 * SCALE - you.get_width() - 16, 8))
+        panel = pygame.Rect(160 * SCALE + 20, TOP_BAR + 20, PANEL_W - 40, PANEL_W - 40)
+        draw_face(screen, panel, self.face.emotion)
+        if self.face.caption:
+            text = self.small.render(self.face.caption, True, WHITE)
+            screen.blit(text, (panel.left, panel.bottom + 16))
+        if self.ack is not None:
+            value = self.ack[0]
+            label = f"feedback {value:+.1f} noted"
+            colour = GREEN if value > 0 else (230, 90, 80)
+            screen.blit(self.font.render(label, True, colour), (panel.left, panel.bottom + 56))
+        hint = "P +0.1   N -0.1   Esc ends"
+        screen.blit(self.small.render(hint, True, (160, 160, 170)), (panel.left, 210 * SCALE + TOP_BAR - 30))
+        pygame.display.flip()
+
+    def close(self) -> None:
+        pygame.display.quit()
+
+
+class KeyboardPlayer:
+    """The human at the keyboard: Up/Down or W/S move, Space serves."""
+
+    name = "human"
+    simulated = False
+
+    def __init__(self, window: GameWindow) -> None:
+        self.window = window
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, state: np.ndarray) -> int:
+        keys = self.window.pressed
+        if pygame.K_SPACE in keys:
+            return int(Action.FIRE)
+        if any(k in keys for k in UP_KEYS):
+            return int(Action.UP)
+        if any(k in keys for k in DOWN_KEYS):
+            return int(Action.DOWN)
+        return int(Action.NOOP)
+
+
+def play_in_window(
+    haru: Player,
+    right: str | Player = "human",
+    *,
+    config: MatchConfig | None = None,
+    listeners: tuple = (),
+    feedback_sources: tuple = (),
+    caption: str = "Pong with Haru",
+    fullscreen: bool = False,
+    robot_backends: tuple = (),
+) -> Trajectory:
+    """Play one round in a real window, paced at 60 Hz; the window's keys give feedback."""
+    cfg = config or MatchConfig(paced=True)
+    game = PongGame(seed=cfg.seed, render=True)
+    face = FaceState()
+    window = GameWindow(game, face=face, caption=caption, fullscreen=fullscreen)
+    robot = Robot((face, *robot_backends))
+    human = KeyboardPlayer(window) if right == "human" else right
+    if isinstance(human, str):
+        human = make_player(human)
+    robot.react("round_start")
+    try:
+        return play_match(
+            haru,
+            human,
+            config=cfg,
+            game=game,
+            listeners=(window, robot, *listeners),
+            feedback_sources=(window, *feedback_sources),
+        )
+    finally:
+        window.close()
+        game.close()
