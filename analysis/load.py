@@ -1,0 +1,325 @@
+"""Tidy data for the analysis, from the study database or from exported CSV files.
+
+Every reader checks the columns and values it needs and raises ``ValueError`` with one
+line that says what was wrong and how to fix it. Two rules keep a within-subjects test
+honest and are applied here, once, with their effect written down:
+
+* replicate rows (the same participant, condition and item more than once) are averaged
+  explicitly, and how many were averaged is returned;
+* an incomplete pair (a participant with a score in one condition only) is dropped for
+  that measure as a whole participant, and the participant is listed; missing values are
+  never dropped per condition, which would silently turn a paired test into an unpaired one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "CONDITIONS",
+    "CONDITION_LABELS",
+    "SECTION1",
+    "SCALES",
+    "METHODS",
+    "Cleaned",
+    "read_responses_csv",
+    "read_sessions_csv",
+    "read_scores_csv",
+    "read_curves_csv",
+    "read_db",
+    "load_scales",
+    "check_responses",
+    "check_sessions",
+    "aggregate_replicates",
+    "paired_wide",
+    "is_simulated",
+]
+
+CONDITIONS: tuple[str, str] = ("imitated", "self_learned")
+CONDITION_LABELS = {"imitated": "Imitated Haru", "self_learned": "Self-learned Haru"}
+SECTION1: tuple[str, ...] = ("q1_humanlike", "q2_overall", "q3_continue")
+SCALES: dict[str, tuple[str, ...]] = {
+    "game_performance": ("expression", "intelligence", "anthropomorphism", "amity"),
+    "game_experience": ("wonderfulness", "pleasantness", "like", "satisfaction"),
+}
+METHODS: tuple[str, ...] = ("demonstrations", "gail", "gailhf")
+SCORE_RANGE = (1, 7)
+
+RESPONSE_COLUMNS = ("participant", "condition", "item", "score")
+SESSION_COLUMNS = ("participant", "order", "status", "simulated")
+SCORE_COLUMNS = ("player", "method", "round", "score")
+CURVE_COLUMNS = ("method", "strategy", "seed", "step", "episode_reward")
+
+
+@dataclass(frozen=True)
+class Cleaned:
+    """A tidy frame and what cleaning did to it (for the report's design summary)."""
+
+    data: pd.DataFrame
+    replicates: int = 0
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+def _read_csv(path: str | Path, what: str, columns: tuple[str, ...], hint: str) -> pd.DataFrame:
+    file = Path(path)
+    if not file.is_file():
+        raise ValueError(f"no {what} file at {file}; {hint}")
+    try:
+        df = pd.read_csv(file)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot read {file} as CSV ({exc}); {hint}") from exc
+    _require_columns(df, columns, str(file))
+    return df
+
+
+def _require_columns(df: pd.DataFrame, columns: tuple[str, ...], where: str) -> None:
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise ValueError(
+            f"{where} lacks column(s) {', '.join(missing)}; it has "
+            f"{', '.join(map(str, df.columns)) or 'none'} and needs {','.join(columns)} "
+            "(as written by haru export)"
+        )
+
+
+def check_responses(df: pd.DataFrame, where: str = "responses") -> pd.DataFrame:
+    """Validate a responses frame and return a clean copy.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``participant`` (str), ``condition`` (str), ``item`` (str), ``score`` (float,
+        NaN where missing).
+    """
+    _require_columns(df, RESPONSE_COLUMNS, where)
+    out = df.loc[:, list(RESPONSE_COLUMNS)].copy()
+    for col in ("participant", "condition", "item"):
+        if out[col].isna().any():
+            raise ValueError(
+                f"{where}: {int(out[col].isna().sum())} row(s) have no {col}; fill or remove them"
+            )
+        out[col] = out[col].astype(str).str.strip()
+    unknown = sorted(set(out["condition"]) - set(CONDITIONS))
+    if unknown:
+        raise ValueError(
+            f"{where}: unknown condition(s) {', '.join(unknown)}; "
+            f"conditions must be {' and '.join(CONDITIONS)}"
+        )
+    score = pd.to_numeric(out["score"], errors="coerce")
+    bad = out.loc[score.isna() & out["score"].notna(), "score"]
+    if len(bad):
+        raise ValueError(
+            f"{where}: score {bad.iloc[0]!r} is not a number; scores are 1..7 (empty for missing)"
+        )
+    low, high = SCORE_RANGE
+    outside = score[(score < low) | (score > high)]
+    if len(outside):
+        raise ValueError(
+            f"{where}: score {outside.iloc[0]:g} is outside the 7-point scale {low}..{high}; correct it"
+        )
+    out["score"] = score.astype(float)
+    return out
+
+
+def check_sessions(df: pd.DataFrame, where: str = "sessions") -> pd.DataFrame:
+    """Validate a sessions frame.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``participant`` (str), ``order`` (str), ``status`` (str), ``simulated`` (bool),
+        plus any further columns given.
+    """
+    _require_columns(df, SESSION_COLUMNS, where)
+    out = df.copy()
+    out["participant"] = out["participant"].astype(str).str.strip()
+    out["order"] = out["order"].fillna("").astype(str)
+    out["status"] = out["status"].fillna("").astype(str)
+    out["simulated"] = out["simulated"].map(_truthy)
+    return out
+
+
+def _truthy(value: object) -> bool:
+    if isinstance(value, str):
+        return value.strip().lower() in {"1", "true", "yes", "y", "t"}
+    if value is None or (isinstance(value, float) and np.isnan(value)):
+        return False
+    return bool(value)
+
+
+def read_responses_csv(path: str | Path) -> pd.DataFrame:
+    """Read an exported ``responses.csv`` (``participant,condition,item,score``); see ``check_responses``."""
+    hint = "give --responses the responses.csv written by haru export"
+    return check_responses(_read_csv(path, "responses", RESPONSE_COLUMNS, hint), str(path))
+
+
+def read_sessions_csv(path: str | Path) -> pd.DataFrame:
+    """Read an exported ``sessions.csv`` (``participant,order,status,simulated``); see ``check_sessions``."""
+    hint = "put the sessions.csv written by haru export beside responses.csv"
+    return check_sessions(_read_csv(path, "sessions", SESSION_COLUMNS, hint), str(path))
+
+
+def read_scores_csv(path: str | Path) -> pd.DataFrame:
+    """Read the learning study's ``scores.csv``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``player`` (str), ``method`` (one of ``METHODS``), ``round`` (int), ``score``
+        (float), ``simulated`` (bool: the file's own column if it has one, else True, since the
+        platform's learning-study players are simulated).
+    """
+    hint = "give --scores the scores.csv written by haru experiment preliminary"
+    df = _read_csv(path, "scores", SCORE_COLUMNS, hint)
+    out = df.copy()
+    out["player"] = out["player"].astype(str).str.strip()
+    out["method"] = out["method"].astype(str).str.strip().str.lower()
+    unknown = sorted(set(out["method"]) - set(METHODS))
+    if unknown:
+        raise ValueError(f"{path}: unknown method(s) {', '.join(unknown)}; methods are {', '.join(METHODS)}")
+    out["score"] = _numeric(out["score"], f"{path}: column score")
+    out["round"] = _numeric(out["round"], f"{path}: column round").astype(int)
+    out["simulated"] = out["simulated"].map(_truthy) if "simulated" in out.columns else True
+    return out
+
+
+def read_curves_csv(path: str | Path) -> pd.DataFrame:
+    """Read the learning study's ``curves.csv``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``method``, ``strategy`` (str), ``seed`` (int), ``step`` (int),
+        ``episode_reward`` (float).
+    """
+    hint = "give --curves the curves.csv written by haru experiment preliminary"
+    df = _read_csv(path, "curves", CURVE_COLUMNS, hint)
+    out = df.loc[:, list(CURVE_COLUMNS)].copy()
+    out["method"] = out["method"].astype(str).str.strip().str.lower()
+    out["strategy"] = out["strategy"].astype(str).str.strip()
+    for col in ("seed", "step"):
+        out[col] = _numeric(out[col], f"{path}: column {col}").astype(int)
+    out["episode_reward"] = _numeric(out["episode_reward"], f"{path}: column episode_reward")
+    return out
+
+
+def _numeric(col: pd.Series, where: str) -> pd.Series:
+    num = pd.to_numeric(col, errors="coerce")
+    if num.isna().any():
+        first = col[num.isna()].iloc[0]
+        raise ValueError(f"{where} has {first!r}, which is not a number; every row needs one")
+    return num.astype(float)
+
+
+def read_db(path: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Read responses, sessions and rounds from the study database at ``path`` (read-only).
+
+    Returns
+    -------
+    tuple of pandas.DataFrame
+        ``(responses, sessions, rounds)`` with the columns of ``check_responses``,
+        ``check_sessions`` and the store's ``rounds`` reader.
+    """
+    from study.store import read
+    from study.store.db import open_db
+
+    if not Path(path).is_file():
+        raise ValueError(f"no database at {path}; give --db the study's .db file")
+    conn = open_db(path, create=False, readonly=True)
+    try:
+        responses = check_responses(read.responses(conn), f"{path} (responses)")
+        sessions = check_sessions(read.sessions(conn), f"{path} (sessions)")
+        rounds = read.rounds(conn)
+    finally:
+        conn.close()
+    return responses, sessions, rounds
+
+
+def load_scales(path: str | Path | None = None) -> dict[str, tuple[str, ...]]:
+    """The multi-item scales: from the instrument YAML if it defines them, else ``SCALES``.
+
+    The YAML may hold ``scales: {name: [item, ...]}`` or ``scales: [{id: name, items: [...]}]``.
+    """
+    file = Path(path) if path is not None else Path("questionnaires/haru_experience.yaml")
+    if not file.is_file():
+        return dict(SCALES)
+    import yaml
+
+    try:
+        doc = yaml.safe_load(file.read_text(encoding="utf-8")) or {}
+    except yaml.YAMLError as exc:
+        raise ValueError(f"cannot parse {file} as YAML ({exc}); fix the file or remove it") from exc
+    raw = doc.get("scales") if isinstance(doc, dict) else None
+    scales: dict[str, tuple[str, ...]] = {}
+    if isinstance(raw, dict):
+        for name, items in raw.items():
+            if isinstance(items, dict):
+                items = items.get("items", [])
+            scales[str(name)] = tuple(str(i) for i in items)
+    elif isinstance(raw, list):
+        for entry in raw:
+            if isinstance(entry, dict) and "items" in entry:
+                name = entry.get("id") or entry.get("name")
+                scales[str(name)] = tuple(str(i) for i in entry["items"])
+    return scales if scales and all(len(v) >= 2 for v in scales.values()) else dict(SCALES)
+
+
+def aggregate_replicates(df: pd.DataFrame, keys: list[str], value: str) -> Cleaned:
+    """Average rows that repeat the same ``keys``, and say how many there were.
+
+    Returns
+    -------
+    Cleaned
+        ``data`` with one row per key (columns ``keys + [value]``), ``replicates`` the number
+        of surplus rows averaged away, and a note naming them when there were any.
+    """
+    counts = df.groupby(keys, sort=False, dropna=False)[value].transform("size")
+    surplus = int(len(df) - len(df.drop_duplicates(keys)))
+    if surplus == 0:
+        return Cleaned(df.loc[:, keys + [value]].reset_index(drop=True))
+    grouped = df.groupby(keys, sort=False, dropna=False)[value].mean().reset_index()
+    dup = df[counts > 1].drop_duplicates(keys)
+    example = ", ".join(str(dup.iloc[0][k]) for k in keys)
+    note = (
+        f"{surplus} replicate row(s) averaged: {len(dup)} {'/'.join(keys)} combination(s) "
+        f"occurred more than once (first: {example}); each was replaced by the mean of its non-missing scores"
+    )
+    return Cleaned(grouped, replicates=surplus, notes=(note,))
+
+
+def paired_wide(df: pd.DataFrame, measure: str) -> tuple[pd.DataFrame, list[str]]:
+    """One row per participant with a score in both conditions for ``measure``.
+
+    ``df`` is a tidy frame without replicates (``participant, condition, item, score``).
+    A participant with a missing score in either condition is dropped as a whole.
+
+    Returns
+    -------
+    tuple
+        A frame indexed by participant with columns ``imitated`` and ``self_learned``
+        (sorted by participant), and the sorted list of dropped participants.
+    """
+    sub = df[df["item"] == measure]
+    if sub.duplicated(["participant", "condition"]).any():
+        raise ValueError(f"{measure}: replicate rows remain; call aggregate_replicates first")
+    wide = sub.pivot(index="participant", columns="condition", values="score")
+    wide = wide.reindex(columns=list(CONDITIONS))
+    complete = wide.notna().all(axis=1)
+    dropped = sorted(str(p) for p in wide.index[~complete])
+    return wide[complete].sort_index(), dropped
+
+
+def is_simulated(responses: pd.DataFrame, sessions: pd.DataFrame | None = None) -> bool:
+    """True if any participant in ``responses`` is simulated (flag in ``sessions`` or id ``SIM...``)."""
+    ids = set(responses["participant"].astype(str))
+    if any(p.upper().startswith("SIM") for p in ids):
+        return True
+    if sessions is not None and len(sessions):
+        flagged = sessions.loc[sessions["simulated"].map(_truthy), "participant"].astype(str)
+        if set(flagged) & ids or (len(flagged) and not ids):
+            return True
+    return False
