@@ -1,9 +1,68 @@
-"""`haru` commands of this room (filled in by its issue)."""
+"""``haru export`` and ``haru db check``: the study database's exports and health check."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
+
+__all__ = ["register", "export", "check"]
+
+db_app = typer.Typer(help="The study database: check its health.", no_args_is_help=True)
+
+
+def export(
+    db: Path = typer.Option(Path("study.db"), "--db", help="The study's SQLite database."),
+    out: Path = typer.Option(
+        Path("export"), "--out", help="Folder to write the CSV files and codebook.md into."
+    ),
+    parquet: bool | None = typer.Option(
+        None, "--parquet/--no-parquet", help="Also write Parquet (default: when pyarrow is installed)."
+    ),
+    simulated: bool = typer.Option(
+        True, "--simulated/--no-simulated", help="Include simulated participants."
+    ),
+) -> None:
+    """Write every table as tidy CSV (responses.csv, sessions.csv, rounds.csv, ...) plus codebook.md."""
+    from study.store.db import open_existing
+    from study.store.export import export as run_export
+
+    conn, _ = open_existing(db)
+    try:
+        written = run_export(conn, out, parquet=parquet, simulated=simulated)
+    finally:
+        conn.close()
+    csvs = [p for p in written if p.suffix == ".csv"]
+    extra = " and Parquet" if any(p.suffix == ".parquet" for p in written) else ""
+    print(f"exported {len(csvs)} tables as CSV{extra} with codebook.md to {out}")
+
+
+def check(
+    db: Path = typer.Option(Path("study.db"), "--db", help="The study's SQLite database."),
+    strict: bool = typer.Option(False, help="Also fail on interrupted rounds and unfinished sessions."),
+    recover: bool = typer.Option(
+        True, "--recover/--no-recover", help="Mark rounds left running by a dead process as interrupted."
+    ),
+) -> None:
+    """Integrity, rows per table, interrupted rounds and unfinished sessions; exit 1 on a problem."""
+    from study.store.check import check_db
+    from study.store.db import open_existing
+
+    conn, writable = open_existing(db)
+    try:
+        report = check_db(conn, recover=recover and writable, strict=strict)
+    finally:
+        conn.close()
+    for line in report.lines():
+        print(line)
+    if not writable:
+        print("note: the database is read-only here, so nothing was recovered or migrated")
+    if report.problems:
+        raise typer.Exit(1)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to ``app``."""
+    """Add ``export`` and the ``db`` group (``db check``)."""
+    app.command()(export)
+    db_app.command("check")(check)
+    app.add_typer(db_app, name="db")

@@ -25,12 +25,15 @@ __all__ = [
     "SCHEMA_VERSION",
     "DEFAULT_DB",
     "open_db",
+    "open_existing",
     "migrate",
     "schema_version",
     "db_path",
     "write",
     "now",
     "explain",
+    "check_choice",
+    "found",
 ]
 
 SCHEMA_VERSION = len(MIGRATIONS)
@@ -198,3 +201,27 @@ def open_db(
         conn.close()
         raise
     return conn
+
+
+def open_existing(
+    path: str | Path, *, busy_timeout: float = BUSY_TIMEOUT_S
+) -> tuple[sqlite3.Connection, bool]:
+    """Open an existing database for writing, or read-only when it cannot be written; (conn, writable)."""
+    try:
+        return open_db(path, create=False, busy_timeout=busy_timeout), True
+    except StoreError as exc:
+        if "read-only" not in str(exc):
+            raise
+    return open_db(path, readonly=True, busy_timeout=busy_timeout), False
+
+
+def check_choice(value: str, allowed: tuple[str, ...], what: str) -> None:
+    """Refuse ``value`` unless it is one of ``allowed``."""
+    if value not in allowed:
+        raise StoreError(f"{what} {value!r} is not one of {', '.join(allowed)}")
+
+
+def found(cur: sqlite3.Cursor, what: str, ident: int) -> None:
+    """Refuse an UPDATE that touched no row: the id does not exist."""
+    if cur.rowcount == 0:
+        raise StoreError(f"no {what} {ident} in the database")

@@ -1,0 +1,118 @@
+"""``haru db check``'s work: integrity, counts, interrupted rounds and unfinished sessions."""
+
+from __future__ import annotations
+
+import sqlite3
+from dataclasses import dataclass, field
+
+from study.store.db import db_path, schema_version
+from study.store.read import table_counts
+from study.store.recovery import recover_interrupted, stale_rounds
+
+__all__ = ["CheckReport", "check_db"]
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """What a check found; ``problems`` empty means healthy."""
+
+    path: str
+    version: int
+    integrity: list[str]
+    foreign_key_violations: int
+    counts: dict[str, int]
+    rounds_by_status: dict[str, int]
+    interrupted: list[int]
+    recovered: list[int]
+    running_elsewhere: list[tuple[int, str]]
+    running_alive: list[int]
+    unfinished_sessions: list[tuple[int, str, str]]
+    problems: list[str] = field(default_factory=list)
+
+    def lines(self) -> list[str]:
+        """The report as printable lines."""
+        ok = self.integrity == ["ok"]
+        out = [
+            f"{self.path}: schema version {self.version}, integrity {'ok' if ok else 'FAILED'}, "
+            f"foreign keys {'ok' if not self.foreign_key_violations else 'FAILED'}",
+            "tables: " + ", ".join(f"{k} {v}" for k, v in self.counts.items()),
+            "rounds: " + (", ".join(f"{v} {k}" for k, v in sorted(self.rounds_by_status.items())) or "none"),
+        ]
+        if self.interrupted:
+            out.append(f"interrupted rounds: {_ids(self.interrupted)}")
+        if self.recovered:
+            out.append(
+                f"recovered: rounds {_ids(self.recovered)} were left running by a process that is gone; "
+                "now marked interrupted"
+            )
+        if self.running_alive:
+            out.append(f"running now (writer alive): rounds {_ids(self.running_alive)}")
+        for rid, host in self.running_elsewhere:
+            out.append(f"round {rid} is running on host {host}; run 'haru db check' there to recover it")
+        if self.unfinished_sessions:
+            out.append(
+                f"unfinished sessions: {len(self.unfinished_sessions)} ("
+                + ", ".join(f"{p} #{sid} {st}" for sid, p, st in self.unfinished_sessions)
+                + ")"
+            )
+        out.append("problems: " + ("; ".join(self.problems) if self.problems else "none"))
+        return out
+
+
+def _ids(ids: list[int]) -> str:
+    return ", ".join(str(i) for i in ids)
+
+
+def check_db(conn: sqlite3.Connection, *, recover: bool = True, strict: bool = False) -> CheckReport:
+    """Check the database; ``recover`` marks dead writers' rounds interrupted first.
+
+    Problems are a failed integrity or foreign-key check and rounds found left
+    running by a dead process; with ``strict`` also any interrupted round or
+    unfinished session.
+    """
+    integrity = [str(r[0]) for r in conn.execute("PRAGMA integrity_check")]
+    fk = len(conn.execute("PRAGMA foreign_key_check").fetchall())
+    dead, elsewhere = stale_rounds(conn)
+    recovered = recover_interrupted(conn) if recover and dead else []
+    by_status = {r[0]: int(r[1]) for r in conn.execute("SELECT status, COUNT(*) FROM rounds GROUP BY status")}
+    interrupted = [
+        int(r[0]) for r in conn.execute("SELECT id FROM rounds WHERE status = 'interrupted' ORDER BY id")
+    ]
+    running = [int(r[0]) for r in conn.execute("SELECT id FROM rounds WHERE status = 'running' ORDER BY id")]
+    away = {rid for rid, _ in elsewhere}
+    alive = [rid for rid in running if rid not in away and rid not in dead]
+    unfinished = [
+        (int(r[0]), str(r[1]), str(r[2]))
+        for r in conn.execute(
+            "SELECT id, participant, status FROM sessions "
+            "WHERE status IN ('registered', 'running', 'paused') ORDER BY id"
+        )
+    ]
+    problems = []
+    if integrity != ["ok"]:
+        problems.append(
+            "integrity check failed: " + "; ".join(integrity[:5]) + "; restore the file from a backup"
+        )
+    if fk:
+        problems.append(f"{fk} rows refer to missing rows (PRAGMA foreign_key_check)")
+    if dead:
+        verb = "were marked interrupted" if recover else "need 'haru db check' without --no-recover"
+        problems.append(f"rounds {_ids(dead)} were left running by a process that died and {verb}")
+    if strict and interrupted:
+        problems.append(f"{len(interrupted)} interrupted rounds (--strict)")
+    if strict and unfinished:
+        problems.append(f"{len(unfinished)} unfinished sessions (--strict)")
+    return CheckReport(
+        path=db_path(conn),
+        version=schema_version(conn),
+        integrity=integrity,
+        foreign_key_violations=fk,
+        counts=table_counts(conn),
+        rounds_by_status=by_status,
+        interrupted=interrupted,
+        recovered=recovered,
+        running_elsewhere=elsewhere,
+        running_alive=alive,
+        unfinished_sessions=unfinished,
+        problems=problems,
+    )

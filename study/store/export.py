@@ -1,0 +1,267 @@
+"""Tidy exports of a study database: one CSV per table, a codebook, Parquet when pyarrow is there.
+
+``responses.csv`` has exactly ``participant,condition,item,score``: the file R, JASP
+or pandas reads for the questionnaire analysis. Identifying fields never leave the
+store: there are no names in it, and writer hostnames and process ids are not exported.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from collections.abc import Callable
+from pathlib import Path
+
+from study.game.pong import STATE_FIELDS
+from study.store import read
+from study.store.db import StoreError
+
+__all__ = ["export", "CODEBOOK", "EXPORTS", "describe", "codebook_text"]
+
+_STATE = {f: d for f, d in zip(STATE_FIELDS, (
+    "ball centre x in play-area pixels, seen from this side (own paddle on the left)",
+    "ball centre y in play-area pixels from the top of the play area",
+    "ball x velocity in pixels per frame, seen from this side (negative = towards own paddle)",
+    "ball y velocity in pixels per frame",
+    "own paddle centre y in play-area pixels",
+    "opponent paddle centre y in play-area pixels",
+    "1 while a ball is on the field, 0 while waiting for a serve",
+), strict=True)}  # fmt: skip
+
+_P = "pseudonymous participant id (SIM... for simulated participants); never a name"
+_T = "ISO 8601 UTC time"
+
+CODEBOOK: dict[str, dict[str, str]] = {
+    "responses": {
+        "participant": _P,
+        "condition": "condition id of the protocol the answer is about (e.g. imitated, self_learned)",
+        "item": "questionnaire item id (from the instrument's YAML)",
+        "score": "the answer given, an integer on the item's scale",
+    },
+    "answers": {
+        "participant": _P,
+        "session_id": "session the answer was given in",
+        "condition": "condition id the answer is about",
+        "instrument": "questionnaire instrument id the item belongs to",
+        "item": "item id within the instrument",
+        "value": "the answer given, an integer on the item's scale (the last one if it was changed)",
+        "answered_at": f"{_T} the answer was (last) given",
+    },
+    "participants": {
+        "participant": _P,
+        "simulated": "True for a simulated participant (not a person), else False",
+        "consent_time": f"{_T} informed consent was recorded; empty if none (simulated participants)",
+        "demo_<key>": "answer to the demographic question <key> the protocol asks (e.g. demo_age); "
+        "only the demographics the protocol lists are ever stored",
+    },
+    "sessions": {
+        "participant": _P,
+        "session_id": "session id",
+        "order": "condition ids in play order, joined by '>'",
+        "status": "registered, running, paused, complete or abandoned",
+        "simulated": "True when the participant is simulated",
+        "seed": "counterbalancing seed the order was drawn with",
+        "protocol_id": "protocol the session follows (protocols.csv)",
+        "protocol": "the protocol's name",
+        "created_at": f"{_T} the session was created",
+        "updated_at": f"{_T} of the last status change",
+        "finished_at": f"{_T} the session became complete or abandoned; empty otherwise",
+    },
+    "session_steps": {
+        "participant": _P,
+        "session_id": "session id",
+        "step": "protocol step completed (the session resumes at the first step not listed)",
+        "seq": "1, 2, ... in the order the steps were completed",
+        "done_at": f"{_T} the step was completed",
+    },
+    "rounds": {
+        "participant": _P,
+        "session_id": "session id",
+        "condition": "condition id the round was played in",
+        "round": "round index within the condition, from 0",
+        "score_haru": "Haru's (left paddle's) points; for an interrupted round the last committed score",
+        "score_human": "the human's (right paddle's) points",
+        "winner": "haru, human or tie (by score); empty when no score was recorded",
+        "status": "complete, interrupted (cut short: window closed, crash or kill) or running (playing)",
+        "round_id": "round id (frames.csv and feedback.csv refer to it)",
+        "agent": "what played Haru: a scripted strategy name or a model",
+        "model_id": "model that played Haru (models.csv); empty for scripted play",
+        "model_sha256": "sha256 of the model file that played",
+        "frames": "frames stored for the round",
+        "feedback": "feedback events stored for the round",
+        "started_at": f"{_T} the round began",
+        "finished_at": f"{_T} the round ended or was found interrupted",
+    },
+    "frames": {
+        "round_id": "round id (rounds.csv)",
+        "frame": "frame index within the round, from 0 (60 frames a second)",
+        "time": "seconds since the round began",
+        "action_haru": "Haru's action: 0 NOOP, 1 FIRE (serve), 2 UP, 3 DOWN",
+        "action_human": "the human's action, same codes",
+        "reward_haru": "Haru's reward this frame: +1 point won, -1 point lost, else 0",
+        "reward_human": "the human's reward this frame",
+        "score_haru": "Haru's points after this frame",
+        "score_human": "the human's points after this frame",
+        **{f"haru_{k}": f"Haru's ego state: {v}" for k, v in _STATE.items()},
+        **{f"human_{k}": f"the human's ego state: {v}" for k, v in _STATE.items()},
+    },
+    "feedback": {
+        "participant": _P,
+        "round_id": "round id (rounds.csv)",
+        "frame": "frame index the feedback was given at",
+        "value": "evaluative feedback on Haru: +0.1 good, -0.1 bad",
+        "simulated": "True when a simulated evaluator gave it",
+        "given_at": f"{_T} the feedback was given",
+        **{f"haru_{k}": f"Haru's ego state when it was given: {v}" for k, v in _STATE.items()},
+    },
+    "models": {
+        "model_id": "model id",
+        "kind": "scripted, ppo, gail or gailhf",
+        "path": "model file path as recorded when it was made",
+        "sha256": "sha256 of the model file",
+        "config": "JSON: the training configuration",
+        "data": "JSON: the data the model was trained from (participants, rounds)",
+        "metrics": "JSON: evaluation metrics",
+        "created_at": f"{_T} the model was recorded",
+    },
+    "training_runs": {
+        "run_id": "training run id",
+        "model_id": "model the run produced (models.csv); empty if none",
+        "method": "learning method (e.g. ppo, gail, gailhf)",
+        "strategy": "scripted strategy trained against or imitated; empty if none",
+        "seed": "random seed of the run",
+        "config": "JSON: the run's hyperparameters",
+        "created_at": f"{_T} the run was recorded",
+    },
+    "curves": {
+        "method": "learning method of the run",
+        "strategy": "strategy of the run; empty if none",
+        "seed": "seed of the run",
+        "step": "environment steps trained so far",
+        "episode_reward": "mean episode reward at that step",
+        "run_id": "training run id (training_runs.csv)",
+        "model_id": "model the run produced; empty if none",
+    },
+    "protocols": {
+        "protocol_id": "protocol id",
+        "name": "protocol name",
+        "sha256": "sha256 of the YAML text",
+        "yaml_text": "the protocol's full YAML text as run",
+        "created_at": f"{_T} the protocol was first stored",
+    },
+}
+
+
+def _session_steps(conn: sqlite3.Connection):
+    return read._frame(
+        conn,
+        "SELECT s.participant, t.session_id, t.step, t.seq, t.done_at FROM session_steps t "
+        "JOIN sessions s ON s.id = t.session_id ORDER BY t.session_id, t.seq",
+    )
+
+
+EXPORTS: dict[str, Callable] = {
+    "responses": read.responses,
+    "answers": read.answers,
+    "participants": read.participants,
+    "sessions": read.sessions,
+    "session_steps": _session_steps,
+    "rounds": read.rounds,
+    "frames": read.frames,
+    "feedback": read.feedback_events,
+    "models": read.models,
+    "training_runs": read.training_runs,
+    "curves": read.curves,
+    "protocols": read.protocols,
+}
+
+
+def describe(table: str, column: str) -> str | None:
+    """The codebook's description of ``column`` in ``table``, or None if it has none."""
+    entries = CODEBOOK.get(table, {})
+    if column in entries:
+        return entries[column]
+    for key, text in entries.items():
+        if key.endswith("<key>") and column.startswith(key[: -len("<key>")]):
+            return text.replace("<key>", column[len(key) - len("<key>") :])
+    return None
+
+
+def codebook_text(columns: dict[str, list[str]], *, parquet: bool) -> str:
+    """The codebook (Markdown) for the files written, one table of columns per file."""
+    lines = [
+        "# Codebook",
+        "",
+        "One CSV per table of the study database"
+        + (", each also as Parquet (same columns)." if parquet else "."),
+        "Empty cells are missing values. True/False are booleans. Left paddle = Haru, right = the human.",
+        "No names, contact details, host names or process ids are stored or exported: participants are",
+        "pseudonymous ids; consent times and the demographics the protocol asks for are the only",
+        "personal data.",
+        "",
+    ]
+    for table, cols in columns.items():
+        lines += [f"## {table}.csv", "", "| column | meaning |", "|---|---|"]
+        lines += [f"| `{c}` | {describe(table, c)} |" for c in cols]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def export(
+    conn: sqlite3.Connection, out: str | Path, *, parquet: bool | None = None, simulated: bool = True
+) -> list[Path]:
+    """Write every table as ``<out>/<table>.csv`` (and ``.parquet``) plus ``codebook.md``; the paths.
+
+    ``parquet=None`` writes Parquet when pyarrow is installed; ``simulated=False``
+    leaves simulated participants (ids ``SIM...``) out of every file.
+    """
+    folder = Path(out)
+    if folder.exists() and not folder.is_dir():
+        raise StoreError(f"--out {folder} is a file; give a folder to write the exports into")
+    if parquet is None:
+        try:
+            import pyarrow  # noqa: F401
+
+            parquet = True
+        except ImportError:
+            parquet = False
+    elif parquet:
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError as exc:
+            raise StoreError(
+                "Parquet needs pyarrow: pip install pyarrow, or export without --parquet"
+            ) from exc
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StoreError(f"cannot create the export folder {folder}: {exc.strerror}") from exc
+    tables = {name: fn(conn) for name, fn in EXPORTS.items()}
+    if not simulated:
+        sim = set(tables["participants"].loc[tables["participants"]["simulated"], "participant"])
+        rounds_sim = set(tables["rounds"].loc[tables["rounds"]["participant"].isin(sim), "round_id"])
+        for name, df in tables.items():
+            if "participant" in df.columns:
+                tables[name] = df[~df["participant"].isin(sim)]
+            elif name == "frames":
+                tables[name] = df[~df["round_id"].isin(rounds_sim)]
+    written: list[Path] = []
+    columns: dict[str, list[str]] = {}
+    try:
+        for name, df in tables.items():
+            missing = [c for c in df.columns if describe(name, c) is None]
+            assert not missing, f"codebook lacks {name}.{missing}"
+            path = folder / f"{name}.csv"
+            df.to_csv(path, index=False)
+            written.append(path)
+            if parquet:
+                df.to_parquet(folder / f"{name}.parquet", index=False)
+                written.append(folder / f"{name}.parquet")
+            columns[name] = list(df.columns)
+        path = folder / "codebook.md"
+        path.write_text(codebook_text(columns, parquet=bool(parquet)), encoding="utf-8")
+        written.append(path)
+    except OSError as exc:
+        raise StoreError(
+            f"cannot write the exports into {folder}: {exc.strerror or exc}; free space or fix permissions"
+        ) from exc
+    return written

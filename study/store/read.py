@@ -1,0 +1,322 @@
+"""Reads from the study database: tidy DataFrames and numpy arrays, never a write.
+
+The analysis package may import this module and ``study.store.db.open_db``; nothing
+here touches identifying fields (the store holds no names; writer pids and hosts
+are never returned).
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from study.game.pong import STATE_DIM
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = [
+    "responses",
+    "answers",
+    "sessions",
+    "participants",
+    "rounds",
+    "answers_for",
+    "session_steps",
+    "session_for",
+    "demonstrations",
+    "feedback",
+    "feedback_events",
+    "frames",
+    "curves",
+    "models",
+    "training_runs",
+    "protocols",
+    "table_counts",
+    "states_from_blobs",
+    "ORDER_SEP",
+]
+
+ORDER_SEP = ">"
+
+
+def _frame(conn: sqlite3.Connection, sql: str, params: tuple = (), columns: list[str] | None = None):
+    import pandas as pd
+
+    cur = conn.execute(sql, params)
+    names = columns or [d[0] for d in cur.description]
+    return pd.DataFrame([tuple(r) for r in cur.fetchall()], columns=names)
+
+
+def states_from_blobs(blobs: list[bytes]) -> np.ndarray:
+    """(n, STATE_DIM) float32 ego states from their stored 28-byte blobs."""
+    if not blobs:
+        return np.zeros((0, STATE_DIM), dtype=np.float32)
+    return np.frombuffer(b"".join(blobs), dtype="<f4").reshape(-1, STATE_DIM).astype(np.float32)
+
+
+def responses(conn: sqlite3.Connection) -> pd.DataFrame:
+    """One row per questionnaire answer.
+
+    Returns columns ``participant, condition, item, score`` (score an integer).
+    """
+    return _frame(
+        conn,
+        "SELECT s.participant, a.condition, a.item, a.value "
+        "FROM answers a JOIN sessions s ON s.id = a.session_id "
+        "ORDER BY s.participant, s.id, a.condition, a.instrument, a.item",
+        columns=["participant", "condition", "item", "score"],
+    )
+
+
+def answers(conn: sqlite3.Connection) -> pd.DataFrame:
+    """Every answer with its instrument and time.
+
+    Returns columns ``participant, session_id, condition, instrument, item, value, answered_at``.
+    """
+    return _frame(
+        conn,
+        "SELECT s.participant, a.session_id, a.condition, a.instrument, a.item, a.value, a.answered_at "
+        "FROM answers a JOIN sessions s ON s.id = a.session_id "
+        "ORDER BY s.participant, a.session_id, a.condition, a.instrument, a.item",
+    )
+
+
+def sessions(conn: sqlite3.Connection) -> pd.DataFrame:
+    """One row per session.
+
+    Returns columns ``participant, session_id, order`` (condition ids in play order
+    joined by ``>``), ``status, simulated`` (bool), ``seed, protocol_id, protocol,
+    created_at, updated_at, finished_at``.
+    """
+    df = _frame(
+        conn,
+        "SELECT s.participant, s.id AS session_id, s.condition_order AS 'order', s.status, s.simulated, "
+        "s.seed, "
+        "s.protocol_id, p.name AS protocol, s.created_at, s.updated_at, s.finished_at "
+        "FROM sessions s LEFT JOIN protocols p ON p.id = s.protocol_id ORDER BY s.id",
+    )
+    df["order"] = [ORDER_SEP.join(json.loads(o)) for o in df["order"]]
+    df["simulated"] = df["simulated"].astype(bool)
+    return df
+
+
+def participants(conn: sqlite3.Connection) -> pd.DataFrame:
+    """One row per participant: ``participant, simulated, consent_time`` and one
+    ``demo_<key>`` column per demographic answer the protocol asked for."""
+    import pandas as pd
+
+    rows = conn.execute(
+        "SELECT participant, simulated, consent_time, demographics FROM participants ORDER BY participant"
+    ).fetchall()
+    base = pd.DataFrame(
+        [(r["participant"], bool(r["simulated"]), r["consent_time"]) for r in rows],
+        columns=["participant", "simulated", "consent_time"],
+    )
+    answers = [json.loads(r["demographics"]) for r in rows]
+    flat = [{k: json.dumps(v) if isinstance(v, dict | list) else v for k, v in a.items()} for a in answers]
+    demo = pd.DataFrame(flat, index=base.index)
+    demo.columns = [f"demo_{c}" for c in demo.columns]
+    return pd.concat([base, demo[sorted(demo.columns)]], axis=1)
+
+
+def rounds(conn: sqlite3.Connection) -> pd.DataFrame:
+    """One row per round.
+
+    Returns columns ``participant, session_id, condition, round, score_haru,
+    score_human, winner`` (haru|human|tie, empty before a score), ``status,
+    round_id, agent, model_id, model_sha256, frames, feedback, started_at, finished_at``.
+    """
+    return _frame(
+        conn,
+        "SELECT s.participant, r.session_id, r.condition, r.round_index AS round, "
+        "r.score_left AS score_haru, "
+        "r.score_right AS score_human, r.winner, r.status, r.id AS round_id, r.agent, r.model_id, "
+        "r.model_sha256, (SELECT COUNT(*) FROM frames f WHERE f.round_id = r.id) AS frames, "
+        "(SELECT COUNT(*) FROM feedback b WHERE b.round_id = r.id) AS feedback, r.started_at, r.finished_at "
+        "FROM rounds r JOIN sessions s ON s.id = r.session_id ORDER BY r.id",
+    )
+
+
+def answers_for(conn: sqlite3.Connection, session_id: int) -> dict[tuple[str, str], int]:
+    """A session's answers so far as ``{(condition, item): value}``."""
+    rows = conn.execute(
+        "SELECT condition, item, value FROM answers WHERE session_id = ? ORDER BY answered_at",
+        (int(session_id),),
+    )
+    return {(r["condition"], r["item"]): int(r["value"]) for r in rows}
+
+
+def session_steps(conn: sqlite3.Connection, session_id: int) -> list[str]:
+    """The steps a session has completed, in the order they were done."""
+    rows = conn.execute(
+        "SELECT step FROM session_steps WHERE session_id = ? ORDER BY seq", (int(session_id),)
+    )
+    return [r["step"] for r in rows]
+
+
+def session_for(conn: sqlite3.Connection, participant: str) -> dict[str, Any] | None:
+    """A participant's latest session (``id, participant, protocol_id, order`` as a list,
+    ``seed, status, simulated, created_at, updated_at, finished_at``), or None."""
+    row = conn.execute(
+        "SELECT id, participant, protocol_id, condition_order, seed, status, simulated, created_at, "
+        "updated_at, "
+        "finished_at FROM sessions WHERE participant = ? ORDER BY id DESC LIMIT 1",
+        (participant,),
+    ).fetchone()
+    if row is None:
+        return None
+    out = dict(row)
+    out["order"] = json.loads(out.pop("condition_order"))
+    out["simulated"] = bool(out["simulated"])
+    return out
+
+
+def _round_filter(participant: str | None, round_ids: list[int] | None, conditions: list[str] | None):
+    where, params = [], []
+    if participant is not None:
+        where.append("s.participant = ?")
+        params.append(participant)
+    if round_ids is not None:
+        where.append(f"r.id IN ({','.join('?' * len(round_ids))})" if round_ids else "0")
+        params.extend(int(i) for i in round_ids)
+    if conditions is not None:
+        where.append(f"r.condition IN ({','.join('?' * len(conditions))})" if conditions else "0")
+        params.extend(conditions)
+    return (" WHERE " + " AND ".join(where)) if where else "", tuple(params)
+
+
+def demonstrations(
+    conn: sqlite3.Connection,
+    *,
+    participant: str | None = None,
+    round_ids: list[int] | None = None,
+    conditions: list[str] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The human's (right side's) ego states ``(n, 7)`` float32 and actions ``(n,)`` int64,
+    in round then frame order, from the rounds selected (all by default)."""
+    where, params = _round_filter(participant, round_ids, conditions)
+    rows = conn.execute(
+        "SELECT f.state_right, f.action_right FROM frames f JOIN rounds r ON r.id = f.round_id "
+        f"JOIN sessions s ON s.id = r.session_id{where} ORDER BY f.round_id, f.idx",
+        params,
+    ).fetchall()
+    return states_from_blobs([r[0] for r in rows]), np.array([r[1] for r in rows], dtype=np.int64)
+
+
+def feedback(
+    conn: sqlite3.Connection,
+    *,
+    participant: str | None = None,
+    round_ids: list[int] | None = None,
+    conditions: list[str] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Haru's ego states ``(n, 7)`` float32 at each feedback event and the values ``(n,)`` float32."""
+    where, params = _round_filter(participant, round_ids, conditions)
+    rows = conn.execute(
+        "SELECT b.state, b.value FROM feedback b JOIN rounds r ON r.id = b.round_id "
+        f"JOIN sessions s ON s.id = r.session_id{where} ORDER BY b.round_id, b.frame, b.id",
+        params,
+    ).fetchall()
+    return states_from_blobs([r[0] for r in rows]), np.array([r[1] for r in rows], dtype=np.float32)
+
+
+def frames(conn: sqlite3.Connection, *, round_ids: list[int] | None = None) -> pd.DataFrame:
+    """One row per frame: ``round_id, frame, time, action_haru, action_human, reward_haru,
+    reward_human, score_haru, score_human``, then Haru's ego state as ``haru_<field>`` and
+    the human's as ``human_<field>`` for each of ``pong.STATE_FIELDS``."""
+    import pandas as pd
+
+    from study.game.pong import STATE_FIELDS
+
+    where, params = _round_filter(None, round_ids, None)
+    rows = conn.execute(
+        "SELECT f.round_id, f.idx, f.t, f.action_left, f.action_right, f.reward_left, f.reward_right, "
+        "f.score_left, f.score_right, f.state_left, f.state_right FROM frames f "
+        f"JOIN rounds r ON r.id = f.round_id JOIN sessions s ON s.id = r.session_id{where} "
+        "ORDER BY f.round_id, f.idx",
+        params,
+    ).fetchall()
+    head = [
+        "round_id",
+        "frame",
+        "time",
+        "action_haru",
+        "action_human",
+        "reward_haru",
+        "reward_human",
+        "score_haru",
+        "score_human",
+    ]
+    df = pd.DataFrame([tuple(r)[:9] for r in rows], columns=head)
+    for side, col in (("haru", 9), ("human", 10)):
+        states = states_from_blobs([r[col] for r in rows])
+        for j, name in enumerate(STATE_FIELDS):
+            df[f"{side}_{name}"] = states[:, j]
+    return df
+
+
+def feedback_events(conn: sqlite3.Connection) -> pd.DataFrame:
+    """One row per feedback event: ``participant, round_id, frame, value, simulated, given_at``
+    and Haru's ego state as ``haru_<field>``."""
+    from study.game.pong import STATE_FIELDS
+
+    df = _frame(
+        conn,
+        "SELECT s.participant, b.round_id, b.frame, b.value, b.simulated, b.given_at, b.state "
+        "FROM feedback b "
+        "JOIN rounds r ON r.id = b.round_id JOIN sessions s ON s.id = r.session_id ORDER BY b.round_id, b.id",
+    )
+    states = states_from_blobs(list(df.pop("state")))
+    df["simulated"] = df["simulated"].astype(bool)
+    for j, name in enumerate(STATE_FIELDS):
+        df[f"haru_{name}"] = states[:, j]
+    return df
+
+
+def curves(conn: sqlite3.Connection) -> pd.DataFrame:
+    """Learning curves: ``method, strategy, seed, step, episode_reward, run_id, model_id``."""
+    return _frame(
+        conn,
+        "SELECT t.method, t.strategy, t.seed, c.step, c.episode_reward, t.id AS run_id, t.model_id "
+        "FROM curve_points c JOIN training_runs t ON t.id = c.run_id ORDER BY t.id, c.step",
+    )
+
+
+def models(conn: sqlite3.Connection) -> pd.DataFrame:
+    """Models: ``model_id, kind, path, sha256, config, data, metrics`` (JSON text), ``created_at``."""
+    return _frame(
+        conn,
+        "SELECT id AS model_id, kind, path, sha256, config, data, metrics, created_at "
+        "FROM models ORDER BY id",
+    )
+
+
+def training_runs(conn: sqlite3.Connection) -> pd.DataFrame:
+    """Training runs: ``run_id, model_id, method, strategy, seed, config`` (JSON text), ``created_at``."""
+    return _frame(
+        conn,
+        "SELECT id AS run_id, model_id, method, strategy, seed, config, created_at "
+        "FROM training_runs ORDER BY id",
+    )
+
+
+def protocols(conn: sqlite3.Connection) -> pd.DataFrame:
+    """Protocols: ``protocol_id, name, sha256, yaml_text, created_at``."""
+    return _frame(
+        conn, "SELECT id AS protocol_id, name, sha256, yaml_text, created_at FROM protocols ORDER BY id"
+    )
+
+
+def table_counts(conn: sqlite3.Connection) -> dict[str, int]:
+    """Rows per table of the schema."""
+    names = [
+        r[0]
+        for r in conn.execute(
+            "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' ORDER BY name"
+        )
+    ]
+    return {n: int(conn.execute(f'SELECT COUNT(*) FROM "{n}"').fetchone()[0]) for n in names}
