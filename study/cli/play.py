@@ -16,6 +16,14 @@ def play(
     headless: bool = typer.Option(False, help="No window and no pacing: play as fast as possible."),
     seed: int | None = typer.Option(None, help="Game and scripted players' seed."),
     fullscreen: bool = typer.Option(False, help="Fill the screen with the window."),
+    save: str | None = typer.Option(
+        None, help="Write every frame (states, actions, rewards, feedback) to this .npz file."
+    ),
+    voice: bool = typer.Option(True, help="Haru speaks its lines through espeak-ng (if installed)."),
+    console: bool = typer.Option(False, help="Also print Haru's expressions and lines here."),
+    robot: str | None = typer.Option(
+        None, help="A real robot's backend as package.module:Class (see study/robot/sdk.py)."
+    ),
 ) -> None:
     """Play Pong against Haru (left, orange). The human is right (green).
 
@@ -35,8 +43,22 @@ def play(
         )
     else:
         from study.game.window import play_in_window
+        from study.robot.backends import ConsoleBackend, SpeechBackend
+        from study.robot.sdk import load_backend
 
-        trajectory = play_in_window(haru, right, config=config, fullscreen=fullscreen)
+        backends = [SpeechBackend()] if voice else []
+        if console:
+            backends.append(ConsoleBackend())
+        if robot:
+            backends.append(load_backend(robot))
+        trajectory = play_in_window(
+            haru, right, config=config, fullscreen=fullscreen, robot_backends=tuple(backends)
+        )
+        if trajectory.interrupted:
+            print("round ended early (Esc or window closed)")
+    if save:
+        trajectory.save(save)
+        print(f"saved {len(trajectory)} frames to {save}")
     score_left, score_right = trajectory.final_score
     print(f"left {score_left} - {score_right} right")
     if trajectory.feedback:

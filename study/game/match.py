@@ -99,11 +99,67 @@ class Trajectory:
             return 0, 0
         return int(self.score_left[-1]), int(self.score_right[-1])
 
+    def save(self, path) -> None:
+        """Write the trajectory to a compressed ``.npz`` file (feedback included)."""
+        fb = self.feedback
+        np.savez_compressed(
+            path,
+            **{name: getattr(self, name) for name in _COLUMNS},
+            feedback_frame=np.array([e.frame for e in fb], dtype=np.int64),
+            feedback_value=np.array([e.value for e in fb], dtype=np.float32),
+            feedback_state=np.array([e.state for e in fb], dtype=np.float32).reshape(len(fb), STATE_DIM),
+            feedback_simulated=np.array([e.simulated for e in fb], dtype=bool),
+            meta=np.array([self.left_name, self.right_name, str(int(self.interrupted))]),
+        )
+
+    @classmethod
+    def load(cls, path) -> Trajectory:
+        """Read a trajectory written by ``save``."""
+        try:
+            data = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{path} is not a trajectory file written by haru ({exc})") from exc
+        with data:
+            missing = [name for name in _COLUMNS if name not in data]
+            if missing:
+                raise ValueError(f"{path} lacks {', '.join(missing)}: not a haru trajectory file")
+            feedback = [
+                FeedbackEvent(int(f), float(v), s, bool(sim))
+                for f, v, s, sim in zip(
+                    data["feedback_frame"],
+                    data["feedback_value"],
+                    data["feedback_state"],
+                    data["feedback_simulated"],
+                    strict=True,
+                )
+            ]
+            left, right, interrupted = (str(x) for x in data["meta"])
+            return cls(
+                **{name: data[name] for name in _COLUMNS},
+                feedback=feedback,
+                left_name=left,
+                right_name=right,
+                interrupted=interrupted == "1",
+            )
+
     def demonstrations(self, side: str = "right") -> tuple[np.ndarray, np.ndarray]:
         """(ego states, actions) of one side: the right side's are Haru's demonstrations."""
         if side == "right":
             return self.state_right, self.action_right
         return self.state_left, self.action_left
+
+
+_COLUMNS = (
+    "time",
+    "state_left",
+    "state_right",
+    "action_left",
+    "action_right",
+    "reward_left",
+    "reward_right",
+    "score_left",
+    "score_right",
+)
 
 
 class MatchListener(Protocol):

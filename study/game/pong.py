@@ -212,6 +212,7 @@ class PongGame:
         self.seed = seed
         self.ram = np.zeros(128, dtype=np.uint8)
         self.prev_ram: np.ndarray | None = None
+        self._left: np.ndarray | None = None
         self.frame = 0
 
     def reset(self, seed: int | None = None) -> None:
@@ -220,6 +221,7 @@ class PongGame:
         self.ram = np.array(obs["first_0"], dtype=np.uint8)
         self.prev_ram = None
         self.frame = 0
+        self._left = None
 
     def step(self, left: int, right: int) -> StepResult:
         """Advance one frame with each side's ``Action``."""
@@ -230,6 +232,7 @@ class PongGame:
         )
         self.prev_ram = self.ram
         self.ram = np.array(obs["first_0"], dtype=np.uint8)
+        self._left = None
         self.frame += 1
         return StepResult(
             reward_left=float(rewards.get(AGENT_OF_SIDE["left"], 0)),
@@ -240,8 +243,10 @@ class PongGame:
         )
 
     def state(self, side: Side) -> np.ndarray:
-        """The current ego state of ``side``."""
-        return ego_state(self.ram, self.prev_ram, side)
+        """The current ego state of ``side`` (computed once per frame, mirrored for the right)."""
+        if self._left is None:
+            self._left = ego_state(self.ram, self.prev_ram, "left")
+        return self._left.copy() if side == "left" else mirror_state(self._left)
 
     @property
     def scores(self) -> tuple[int, int]:
