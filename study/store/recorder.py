@@ -168,16 +168,25 @@ class RoundRecorder:
         self.feedback_written += 1
 
     def on_end(self, trajectory) -> None:
-        """Commit what is left and finish the round (``interrupted`` if it was cut short)."""
+        """Commit what is left and finish the round (``interrupted`` if it was cut short).
+
+        If the frames cannot be saved (disk full), the round is still marked
+        ``interrupted`` when that small update fits, so it never looks complete.
+        """
         failed_before = self.failed
+        error: StoreError | None = None
+        try:
+            self.flush()
+        except StoreError as exc:
+            error = exc
         status = "interrupted" if trajectory.interrupted or self.failed else "complete"
         score = trajectory.final_score if len(trajectory) else self._score
         try:
-            self.flush()
             finish_round(self.conn, self.round_id, score_left=score[0], score_right=score[1], status=status)
-        except StoreError:
-            if not failed_before:  # a first failure is news; after one, the match is already stopping on it
-                raise
+        except StoreError as exc:
+            error = error or exc
+        if error is not None and not failed_before:  # after a first failure the match is already stopping
+            raise error
 
     def flush(self) -> None:
         """Commit the buffered frames now."""

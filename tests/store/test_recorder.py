@@ -1,0 +1,126 @@
+"""RoundRecorder on a real headless Pong match: what is played is what is stored."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from study.game.match import MatchConfig, play_match
+from study.game.players import make_player
+from study.store import read
+from study.store.db import StoreError, open_db
+from study.store.records import RoundRecorder, start_round
+
+
+class Feedback:
+    """Simulated evaluator: +0.1 every 40th frame, -0.1 every 55th."""
+
+    simulated = True
+
+    def poll(self, frame, haru_state, haru_action):
+        return 0.1 if frame % 40 == 39 else -0.1 if frame % 55 == 54 else None
+
+
+class Watcher:
+    """Listener after the recorder: checks from a second connection how far commits lag."""
+
+    def __init__(self, db_path, round_id: int) -> None:
+        self.conn = open_db(db_path)
+        self.round_id = round_id
+        self.worst = 0
+
+    def on_frame(self, frame) -> None:
+        committed = self.conn.execute(
+            "SELECT COUNT(*) FROM frames WHERE round_id = ?", (self.round_id,)
+        ).fetchone()[0]
+        self.worst = max(self.worst, frame.index + 1 - committed)
+
+    def on_point(self, *args) -> None:
+        pass
+
+    def on_feedback(self, event) -> None:
+        rows = self.conn.execute("SELECT frame FROM feedback WHERE round_id = ?", (self.round_id,)).fetchall()
+        assert event.frame in [r[0] for r in rows], "feedback must be committed before play goes on"
+
+    def on_end(self, trajectory) -> None:
+        pass
+
+
+def _round(conn, session_id, index=0) -> int:
+    return start_round(
+        conn, session_id=session_id, condition="imitated", round_index=index, model_id=None, model_sha256=None,
+        agent="s1",
+    )  # fmt: skip
+
+
+def test_stored_round_equals_the_trajectory(conn, db_path, session_id):
+    round_id = _round(conn, session_id)
+    recorder = RoundRecorder(conn, round_id)
+    watcher = Watcher(db_path, round_id)
+    trajectory = play_match(
+        make_player("s1", seed=0),
+        make_player("s2", seed=1),
+        config=MatchConfig(points=3, seed=0),
+        listeners=(recorder, watcher),
+        feedback_sources=(Feedback(),),
+    )
+    assert 0 < watcher.worst <= recorder.flush_frames  # never more than one batch uncommitted
+    states, actions = read.demonstrations(conn, participant="SIM001")
+    np.testing.assert_array_equal(states, trajectory.state_right)
+    np.testing.assert_array_equal(actions, trajectory.action_right)
+    fb_states, values = read.feedback(conn, round_ids=[round_id])
+    assert len(values) == len(trajectory.feedback) > 0
+    np.testing.assert_array_equal(fb_states, np.stack([e.state for e in trajectory.feedback]))
+    np.testing.assert_array_equal(values, np.array([e.value for e in trajectory.feedback], dtype=np.float32))
+    frames = read.frames(conn)
+    np.testing.assert_array_equal(frames["time"], trajectory.time)
+    np.testing.assert_array_equal(frames["haru_ball_y"], trajectory.state_left[:, 1])
+    np.testing.assert_array_equal(frames["score_human"], trajectory.score_right)
+    row = read.rounds(conn).iloc[0]
+    assert (row["score_haru"], row["score_human"]) == trajectory.final_score
+    assert row["status"] == "complete" and row["frames"] == len(trajectory)
+    assert row["winner"] == ("haru" if trajectory.final_score[0] > trajectory.final_score[1] else "human")
+    assert read.demonstrations(conn, participant="SIM002")[0].shape == (0, 7)
+    with pytest.raises(StoreError, match="already complete"):
+        RoundRecorder(conn, round_id)
+
+
+def test_a_round_cut_short_is_interrupted_with_its_frames(conn, session_id):
+    round_id = _round(conn, session_id)
+    trajectory = play_match(
+        make_player("s1", seed=2),
+        make_player("s2", seed=3),
+        config=MatchConfig(points=21, seed=2, max_frames=500),
+        listeners=(RoundRecorder(conn, round_id),),
+    )
+    assert trajectory.interrupted
+    row = read.rounds(conn).iloc[0]
+    assert row["status"] == "interrupted" and row["frames"] == 500
+    assert (row["score_haru"], row["score_human"]) == trajectory.final_score
+
+
+def test_an_exception_in_play_marks_the_round_interrupted(conn, session_id):
+    class Crash:
+        def on_frame(self, frame):
+            if frame.index == 100:
+                raise RuntimeError("window crashed")
+
+        def on_point(self, *a):
+            pass
+
+        def on_feedback(self, e):
+            pass
+
+        def on_end(self, t):
+            pass
+
+    round_id = _round(conn, session_id)
+    with pytest.raises(RuntimeError, match="window crashed"):
+        play_match(
+            make_player("s1", seed=4),
+            make_player("s2", seed=5),
+            config=MatchConfig(points=21, seed=4),
+            listeners=(RoundRecorder(conn, round_id), Crash()),
+        )
+    row = read.rounds(conn).iloc[0]
+    assert row["status"] == "interrupted" and row["frames"] == 101
