@@ -1,9 +1,90 @@
-"""`haru` commands of this room (filled in by its issue)."""
+"""`haru analyze` and `haru power`: the study's statistics, tables, figures and report.
+
+Thin: parse, call ``analysis``, print. pandas, pingouin and matplotlib are imported inside
+the commands so that ``haru --help`` answers at once.
+"""
 
 from __future__ import annotations
 
+import time
+from pathlib import Path
+
 import typer
+
+__all__ = ["register"]
+
+
+def analyze(
+    out: Path = typer.Option(
+        ..., "--out", help="Folder for table2/fig7/fig8 (or table1/fig6) and report.html."
+    ),
+    db: Path | None = typer.Option(None, "--db", help="The study database (e.g. study.db)."),
+    responses: Path | None = typer.Option(
+        None, "--responses", help="Exported responses.csv; sessions.csv and rounds.csv beside it are used."
+    ),
+    scores: Path | None = typer.Option(None, "--scores", help="The learning study's scores.csv (Table I)."),
+    curves: Path | None = typer.Option(None, "--curves", help="The learning study's curves.csv (Fig 6)."),
+    test: str = typer.Option(
+        "paired", "--test", help="paired (right for this within-subjects design) or student (the paper's)."
+    ),
+    holm: bool = typer.Option(False, "--holm", help="Add Holm-adjusted p values across items (and scales)."),
+) -> None:
+    """Analyse the user study (Table II, Fig 7, Fig 8) and/or the learning study (Table I, Fig 6)."""
+    if db is not None and responses is not None:
+        raise ValueError("give either --db or --responses, not both")
+    if db is None and responses is None and scores is None and curves is None:
+        raise ValueError(
+            "nothing to analyse; give --db study.db, --responses responses.csv, or --scores scores.csv"
+        )
+    from analysis.load import read_curves_csv, read_scores_csv
+    from analysis.report import report_from_db, report_from_files
+
+    start = time.perf_counter()
+    if db is not None:
+        scores_df = read_scores_csv(scores) if scores is not None else None
+        curves_df = read_curves_csv(curves) if curves is not None else None
+        path = report_from_db(db, out, test=test, holm=holm, scores_df=scores_df, curves_df=curves_df)
+    else:
+        path = report_from_files(out, responses=responses, scores=scores, curves=curves, test=test, holm=holm)
+    banner = "SIMULATED DATA" in path.read_text(encoding="utf-8")
+    typer.echo(f"wrote {path} ({time.perf_counter() - start:.1f} s){'  [SIMULATED DATA]' if banner else ''}")
+    for name in sorted(p.name for p in path.parent.iterdir() if p.stem in _OUTPUTS):
+        typer.echo(f"  {path.parent / name}")
+
+
+_OUTPUTS = {"table1", "table1_tests", "table2", "fig6", "fig7", "fig8", "report"}
+
+
+def power(
+    participants: int = typer.Option(18, "--participants", help="Participants per cohort (each rates both)."),
+    effect: float = typer.Option(
+        0.5, "--effect", help="Cohen's d_z: mean difference / sd of the differences."
+    ),
+    cohorts: int = typer.Option(1000, "--cohorts", help="Simulated cohorts."),
+    alpha: float = typer.Option(0.05, "--alpha", help="Two-sided significance level."),
+    target: float = typer.Option(0.8, "--target", help="Power wanted, for the n needed."),
+    seed: int = typer.Option(0, "--seed", help="Random seed of the simulation."),
+) -> None:
+    """The paired t-test's power by simulating cohorts, and the n needed for the target power."""
+    from analysis.power import power_table
+
+    table = power_table(participants, effect, cohorts=cohorts, alpha=alpha, target=target, seed=seed)
+    given, needed = table.iloc[0], table.iloc[-1]
+    typer.echo(
+        f"paired t-test, d_z = {effect:g}, alpha = {alpha:g}, "
+        f"{cohorts} simulated cohorts (normal differences)"
+    )
+    typer.echo(
+        f"n = {int(given.participants)}: power {given.power_simulated:.3f} simulated "
+        f"(95% CI {given.ci_low:.3f}-{given.ci_high:.3f}), {given.power_analytic:.3f} analytic"
+    )
+    typer.echo(
+        f"n needed for power {target:g}: {int(needed.participants)} "
+        f"(analytic {needed.power_analytic:.3f}, simulated {needed.power_simulated:.3f})"
+    )
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to ``app``."""
+    app.command("analyze")(analyze)
+    app.command("power")(power)

@@ -1,0 +1,346 @@
+"""The study report: Table II, Fig 7 and Fig 8 (and Table I, Fig 6) with the design summary.
+
+``write_report`` is the library entry point (``make demo`` and ``haru analyze`` call it):
+it writes the tables and figures into ``out_dir`` and a ``report.md`` and a self-contained
+``report.html`` that embed them. Whenever any participant or player is simulated, the
+report, its tables and its figures carry a SIMULATED DATA banner.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from analysis import figures, tables
+from analysis.learning_study import curve_summary, table1, table1_tests
+from analysis.load import (
+    CONDITIONS,
+    SCALES,
+    aggregate_replicates,
+    check_responses,
+    check_sessions,
+    is_simulated,
+    read_curves_csv,
+    read_db,
+    read_responses_csv,
+    read_scores_csv,
+    read_sessions_csv,
+)
+from analysis.stats import TESTS, exclusions, reliability, within_subjects
+
+__all__ = ["Block", "design_summary", "write_report", "report_from_db", "report_from_files"]
+
+
+@dataclass(frozen=True)
+class Block:
+    """One piece of the report: ``kind`` is h1, h2, p, table (``df``) or img (``text`` = stem)."""
+
+    kind: str
+    text: str = ""
+    df: pd.DataFrame | None = None
+
+
+def design_summary(
+    responses: pd.DataFrame, sessions: pd.DataFrame | None, excluded: pd.DataFrame, test: str, replicates: int
+) -> pd.DataFrame:
+    """The design in a few lines.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``what, value``: participants, simulated participants, those with complete
+        pairs on every measure, participants per order, session status, exclusions, replicate
+        rows averaged and the test used.
+    """
+    ids = sorted(set(responses["participant"]))
+    rows = [("participants with responses", str(len(ids)))]
+    sim_ids = {p for p in ids if p.upper().startswith("SIM")}
+    if sessions is not None and len(sessions):
+        sim_ids |= set(sessions.loc[sessions["simulated"], "participant"]) & set(ids)
+    rows.append(("of them simulated", str(len(sim_ids))))
+    rows.append(("complete pairs on every measure", str(len(set(ids) - set(excluded["participant"])))))
+    if sessions is not None and len(sessions):
+        mine = sessions[sessions["participant"].isin(ids)]
+        for order, count in mine["order"].replace("", "(none)").value_counts().sort_index().items():
+            rows.append((f"order {order}", str(count)))
+        unknown = sorted(set(ids) - set(mine["participant"]))
+        if unknown:
+            rows.append(("without a session record (order unknown)", ", ".join(unknown)))
+        for status, count in mine["status"].replace("", "(none)").value_counts().sort_index().items():
+            rows.append((f"status {status}", str(count)))
+    else:
+        rows.append(("orders", "unknown (no sessions.csv beside the responses, or no sessions stored)"))
+    if len(excluded):
+        per = excluded.groupby("participant")["measure"].apply(lambda m: ", ".join(m))
+        rows.append(
+            ("excluded from a measure (incomplete pair)", "; ".join(f"{p}: {m}" for p, m in per.items()))
+        )
+    else:
+        rows.append(("excluded from a measure (incomplete pair)", "none"))
+    rows.append(("replicate rows averaged", str(replicates)))
+    rows.append(("test", f"{tables.TEST_NAMES[test]}; Wilcoxon signed-rank test beside it"))
+    return pd.DataFrame(rows, columns=["what", "value"])
+
+
+def _user_study(
+    responses: pd.DataFrame,
+    sessions: pd.DataFrame | None,
+    out: Path,
+    *,
+    test: str,
+    holm: bool,
+    scales: dict[str, tuple[str, ...]],
+    rounds: pd.DataFrame | None,
+) -> tuple[list[Block], bool]:
+    simulated = is_simulated(responses, sessions)
+    cleaned = aggregate_replicates(responses, ["participant", "condition", "item"], "score")
+    data = cleaned.data
+    results = within_subjects(data, scales=scales, test=test, holm=holm)
+    excluded = exclusions(data, scales)
+    alpha = reliability(data, scales)
+    tables.write_table2(results, out, simulated=simulated)
+    p_column = "p_holm" if holm else "p"
+    blocks = [Block("h2", "User study: imitated vs self-learned Haru")]
+    blocks.append(Block("table", df=design_summary(data, sessions, excluded, test, cleaned.replicates)))
+    blocks += [Block("p", note) for note in cleaned.notes]
+    blocks.append(
+        Block(
+            "p",
+            "Table II: differences are imitated - self-learned; t, dof and p from the "
+            + tables.TEST_NAMES[test]
+            + (", p (Holm) adjusted within items and within scales" if holm else "")
+            + "; d_z = mean difference / sd of differences, "
+            "d_av = mean difference / sqrt((sd1^2 + sd2^2)/2).",
+        )
+    )
+    blocks.append(Block("table", df=tables.table2_display(results)))
+    if len(alpha):
+        shown = alpha.assign(alpha=alpha["alpha"].round(3), ci_low=alpha["ci_low"].round(3))
+        shown = shown.assign(ci_high=alpha["ci_high"].round(3))
+        blocks += [
+            Block("p", "Cronbach's alpha of the scales, per condition (95% CI):"),
+            Block("table", df=shown),
+        ]
+    marks = "Holm-adjusted p" if holm else "p"
+    for stem, make, caption in (
+        (
+            "fig7",
+            figures.fig7,
+            "Fig 7: section 1 scores per condition (boxes, every participant, paired lines).",
+        ),
+        (
+            "fig8",
+            figures.fig8,
+            "Fig 8: (a) game performance and (b) game experience items, means with 95% CI.",
+        ),
+    ):
+        try:
+            fig = make(data, results, p_column=p_column, simulated=simulated)
+        except ValueError as exc:
+            blocks.append(Block("p", f"{stem} not drawn: {exc}"))
+            continue
+        figures.save_figure(fig, out, stem)
+        blocks += [
+            Block("img", stem),
+            Block("p", f"{caption} Marks: {marks} of the {tables.TEST_NAMES[test]}."),
+        ]
+    if (
+        rounds is not None
+        and len(rounds)
+        and {"condition", "score_haru", "score_human"} <= set(rounds.columns)
+    ):
+        game = (
+            rounds.groupby("condition")[["score_haru", "score_human"]].agg(["mean", "std", "count"]).round(2)
+        )
+        game.columns = [f"{a}_{b}" for a, b in game.columns]
+        blocks += [
+            Block("p", "Game scores per condition (rounds played):"),
+            Block("table", df=game.reset_index()),
+        ]
+    return blocks, simulated
+
+
+def _learning_study(
+    scores: pd.DataFrame | None, curves: pd.DataFrame | None, out: Path
+) -> tuple[list[Block], bool]:
+    blocks = [Block("h2", "Learning study: GAIL and GAILHF vs demonstrations")]
+    simulated = True
+    if scores is not None:
+        simulated = bool(scores["simulated"].any()) if "simulated" in scores.columns else True
+        table, cleaned = table1(scores)
+        tests = table1_tests(table)
+        tables.write_table1(table, tests, out, simulated=simulated)
+        blocks += [Block("p", note) for note in cleaned.notes]
+        blocks.append(Block("p", "Table I: players' scores, mean ± sd over rounds."))
+        blocks.append(Block("table", df=tables.table1_display(table)))
+        blocks.append(Block("p", "Comparisons across players, on the players' mean scores:"))
+        blocks.append(Block("table", df=tables.table1_tests_display(tests)))
+        dropped = {d for d in tests["dropped"] if d}
+        if dropped:
+            blocks.append(
+                Block("p", f"Players left out of a comparison (a method missing): {'; '.join(dropped)}")
+            )
+    if curves is not None:
+        summary, cleaned = curve_summary(curves)
+        blocks += [Block("p", note) for note in cleaned.notes]
+        figures.save_figure(figures.fig6(summary, simulated=simulated), out, "fig6")
+        seeds = int(summary["n_seeds"].max())
+        blocks += [
+            Block("img", "fig6"),
+            Block("p", f"Fig 6: mean episode reward over {seeds} seed(s), 95% CI band."),
+        ]
+    return blocks, simulated
+
+
+def _render(blocks: list[Block], out: Path, simulated: bool) -> Path:
+    md, body = [], []
+    if simulated:
+        md.append(f"> **{tables.BANNER}**\n")
+        body.append(f'<div class="banner">{html.escape(tables.BANNER)}</div>')
+    for b in blocks:
+        if b.kind in ("h1", "h2"):
+            level = b.kind[1]
+            md.append(f"{'#' * int(level)} {b.text}\n")
+            body.append(f"<{b.kind}>{html.escape(b.text)}</{b.kind}>")
+        elif b.kind == "p":
+            md.append(b.text + "\n")
+            body.append(f"<p>{html.escape(b.text)}</p>")
+        elif b.kind == "table" and b.df is not None:
+            md.append(tables.markdown_table(b.df))
+            body.append(b.df.to_html(index=False, border=0, classes="t", na_rep="n/a"))
+        elif b.kind == "img":
+            md.append(f"![{b.text}]({b.text}.png)\n\n[{b.text}.svg]({b.text}.svg)\n")
+            data = base64.b64encode((out / f"{b.text}.png").read_bytes()).decode("ascii")
+            body.append(
+                f'<img alt="{b.text}" src="data:image/png;base64,{data}"><br><a href="{b.text}.svg">svg</a>'
+            )
+    (out / "report.md").write_text("\n".join(md), encoding="utf-8")
+    style = (
+        "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+        ".banner{background:#B00020;color:white;font-weight:bold;padding:.8em;font-size:1.2em;text-align:center}"
+        "table.t{border-collapse:collapse;margin:1em 0}"
+        "table.t td,table.t th{padding:2px 8px;border-bottom:1px solid #ddd}"
+        "img{max-width:100%}"
+    )
+    page = (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>haru-study report</title>'
+        f"<style>{style}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n"
+    )
+    path = out / "report.html"
+    path.write_text(page, encoding="utf-8")
+    return path
+
+
+def write_report(
+    responses_df: pd.DataFrame | None,
+    sessions_df: pd.DataFrame | None,
+    out_dir: str | Path,
+    *,
+    test: str = "paired",
+    holm: bool = False,
+    scales: dict[str, tuple[str, ...]] | None = None,
+    rounds_df: pd.DataFrame | None = None,
+    scores_df: pd.DataFrame | None = None,
+    curves_df: pd.DataFrame | None = None,
+    source: str = "",
+) -> Path:
+    """Write the tables, figures and report of the given data into ``out_dir``; the report.html path.
+
+    Parameters
+    ----------
+    responses_df : pandas.DataFrame or None
+        Tidy ``participant, condition, item, score`` of the user study (Table II, Fig 7, Fig 8).
+    sessions_df : pandas.DataFrame or None
+        ``participant, order, status, simulated`` for the design summary and the banner.
+    out_dir : str or Path
+        Folder for the outputs (created if missing).
+    test : {"paired", "student"}
+        The t-test of Table II: paired (default) or the paper's Student's t-test.
+    holm : bool
+        Add Holm-adjusted p values (and use them for the figures' marks).
+    scales, rounds_df, scores_df, curves_df, source
+        Scale definitions; the rounds' game scores; the learning study's ``scores`` (Table I)
+        and ``curves`` (Fig 6); a line naming where the data came from.
+    """
+    if test not in TESTS:
+        raise ValueError(f"unknown test {test!r}; choose --test {' or --test '.join(TESTS)}")
+    if responses_df is None and scores_df is None and curves_df is None:
+        raise ValueError("nothing to analyse; give --db, --responses, or --scores (with --curves)")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; give a folder for the report")
+    out.mkdir(parents=True, exist_ok=True)
+    blocks = [Block("h1", "haru-study report")]
+    if source:
+        blocks.append(Block("p", f"Data: {source}"))
+    simulated = False
+    if responses_df is not None:
+        responses = check_responses(responses_df)
+        sessions = check_sessions(sessions_df) if sessions_df is not None else None
+        if not set(CONDITIONS) <= set(responses["condition"]):
+            raise ValueError(
+                f"the responses hold only condition(s) {', '.join(sorted(set(responses['condition'])))}; "
+                f"a within-subjects comparison needs both {' and '.join(CONDITIONS)}"
+            )
+        user, sim = _user_study(
+            responses, sessions, out, test=test, holm=holm, scales=scales or SCALES, rounds=rounds_df
+        )
+        blocks += user
+        simulated |= sim
+    if scores_df is not None or curves_df is not None:
+        learn, sim = _learning_study(scores_df, curves_df, out)
+        blocks += learn
+        simulated |= sim
+    return _render(blocks, out, simulated)
+
+
+def report_from_db(db_path: str | Path, out_dir: str | Path, **kwargs: object) -> Path:
+    """``write_report`` on the responses, sessions and rounds stored in the study database."""
+    responses, sessions, rounds = read_db(db_path)
+    if responses.empty:
+        raise ValueError(
+            f"{db_path} holds no questionnaire responses yet; run the study (or haru demo) first"
+        )
+    return write_report(
+        responses, sessions, out_dir, rounds_df=rounds, source=f"database {db_path}", **kwargs
+    )
+
+
+def report_from_files(
+    out_dir: str | Path,
+    *,
+    responses: str | Path | None = None,
+    scores: str | Path | None = None,
+    curves: str | Path | None = None,
+    **kwargs: object,
+) -> Path:
+    """``write_report`` on exported CSV files (and ``sessions.csv``, ``rounds.csv`` beside the responses)."""
+    responses_df = sessions_df = rounds_df = None
+    source = []
+    if responses is not None:
+        responses_df = read_responses_csv(responses)
+        beside = Path(responses).with_name("sessions.csv")
+        sessions_df = read_sessions_csv(beside) if beside.is_file() else None
+        rounds_file = Path(responses).with_name("rounds.csv")
+        rounds_df = pd.read_csv(rounds_file) if rounds_file.is_file() else None
+        source.append(
+            f"{responses}"
+            + (f" with {beside}" if sessions_df is not None else " (no sessions.csv beside it)")
+        )
+    scores_df = read_scores_csv(scores) if scores is not None else None
+    curves_df = read_curves_csv(curves) if curves is not None else None
+    source += [str(p) for p in (scores, curves) if p is not None]
+    return write_report(
+        responses_df,
+        sessions_df,
+        out_dir,
+        rounds_df=rounds_df,
+        scores_df=scores_df,
+        curves_df=curves_df,
+        source="; ".join(source),
+        **kwargs,
+    )
