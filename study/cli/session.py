@@ -1,9 +1,190 @@
-"""`haru` commands of this room (filled in by its issue)."""
+"""``haru session run|resume|abandon``, ``haru study status`` and ``haru simulate``.
+
+Exit status: 0 done, 2 a user error (one line on stderr), 3 the session was paused
+(resume it later), 1 the session was abandoned or consent was not given.
+"""
 
 from __future__ import annotations
 
+import sys
+import time
+
 import typer
+
+__all__ = ["register"]
+
+session_app = typer.Typer(help="Run a study session with a participant, or resume one.", no_args_is_help=True)
+study_app = typer.Typer(help="The state of a study: participants per condition order.", no_args_is_help=True)
+
+DB_HELP = "The study database (SQLite file)."
+
+
+def _stopped(exc: Exception) -> None:
+    from study.session.manager import SessionPaused
+
+    code = 3 if isinstance(exc, SessionPaused) else 1
+    print(f"haru: {'paused' if code == 3 else 'stopped'}: {exc}", file=sys.stderr)
+    raise typer.Exit(code)
+
+
+@session_app.command("run")
+def run(
+    protocol: str = typer.Option(..., help="The protocol file, e.g. protocols/user_study.yaml."),
+    participant: str = typer.Option(..., help="The participant's pseudonymous id, e.g. P07 (never a name)."),
+    db: str = typer.Option("study.db", help=DB_HELP),
+    points: int | None = typer.Option(
+        None, min=1, max=21, help="Override the protocol's points to win (pilots)."
+    ),
+    fullscreen: bool = typer.Option(False, help="Open the game window full screen."),
+) -> None:
+    """Register a participant and run their whole session: consent, rounds, questionnaires."""
+    from study.session.console import Console
+    from study.session.manager import (
+        SessionAbandoned,
+        SessionPaused,
+        SessionRunner,
+        check_participant_id,
+        load_agents,
+    )
+    from study.session.protocol import load_protocol, search_roots
+    from study.store import read
+    from study.store.db import open_db
+
+    check_participant_id(participant, simulated=False)
+    spec = load_protocol(protocol)
+    if points is not None:
+        spec = spec.model_copy(update={"points": points})
+    agents = load_agents(spec, search_roots(protocol), protocol)
+    conn = open_db(db)
+    existing = read.session_for(conn, participant)
+    if existing is not None:
+        from study.session.manager import _existing_message
+
+        raise ValueError(_existing_message(participant, existing["status"]) + f" --db {db}")
+    console = Console(fullscreen=fullscreen)
+    console.say(f"haru session: protocol {spec.name}, participant {participant}, database {db}")
+    try:
+        from study.session.manager import register as register_session
+
+        session = register_session(conn, spec, console, participant)
+        SessionRunner(conn, session, spec, console, agents).run()
+    except (SessionPaused, SessionAbandoned) as exc:
+        _stopped(exc)
+    console.say(f"Session of {participant} complete and saved in {db}.")
+
+
+@session_app.command("resume")
+def resume(
+    participant: str = typer.Argument(..., help="The participant whose session stopped, e.g. P07."),
+    db: str = typer.Option("study.db", help=DB_HELP),
+    fullscreen: bool = typer.Option(False, help="Open the game window full screen."),
+) -> None:
+    """Continue a paused or crashed session at the exact step where it stopped."""
+    from study.session.console import Console
+    from study.session.manager import (
+        SessionAbandoned,
+        SessionPaused,
+        SessionRunner,
+        load_agents,
+        open_session,
+    )
+    from study.store.db import open_db
+
+    conn = open_db(db, create=False)
+    session, spec = open_session(conn, participant)
+    agents = load_agents(spec)
+    if session.simulated:
+        from study.session.simulate import SimulatedParticipant
+
+        frontend = SimulatedParticipant(spec, session.seed)
+    else:
+        frontend = Console(fullscreen=fullscreen)
+    runner = SessionRunner(conn, session, spec, frontend, agents)
+    remaining = runner.remaining()
+    if not session.simulated:
+        where = remaining[0].describe(spec) if remaining else "the end"
+        frontend.say(f"Resuming {participant} at {where} ({len(remaining)} steps left).")
+    try:
+        runner.run()
+    except (SessionPaused, SessionAbandoned) as exc:
+        _stopped(exc)
+    print(f"Session of {participant} complete and saved in {db}.")
+
+
+@session_app.command("abandon")
+def abandon(
+    participant: str = typer.Argument(..., help="The participant who withdrew."),
+    db: str = typer.Option("study.db", help=DB_HELP),
+) -> None:
+    """Mark an unfinished session abandoned; its condition order goes back to the counterbalancing."""
+    from study.session.manager import open_session
+    from study.store import records
+    from study.store.db import open_db
+
+    conn = open_db(db, create=False)
+    session, _ = open_session(conn, participant)
+    records.set_session_status(conn, session.id, "abandoned")
+    print(f"{participant}'s session is abandoned (its data is kept, marked abandoned).")
+
+
+@study_app.command("status")
+def status(db: str = typer.Option("study.db", help=DB_HELP)) -> None:
+    """Participants per condition order: completed, in progress, abandoned."""
+    from rich.console import Console as RichConsole
+    from rich.table import Table
+
+    from study.session.status import study_status
+    from study.store.db import open_db
+
+    conn = open_db(db, create=False)
+    rows = study_status(conn)
+    if not rows:
+        print(f"{db}: no sessions yet")
+        return
+    table = Table(title=f"Study status ({db})")
+    for column in ("protocol", "order", "complete", "in progress", "abandoned", "participants"):
+        table.add_column(column)
+    for row in rows:
+        table.add_row(
+            row.protocol,
+            " > ".join(row.order),
+            str(row.complete),
+            str(row.in_progress),
+            str(row.abandoned),
+            ", ".join(row.participants),
+        )
+    RichConsole().print(table)
+
+
+def simulate(
+    participants: int = typer.Option(18, min=1, max=999, help="How many simulated participants."),
+    seed: int = typer.Option(7, help="Seed of the whole simulated study."),
+    db: str = typer.Option("sim.db", help=DB_HELP),
+    protocol: str = typer.Option("protocols/user_study.yaml", help="The protocol to run."),
+    points: int | None = typer.Option(None, min=1, max=21, help="Override the points to win (faster)."),
+    progress: bool = typer.Option(True, help="Show a progress bar."),
+) -> None:
+    """Run simulated participants (ids SIM..) through the real session manager, headless."""
+    from study.session.manager import load_agents
+    from study.session.protocol import load_protocol, search_roots
+    from study.session.simulate import simulate_study
+    from study.store.db import open_db
+
+    spec = load_protocol(protocol)
+    if points is not None:
+        spec = spec.model_copy(update={"points": points})
+    agents = load_agents(spec, search_roots(protocol), protocol)
+    conn = open_db(db)
+    start = time.perf_counter()
+    ids = simulate_study(conn, spec, agents, participants=participants, seed=seed, progress=progress)
+    print(
+        f"simulated {len(ids)} participants ({ids[0]}..{ids[-1]}) of {spec.name} in {db} "
+        f"in {time.perf_counter() - start:.1f} s (simulated data, labelled simulated)"
+    )
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to ``app``."""
+    """Add ``session``, ``study`` and ``simulate``."""
+    app.add_typer(session_app, name="session")
+    app.add_typer(study_app, name="study")
+    app.command("simulate")(simulate)

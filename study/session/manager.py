@@ -1,0 +1,515 @@
+"""The session manager: a protocol as a list of steps, each stored the moment it is done.
+
+``plan(protocol, order)`` lists the steps (briefing; per condition its introduction,
+its rounds and its questionnaire sections; debriefing). ``register`` confirms consent,
+asks the demographics and starts a session with an order from the counterbalancing.
+``SessionRunner.run`` does every step not yet stored, so resuming is just running
+again: a questionnaire goes on at its first unanswered item (answers are committed
+one by one), and a round that was cut is played again (the cut one stays
+``interrupted``). Who sits in front of it is a ``Frontend``: the terminal console for
+a person, a simulated participant for ``haru simulate``; both go through this code.
+"""
+
+from __future__ import annotations
+
+import re
+import secrets
+import sqlite3
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+from typing import Protocol as TypingProtocol
+
+from study.session.counterbalance import TAKING_STATUSES, assign
+from study.session.instrument import Instrument, Section
+from study.session.protocol import (
+    Condition,
+    Demographic,
+    Protocol,
+    protocol_from_text,
+    resolve_agent,
+    search_roots,
+)
+from study.store.schema import MODEL_KINDS as _MODEL_KINDS
+
+__all__ = [
+    "Step",
+    "Session",
+    "Agent",
+    "Frontend",
+    "SessionPaused",
+    "SessionAbandoned",
+    "plan",
+    "register",
+    "open_session",
+    "load_agents",
+    "taken_orders",
+    "SessionRunner",
+    "check_participant_id",
+]
+
+PARTICIPANT_ID = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}$")
+
+
+class SessionPaused(ValueError):
+    """The session stopped on purpose (or its input closed); it can be resumed."""
+
+
+class SessionAbandoned(ValueError):
+    """The participant withdrew; the session's order goes back to the counterbalancing."""
+
+
+@dataclass(frozen=True, slots=True)
+class Step:
+    """One stored step of a session; ``key`` is what the store keeps."""
+
+    key: str
+    kind: Literal["briefing", "intro", "round", "questionnaire", "debriefing"]
+    position: int = -1  # index of the condition in the session's order
+    condition: str = ""
+    round_index: int = 0  # 1-based within the condition
+    section: str = ""
+
+    def describe(self, protocol: Protocol) -> str:
+        """A neutral description for the console (never the condition id)."""
+        label = protocol.label(self.position) if self.position >= 0 else ""
+        if self.kind == "round":
+            return f"round {self.round_index} of {protocol.rounds_per_condition} with {label}"
+        if self.kind == "questionnaire":
+            return f"questionnaire part '{self.section}' for {label}"
+        if self.kind == "intro":
+            return f"introduction of {label}"
+        return self.kind
+
+
+@dataclass(frozen=True, slots=True)
+class Session:
+    """A stored session."""
+
+    id: int
+    participant: str
+    order: tuple[str, ...]
+    seed: int
+    simulated: bool
+    protocol_id: int | None
+
+
+@dataclass(frozen=True, slots=True)
+class Agent:
+    """Haru's player for one condition, with what identifies it in the data."""
+
+    player: Any
+    spec: str
+    sha256: str | None
+
+
+class Frontend(TypingProtocol):
+    """Whoever takes part: the terminal console (a person) or a simulated participant."""
+
+    simulated: bool
+
+    def show(self, title: str, text: str) -> None:
+        """Show a participant-facing screen and wait until it has been read."""
+
+    def consent(self, text: str) -> bool:
+        """Show the consent text; True when consent is given."""
+
+    def demographics(self, fields: tuple[Demographic, ...]) -> dict[str, Any]:
+        """Answers to the protocol's demographic questions."""
+
+    def play_round(
+        self,
+        haru: Any,
+        *,
+        config: Any,
+        listeners: tuple,
+        caption: str,
+        condition: Condition,
+        round_index: int,
+    ) -> Any:
+        """Play one round against ``haru``; the trajectory, or None if it was cut."""
+
+    def replay_interrupted(self, description: str) -> bool:
+        """A round was cut: True to play it again now, False to pause the session."""
+
+    def answer_section(
+        self,
+        instrument: Instrument,
+        section: Section,
+        *,
+        label: str,
+        condition: str,
+        answers: dict[str, int],
+        commit: Callable[[str, int], None],
+    ) -> None:
+        """Answer a section's items, calling ``commit(item, value)`` for every answer given."""
+
+
+def plan(protocol: Protocol, order: tuple[str, ...] | list[str]) -> list[Step]:
+    """All steps of a session with this condition order."""
+    steps = [Step("briefing", "briefing")]
+    for k, cid in enumerate(order):
+        protocol.condition(cid)
+        stem = f"{k + 1}:{cid}"
+        steps.append(Step(f"{stem}:intro", "intro", k, cid))
+        for r in range(1, protocol.rounds_per_condition + 1):
+            steps.append(Step(f"{stem}:round:{r}", "round", k, cid, r))
+        if protocol.instrument is not None:
+            for section in protocol.instrument.sections:
+                steps.append(
+                    Step(f"{stem}:questionnaire:{section.id}", "questionnaire", k, cid, 0, section.id)
+                )
+    steps.append(Step("debriefing", "debriefing"))
+    return steps
+
+
+def check_participant_id(participant: str, *, simulated: bool) -> None:
+    """Refuse ids that are not short pseudonymous codes, or that claim the wrong simulated flag."""
+    if not PARTICIPANT_ID.match(participant or ""):
+        raise ValueError(
+            f"participant id {participant!r} is not a pseudonymous code; "
+            "use a letter then up to 31 letters/digits, e.g. P07"
+        )
+    if participant.upper().startswith("SIM") != simulated:
+        which = "start with SIM" if simulated else "must not start with SIM (kept for simulated participants)"
+        raise ValueError(
+            f"participant id {participant!r}: ids of {'simulated' if simulated else 'real'} "
+            f"participants {which}"
+        )
+
+
+def taken_orders(conn: sqlite3.Connection, protocol_name: str) -> list[tuple[str, ...]]:
+    """Orders held by this protocol's sessions that are complete or in progress (abandoned ones are free)."""
+    import json
+
+    rows = conn.execute(
+        "SELECT s.condition_order FROM sessions s JOIN protocols p ON p.id = s.protocol_id "
+        f"WHERE p.name = ? AND s.status IN ({','.join('?' * len(TAKING_STATUSES))}) ORDER BY s.id",
+        (protocol_name, *TAKING_STATUSES),
+    )
+    return [tuple(json.loads(r[0])) for r in rows]
+
+
+def register(
+    conn: sqlite3.Connection,
+    protocol: Protocol,
+    frontend: Frontend,
+    participant: str,
+    *,
+    seed: int | None = None,
+) -> Session:
+    """Consent, demographics, then a new session with its counterbalanced order (all stored)."""
+    from study.store import read, records
+    from study.store.db import now
+
+    simulated = bool(frontend.simulated)
+    check_participant_id(participant, simulated=simulated)
+    existing = read.session_for(conn, participant)
+    if existing is not None:
+        raise ValueError(_existing_message(participant, existing["status"]))
+    if not frontend.consent(protocol.fill(protocol.consent)):
+        raise SessionAbandoned(f"{participant} did not give consent; nothing was stored")
+    consent_time = now()
+    demographics = frontend.demographics(protocol.demographics)
+    protocol_id = records.add_protocol(conn, name=protocol.name, yaml_text=protocol.to_yaml())
+    assignment = assign(
+        protocol.condition_ids,
+        seed=protocol.counterbalance.seed,
+        scheme=protocol.counterbalance.scheme,
+        taken=taken_orders(conn, protocol.name),
+    )
+    session_seed = secrets.randbelow(2**31) if seed is None else int(seed)
+    records.add_participant(
+        conn,
+        participant=participant,
+        demographics=demographics,
+        consent_time=consent_time,
+        simulated=simulated,
+    )
+    session_id = records.start_session(
+        conn,
+        participant=participant,
+        protocol_id=protocol_id,
+        order=list(assignment.order),
+        seed=session_seed,
+        simulated=simulated,
+    )
+    records.log_step(conn, session_id, f"registered:slot={assignment.slot}")
+    return Session(session_id, participant, assignment.order, session_seed, simulated, protocol_id)
+
+
+def _existing_message(participant: str, status: str) -> str:
+    if status == "complete":
+        return f"{participant} has already completed the study; use a new participant id"
+    if status == "abandoned":
+        return f"{participant}'s session was abandoned; give the participant a new id to start again"
+    return (
+        f"{participant} already has a session ({status}); continue it with: haru session resume {participant}"
+    )
+
+
+def open_session(conn: sqlite3.Connection, participant: str) -> tuple[Session, Protocol]:
+    """The participant's unfinished session and its stored protocol, for resuming."""
+    from study.store import read
+    from study.store.db import db_path
+
+    row = read.session_for(conn, participant)
+    if row is None:
+        known = [r[0] for r in conn.execute("SELECT participant FROM sessions ORDER BY id DESC LIMIT 5")]
+        hint = f" (latest: {', '.join(known)})" if known else " (it has no sessions yet)"
+        raise ValueError(
+            f"no participant {participant!r} in {db_path(conn)}{hint}; check the id and --db, "
+            "or start a new session with haru session run"
+        )
+    if row["status"] in ("complete", "abandoned"):
+        raise ValueError(f"{participant}'s session is {row['status']}; there is nothing to resume")
+    live = conn.execute(
+        "SELECT writer_pid, writer_start FROM rounds WHERE session_id = ? AND status = 'running'",
+        (row["id"],),
+    ).fetchall()
+    from study.store.recovery import process_alive, recover_interrupted
+
+    if any(r["writer_pid"] and process_alive(int(r["writer_pid"]), r["writer_start"]) for r in live):
+        raise ValueError(
+            f"{participant}'s session is being played right now by another haru process; end that first"
+        )
+    recover_interrupted(conn)
+    text = conn.execute(
+        "SELECT name, yaml_text FROM protocols WHERE id = ?", (row["protocol_id"],)
+    ).fetchone()
+    if text is None:
+        raise ValueError(f"{participant}'s session has no stored protocol; it cannot be resumed")
+    protocol = protocol_from_text(text["yaml_text"], f"stored protocol {text['name']!r}")
+    session = Session(
+        int(row["id"]),
+        participant,
+        tuple(row["order"]),
+        int(row["seed"]),
+        bool(row["simulated"]),
+        row["protocol_id"],
+    )
+    return session, protocol
+
+
+def load_agents(protocol: Protocol, roots: list[Path] | None = None, source: str = "") -> dict[str, Agent]:
+    """Each condition's Haru, loaded now (so a missing or changed model stops us before anyone sits down)."""
+    from study.game.players import make_player
+
+    agents: dict[str, Agent] = {}
+    for cond in protocol.conditions:
+        try:
+            spec = resolve_agent(cond.agent, roots or search_roots(None))
+            player = make_player(spec, seed=0)
+        except ValueError as exc:
+            raise ValueError(f"{source or protocol.name}: condition '{cond.id}' agent: {exc}") from None
+        agents[cond.id] = Agent(player, cond.agent, getattr(player, "sha256", None))
+    return agents
+
+
+class SessionRunner:
+    """Runs the steps of one session that are not stored yet."""
+
+    def __init__(
+        self,
+        conn: sqlite3.Connection,
+        session: Session,
+        protocol: Protocol,
+        frontend: Frontend,
+        agents: dict[str, Agent],
+    ) -> None:
+        missing = [c for c in session.order if c not in agents]
+        if missing:
+            raise ValueError(f"no agent loaded for condition(s) {missing}")
+        self.conn = conn
+        self.session = session
+        self.protocol = protocol
+        self.frontend = frontend
+        self.agents = agents
+        self.steps = plan(protocol, session.order)
+        self._check_models()
+
+    def _check_models(self) -> None:
+        rows = self.conn.execute(
+            "SELECT DISTINCT condition, model_sha256 FROM rounds "
+            "WHERE session_id = ? AND model_sha256 IS NOT NULL",
+            (self.session.id,),
+        )
+        for row in rows:
+            agent = self.agents.get(row["condition"])
+            if agent is not None and agent.sha256 != row["model_sha256"]:
+                raise ValueError(
+                    f"the model {agent.spec} changed since this session began "
+                    f"(sha256 {str(agent.sha256)[:12]} "
+                    f"!= {row['model_sha256'][:12]}); restore the file the session started with"
+                )
+
+    def remaining(self) -> list[Step]:
+        """The steps not yet done, in order."""
+        from study.store import read
+
+        done = set(read.session_steps(self.conn, self.session.id))
+        return [s for s in self.steps if s.key not in done]
+
+    def run(self) -> None:
+        """Do every remaining step; the session ends ``complete``, ``paused`` or ``abandoned``."""
+        from study.store import records
+        from study.store.db import db_path
+
+        records.set_session_status(self.conn, self.session.id, "running")
+        step: Step | None = None
+        try:
+            for step in self.remaining():
+                self._do(step)
+            records.set_session_status(self.conn, self.session.id, "complete")
+        except SessionAbandoned:
+            records.set_session_status(self.conn, self.session.id, "abandoned")
+            raise
+        except (SessionPaused, KeyboardInterrupt, EOFError) as exc:
+            records.set_session_status(self.conn, self.session.id, "paused")
+            where = step.describe(self.protocol) if step is not None else "the start"
+            why = str(exc) if isinstance(exc, SessionPaused) and str(exc) else "paused"
+            raise SessionPaused(
+                f"{why}: {self.session.participant}'s session stopped at {where}; "
+                "everything so far is saved. "
+                f"Continue with: haru session resume {self.session.participant} --db {db_path(self.conn)}"
+            ) from None
+        except BaseException:
+            try:
+                records.set_session_status(self.conn, self.session.id, "paused")
+            finally:
+                raise
+
+    def _do(self, step: Step) -> None:
+        from study.store import records
+
+        p = self.protocol
+        if step.kind == "briefing":
+            self.frontend.show("Welcome", p.fill(p.briefing))
+        elif step.kind == "debriefing":
+            self.frontend.show("Thank you", p.fill(p.debriefing))
+        elif step.kind == "intro":
+            label = p.label(step.position)
+            text = p.fill(p.condition_briefing, label=label)
+            instruction = p.condition(step.condition).instruction
+            if instruction:
+                text = p.fill(instruction, label=label).rstrip() + "\n\n" + text
+            self.frontend.show(label, text)
+        elif step.kind == "round":
+            self._round(step)
+        else:
+            self._questionnaire(step)
+        records.log_step(self.conn, self.session.id, step.key)
+
+    def _round_seed(self, step: Step) -> int:
+        return (self.session.seed * 7919 + step.position * 101 + step.round_index) % (2**31)
+
+    def _round(self, step: Step) -> None:
+        from study.game.match import MatchConfig
+        from study.store import records
+
+        agent = self.agents[step.condition]
+        config = MatchConfig(points=self.protocol.points, paced=True, seed=self._round_seed(step))
+        label = self.protocol.label(step.position)
+        caption = f"{label} - round {step.round_index} of {self.protocol.rounds_per_condition}"
+        while True:
+            round_id = records.start_round(
+                self.conn,
+                session_id=self.session.id,
+                condition=step.condition,
+                round_index=step.round_index,
+                model_id=self._model_id(agent),
+                model_sha256=agent.sha256,
+                agent=agent.spec,
+            )
+            recorder = records.RoundRecorder(self.conn, round_id)
+            trajectory = None
+            try:
+                trajectory = self.frontend.play_round(
+                    agent.player,
+                    config=config,
+                    listeners=(recorder,),
+                    caption=caption,
+                    condition=self.protocol.condition(step.condition),
+                    round_index=step.round_index,
+                )
+            finally:
+                self._close_round(round_id, trajectory)
+            if trajectory is not None and not trajectory.interrupted:
+                return
+            if not self.frontend.replay_interrupted(step.describe(self.protocol)):
+                raise SessionPaused("the round was cut")
+
+    def _close_round(self, round_id: int, trajectory: Any) -> None:
+        """Make sure a round that did not end properly is marked interrupted, never left running."""
+        from study.store import records
+
+        row = self.conn.execute(
+            "SELECT status, score_left, score_right FROM rounds WHERE id = ?", (round_id,)
+        ).fetchone()
+        if row["status"] == "running":
+            records.finish_round(
+                self.conn,
+                round_id,
+                score_left=row["score_left"] or 0,
+                score_right=row["score_right"] or 0,
+                status="interrupted",
+            )
+
+    def _model_id(self, agent: Agent) -> int | None:
+        """The store's id of the agent's model file (recorded on first use); None for scripted agents."""
+        if agent.sha256 is None:
+            return None
+        from study.store import records
+
+        row = self.conn.execute(
+            "SELECT id FROM models WHERE sha256 = ? ORDER BY id LIMIT 1", (agent.sha256,)
+        ).fetchone()
+        if row is not None:
+            return int(row[0])
+        meta = dict(getattr(agent.player, "meta", {}) or {})
+        kind = next((str(meta[k]) for k in ("kind", "method") if str(meta.get(k, "")) in _MODEL_KINDS), "ppo")
+        return records.add_model(
+            self.conn, kind=kind, path=agent.spec, sha256=agent.sha256, config=meta, data={}, metrics={}
+        )
+
+    def _questionnaire(self, step: Step) -> None:
+        from study.store import read, records
+
+        instrument = self.protocol.instrument
+        assert instrument is not None  # plan() only makes questionnaire steps when there is one
+        section = next(s for s in instrument.sections if s.id == step.section)
+        ids = {i.id for i in section.items}
+
+        def stored() -> dict[str, int]:
+            return {
+                item: value
+                for (cond, item), value in read.answers_for(self.conn, self.session.id).items()
+                if cond == step.condition and item in ids
+            }
+
+        def commit(item: str, value: int) -> None:
+            if item not in ids:
+                raise ValueError(f"item {item!r} is not in section {section.id}")
+            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= instrument.points:
+                raise ValueError(f"answer {value!r} to {item} is not a whole number 1..{instrument.points}")
+            records.record_answer(
+                self.conn,
+                session_id=self.session.id,
+                condition=step.condition,
+                instrument=instrument.id,
+                item=item,
+                value=value,
+            )
+
+        self.frontend.answer_section(
+            instrument,
+            section,
+            label=self.protocol.label(step.position),
+            condition=step.condition,
+            answers=stored(),
+            commit=commit,
+        )
+        missing = [i.id for i in section.items if i.id not in stored()]
+        if missing:
+            raise SessionPaused(f"items {missing} of part '{section.id}' are unanswered")

@@ -1,0 +1,178 @@
+"""Simulated participants: they go through the session manager exactly as a person does.
+
+A ``SimulatedParticipant`` is a ``manager.Frontend``: it consents, answers the
+demographics, plays every round headless as a scripted human (Strategy 1 or 2, with
+its own reaction delay, noise and aim drawn from its seed) against the real agents,
+and answers the questionnaire from the protocol's response model (base + own offset
++ per-condition, per-item effect + noise, rounded and clipped to the scale). Its
+answers go through the same ``commit`` as keyboard answers. Everything it makes is
+labelled simulated: ids ``SIM01``..., ``simulated=True`` on participant and session.
+Everything is drawn from the session's seed, so a resumed simulated session goes on
+as the same participant.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sqlite3
+import zlib
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from study.game.players import ScriptedConfig
+from study.session.instrument import Instrument, Section
+from study.session.manager import Agent, SessionRunner, register
+from study.session.protocol import Condition, Demographic, Protocol
+
+__all__ = ["SimulatedParticipant", "simulate_study", "next_sim_ids", "session_seed"]
+
+
+def _rng(*keys: int | str) -> np.random.Generator:
+    return np.random.default_rng([k if isinstance(k, int) else zlib.crc32(k.encode()) for k in keys])
+
+
+def session_seed(study_seed: int, index: int) -> int:
+    """The seed of the ``index``-th simulated session of a study seeded with ``study_seed``."""
+    return int(_rng(study_seed, index, "session").integers(0, 2**31))
+
+
+class SimulatedParticipant:
+    """A simulated person: a scripted player of drawn skill plus a questionnaire response model."""
+
+    simulated = True
+
+    def __init__(self, protocol: Protocol, seed: int, *, on_round: Callable[[], None] | None = None) -> None:
+        self.protocol = protocol
+        self.seed = int(seed)
+        self.on_round = on_round
+        rng = _rng(self.seed, "profile")
+        self.strategy = str(rng.choice(["s1", "s2"]))
+        self.skill = ScriptedConfig(
+            reaction_frames=int(rng.integers(3, 9)),
+            noise=float(rng.uniform(0.02, 0.12)),
+            aim_sd=float(rng.uniform(1.0, 4.0)),
+            serve_frames=int(rng.integers(15, 61)),
+        )
+        self.offset = float(rng.normal(0.0, protocol.simulation.participant_sd))
+
+    def show(self, title: str, text: str) -> None:
+        """A simulated participant reads at once."""
+
+    def consent(self, text: str) -> bool:
+        return True
+
+    def demographics(self, fields: tuple[Demographic, ...]) -> dict[str, Any]:
+        rng = _rng(self.seed, "demographics")
+        out: dict[str, Any] = {}
+        for field in fields:
+            if field.kind == "int":
+                lo, hi = max(field.min or 0, 20), min(field.max if field.max is not None else 99, 26)
+                out[field.id] = int(rng.integers(lo, max(lo, hi) + 1))
+            elif field.kind == "choice":
+                out[field.id] = str(rng.choice(list(field.choices)))
+            else:
+                out[field.id] = "simulated"
+        return out
+
+    def play_round(
+        self,
+        haru: Any,
+        *,
+        config: Any,
+        listeners: tuple,
+        caption: str,
+        condition: Condition,
+        round_index: int,
+    ) -> Any:
+        from study.game.match import play_match
+        from study.game.players import make_player
+
+        strategy = condition.strategy or self.strategy
+        round_seed = int(_rng(self.seed, config.seed or 0, "human").integers(0, 2**31))
+        human = make_player(strategy, config=dataclasses.replace(self.skill, seed=round_seed))
+        sources = self._evaluator(strategy, round_seed) if self.protocol.feedback else ()
+        trajectory = play_match(
+            haru,
+            human,
+            config=dataclasses.replace(config, paced=False),
+            listeners=listeners,
+            feedback_sources=sources,
+        )
+        if self.on_round is not None:
+            self.on_round()
+        return trajectory
+
+    @staticmethod
+    def _evaluator(strategy: str, seed: int) -> tuple:
+        try:
+            from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
+        except ImportError:
+            return ()
+        return (SimulatedEvaluator(EvaluatorConfig(strategy=strategy, rate=0.02, seed=seed)),)
+
+    def replay_interrupted(self, description: str) -> bool:
+        return True
+
+    def answer(self, instrument: Instrument, condition: str, item: str) -> int:
+        """The answer this participant gives to ``item`` after ``condition`` (the same on every call)."""
+        model = self.protocol.simulation
+        effect = model.effects.get(condition, {}).get(item, 0.0)
+        noise = float(_rng(self.seed, condition, item, "answer").normal(0.0, model.noise_sd))
+        return int(np.clip(round(model.base + self.offset + effect + noise), 1, instrument.points))
+
+    def answer_section(
+        self,
+        instrument: Instrument,
+        section: Section,
+        *,
+        label: str,
+        condition: str,
+        answers: dict[str, int],
+        commit: Callable[[str, int], None],
+    ) -> None:
+        for item in section.items:
+            if item.id not in answers:
+                commit(item.id, self.answer(instrument, condition, item.id))
+
+
+def next_sim_ids(conn: sqlite3.Connection, count: int) -> list[str]:
+    """``count`` unused simulated ids after the highest one in the database (SIM01, SIM02, ...)."""
+    numbers = [
+        int(r[0][3:])
+        for r in conn.execute("SELECT participant FROM participants WHERE participant LIKE 'SIM%'")
+        if r[0][3:].isdigit()
+    ]
+    start = max(numbers, default=0) + 1
+    width = max(2, len(str(start + count - 1)))
+    return [f"SIM{n:0{width}d}" for n in range(start, start + count)]
+
+
+def simulate_study(
+    conn: sqlite3.Connection,
+    protocol: Protocol,
+    agents: dict[str, Agent],
+    *,
+    participants: int,
+    seed: int,
+    progress: bool = True,
+) -> list[str]:
+    """Run ``participants`` simulated sessions through the session manager; their ids."""
+    if participants < 1:
+        raise ValueError(f"--participants {participants}: simulate at least one participant")
+    ids = next_sim_ids(conn, participants)
+    first = int(ids[0][3:]) - 1
+    rounds = len(protocol.conditions) * protocol.rounds_per_condition
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, disable=not progress, transient=False) as bar:
+        task = bar.add_task("simulated rounds", total=participants * rounds)
+        for n, participant in enumerate(ids):
+            bar.update(task, description=f"{participant} (simulated)")
+            sseed = session_seed(seed, first + n)
+            person = SimulatedParticipant(protocol, sseed, on_round=lambda: bar.advance(task))
+            session = register(conn, protocol, person, participant, seed=sseed)
+            SessionRunner(conn, session, protocol, person, agents).run()
+    return ids
