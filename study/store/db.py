@@ -13,6 +13,7 @@ SQLite's failures (locked, read-only, disk full) into one-line ``StoreError`` me
 from __future__ import annotations
 
 import contextlib
+import os
 import sqlite3
 from collections.abc import Iterator
 from datetime import UTC, datetime
@@ -58,13 +59,13 @@ def db_path(conn: sqlite3.Connection) -> str:
     return "?"
 
 
-def explain(exc: sqlite3.Error, path: str, doing: str) -> StoreError:
+def explain(exc: sqlite3.Error, path: str, doing: str, timeout: float = BUSY_TIMEOUT_S) -> StoreError:
     """A ``StoreError`` that says what went wrong with ``path`` and how to fix it."""
     text = str(exc).lower()
     if "locked" in text or "busy" in text:
         return StoreError(
             f"{doing} {path}: the database stayed locked by another process for over "
-            f"{BUSY_TIMEOUT_S:.0f} s; finish or close the other haru process and try again"
+            f"{timeout:g} s; finish or close the other haru process and try again"
         )
     if "readonly" in text or "read-only" in text:
         return StoreError(
@@ -75,6 +76,11 @@ def explain(exc: sqlite3.Error, path: str, doing: str) -> StoreError:
         return StoreError(
             f"{doing} {path}: the disk (or the database's size limit) is full; free some space "
             "and try again (data already saved is kept)"
+        )
+    if "disk i/o error" in text:
+        return StoreError(
+            f"{doing} {path}: a write to the disk failed (disk I/O error): the disk may be full, "
+            "removed or failing; free space or check the drive and try again (data already saved is kept)"
         )
     if "unable to open" in text or "cannot open" in text:
         return StoreError(
@@ -90,21 +96,38 @@ def explain(exc: sqlite3.Error, path: str, doing: str) -> StoreError:
     return StoreError(f"{doing} {path}: {exc}")
 
 
+def _explain(exc: sqlite3.Error, conn: sqlite3.Connection, doing: str) -> StoreError:
+    try:
+        timeout = conn.execute("PRAGMA busy_timeout").fetchone()[0] / 1000
+    except sqlite3.Error:
+        timeout = BUSY_TIMEOUT_S
+    return explain(exc, db_path(conn), doing, timeout)
+
+
 @contextlib.contextmanager
 def write(conn: sqlite3.Connection, doing: str = "cannot write to") -> Iterator[sqlite3.Connection]:
-    """One write transaction (``BEGIN IMMEDIATE`` ... ``COMMIT``); rolled back on any error."""
+    """One write transaction (``BEGIN IMMEDIATE`` ... ``COMMIT``); rolled back on any error.
+
+    Inside another ``write`` it is a savepoint, so ``with write(conn): add_a(...); add_b(...)``
+    commits both or neither.
+    """
+    nested = conn.in_transaction
     try:
-        conn.execute("BEGIN IMMEDIATE")
+        conn.execute("SAVEPOINT haru_write" if nested else "BEGIN IMMEDIATE")
     except sqlite3.Error as exc:
-        raise explain(exc, db_path(conn), doing) from exc
+        raise _explain(exc, conn, doing) from exc
     try:
         yield conn
-        conn.execute("COMMIT")
+        conn.execute("RELEASE haru_write" if nested else "COMMIT")
     except BaseException as exc:
         with contextlib.suppress(sqlite3.Error):
-            conn.execute("ROLLBACK")
+            if nested:
+                conn.execute("ROLLBACK TO haru_write")
+                conn.execute("RELEASE haru_write")
+            else:
+                conn.execute("ROLLBACK")
         if isinstance(exc, sqlite3.Error):
-            raise explain(exc, db_path(conn), doing) from exc
+            raise _explain(exc, conn, doing) from exc
         raise
 
 
@@ -119,6 +142,8 @@ def migrate(conn: sqlite3.Connection, target: int = SCHEMA_VERSION) -> list[int]
         raise StoreError(f"schema version {target} does not exist; this code knows 1..{SCHEMA_VERSION}")
     path = db_path(conn)
     applied: list[int] = []
+    if schema_version(conn) == target:  # the usual case: no write lock needed
+        return applied
     while True:
         with write(conn, "cannot migrate"):
             version = schema_version(conn)
@@ -157,6 +182,17 @@ def _connect(path: str, *, readonly: bool, busy_timeout: float) -> sqlite3.Conne
     return conn
 
 
+def _check_writable(file: Path) -> None:
+    """Refuse at once a file SQLite could only open read-only (it tries O_RDWR the same way)."""
+    try:
+        os.close(os.open(file, os.O_RDWR))
+    except OSError as exc:
+        raise StoreError(
+            f"cannot open {file} for writing: the file is read-only ({exc.strerror}); make it and its folder "
+            "writable (chmod u+w) or give --db a writable path (data already saved is kept)"
+        ) from exc
+
+
 def open_db(
     path: str | Path = DEFAULT_DB,
     *,
@@ -180,6 +216,8 @@ def open_db(
             raise StoreError(
                 f"cannot create {text}: the folder {file.parent} does not exist; create it first"
             )
+        if file.exists() and not readonly:
+            _check_writable(file)
     try:
         conn = _connect(text, readonly=readonly, busy_timeout=busy_timeout)
     except sqlite3.Error as exc:
@@ -196,7 +234,7 @@ def open_db(
             migrate(conn)
     except sqlite3.Error as exc:
         conn.close()
-        raise explain(exc, text, "cannot open") from exc
+        raise explain(exc, text, "cannot open", busy_timeout) from exc
     except BaseException:
         conn.close()
         raise

@@ -48,9 +48,14 @@ class Watcher:
 
 def _round(conn, session_id, index=0) -> int:
     return start_round(
-        conn, session_id=session_id, condition="imitated", round_index=index, model_id=None, model_sha256=None,
+        conn,
+        session_id=session_id,
+        condition="imitated",
+        round_index=index,
+        model_id=None,
+        model_sha256=None,
         agent="s1",
-    )  # fmt: skip
+    )
 
 
 def test_stored_round_equals_the_trajectory(conn, db_path, session_id):

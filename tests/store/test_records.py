@@ -154,3 +154,16 @@ def test_models_training_runs_and_curves(conn):
     assert read.models(conn).loc[0, "metrics"] == '{"win_rate": 0.5}'
     with pytest.raises(StoreError, match="no training run 9"):
         add_curve_points(conn, 9, [(1, 1.0)])
+
+
+def test_nested_writes_commit_together_or_not_at_all(conn, session_id):
+    from study.store.db import write
+
+    with pytest.raises(StoreError, match="no session"), write(conn):
+        record_answer(conn, session_id=session_id, condition="imitated", instrument="g", item="a", value=1)
+        record_answer(conn, session_id=404, condition="imitated", instrument="g", item="b", value=1)
+    assert read.answers_for(conn, session_id) == {}
+    with write(conn):
+        record_answer(conn, session_id=session_id, condition="imitated", instrument="g", item="a", value=1)
+        record_answer(conn, session_id=session_id, condition="imitated", instrument="g", item="b", value=2)
+    assert read.answers_for(conn, session_id) == {("imitated", "a"): 1, ("imitated", "b"): 2}
