@@ -1,0 +1,91 @@
+"""A whole simulated session end to end: real store, real game, the same manager as a person."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+from session_helpers import HARU
+
+from study.session.manager import load_agents, plan
+from study.session.protocol import load_protocol
+from study.session.simulate import SimulatedParticipant, simulate_study
+from study.store import read
+from study.store.db import open_db
+
+
+def test_two_simulated_participants_store_everything(tmp_path: Path, protocol_file: Path):
+    path = protocol_file.with_name("two.yaml")
+    path.write_text(protocol_file.read_text().replace("rounds_per_condition: 1", "rounds_per_condition: 2"))
+    protocol = load_protocol(path)
+    conn = open_db(tmp_path / "sim.db")
+    ids = simulate_study(conn, protocol, load_agents(protocol), participants=2, seed=5, progress=False)
+    assert ids == ["SIM01", "SIM02"]
+    sessions = read.sessions(conn)
+    assert list(sessions["status"]) == ["complete", "complete"]
+    assert sessions["simulated"].all()
+    assert set(sessions["order"]) == {"imitated>self_learned", "self_learned>imitated"}
+    participants = read.participants(conn)
+    assert participants["simulated"].all() and participants["consent_time"].notna().all()
+    rounds = read.rounds(conn)
+    per = rounds.groupby(["participant", "condition"]).size()
+    assert (per == 2).all() and len(per) == 4
+    assert (rounds["status"] == "complete").all() and (rounds["frames"] > 100).all()
+    assert set(rounds["agent"]) == {"s1", "s2"}
+    assert (rounds[["score_haru", "score_human"]].max(axis=1) == 1).all()
+    answers = read.responses(conn)
+    assert (answers.groupby(["participant", "condition"]).size() == 11).all()
+    assert answers["score"].between(1, 7).all()
+    for row in sessions.itertuples():
+        order = row.order.split(">")
+        steps = read.session_steps(conn, row.session_id)
+        assert steps[1:] == [s.key for s in plan(protocol, order)]
+
+
+def test_simulated_answers_follow_the_response_model(protocol_file: Path):
+    protocol = load_protocol(protocol_file)
+    instrument = protocol.instrument
+    diffs = {item: [] for item in instrument.item_ids}
+    for seed in range(300):
+        person = SimulatedParticipant(protocol, seed)
+        for item in instrument.item_ids:
+            diffs[item].append(
+                person.answer(instrument, "imitated", item) - person.answer(instrument, "self_learned", item)
+            )
+    effects = protocol.simulation.effects["imitated"]
+    for item, values in diffs.items():
+        assert abs(np.mean(values) - effects[item]) < 0.35, item
+    assert np.mean(diffs["q1_humanlike"]) > np.mean(diffs["intelligence"]) + 1.0
+    again = SimulatedParticipant(protocol, 11)
+    assert again.answer(instrument, "imitated", "like") == SimulatedParticipant(protocol, 11).answer(
+        instrument, "imitated", "like"
+    )
+
+
+def test_haru_simulate_and_study_status_commands(tmp_path: Path, protocol_file: Path, env: dict):
+    db = tmp_path / "cli.db"
+    cmd = [HARU, "simulate", "--participants", "2", "--seed", "7", "--db", str(db), "--points", "1"]
+    done = subprocess.run(
+        [*cmd, "--protocol", str(protocol_file)], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert "simulated 2 participants (SIM01..SIM02)" in done.stdout
+    again = subprocess.run(
+        [*cmd, "--protocol", str(protocol_file), "--participants", "1"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert again.returncode == 0 and "(SIM03..SIM03)" in again.stdout
+    status = subprocess.run(
+        [HARU, "study", "status", "--db", str(db)], capture_output=True, text=True, env=env
+    )
+    assert status.returncode == 0
+    assert "SIM01" in status.stdout and "SIM03" in status.stdout
+    missing = subprocess.run(
+        [*cmd, "--protocol", str(tmp_path / "nope.yaml")], capture_output=True, text=True, env=env
+    )
+    assert missing.returncode == 2
+    assert missing.stderr.startswith("haru: error: protocol file") and missing.stderr.count("\n") == 1
