@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -78,3 +80,11 @@ def responses() -> pd.DataFrame:
 @pytest.fixture
 def sessions(responses: pd.DataFrame) -> pd.DataFrame:
     return make_sessions(responses)
+
+
+@pytest.fixture
+def synth() -> SimpleNamespace:
+    """The synthetic-data makers of this file, for tests that need other sizes or seeds."""
+    return SimpleNamespace(
+        responses=make_responses, sessions=make_sessions, scores=make_scores, curves=make_curves
+    )

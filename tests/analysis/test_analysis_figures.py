@@ -1,0 +1,65 @@
+"""Fig 6, 7 and 8 checked through their matplotlib objects (panels, labels, boxes, bars), not pixels."""
+
+from __future__ import annotations
+
+import pytest
+from matplotlib.patches import PathPatch, Rectangle
+
+from analysis.figures import fig6, fig7, fig8, save_figure, stars
+from analysis.learning_study import curve_summary
+from analysis.load import paired_wide
+from analysis.stats import within_subjects
+
+
+def test_fig7_panels_boxes_points_and_marks(responses):
+    results = within_subjects(responses)
+    fig = fig7(responses, results, simulated=False)
+    axes = fig.axes
+    assert [ax.get_title() for ax in axes] == ["(a) Q1 Human-like", "(b) Q2 Overall", "(c) Q3 Continue"]
+    for ax, item in zip(axes, ["q1_humanlike", "q2_overall", "q3_continue"], strict=True):
+        assert sum(isinstance(p, PathPatch) for p in ax.patches) == 2  # one box per condition
+        assert [t.get_text() for t in ax.get_xticklabels()] == ["Imitated", "Self-learned"]
+        assert ax.get_ylabel() == "Score (1-7)"
+        points = [c for c in ax.collections if len(c.get_offsets()) == 18]
+        assert len(points) == 2  # every participant, in each condition
+        p = float(results.set_index("measure").loc[item, "p"])
+        assert stars(p) in [t.get_text() for t in ax.texts]
+    assert fig.get_suptitle() == ""
+
+
+def test_fig8_two_panels_of_four_items_with_means(responses):
+    results = within_subjects(responses)
+    fig = fig8(responses, results, simulated=True)
+    a, b = fig.axes
+    assert a.get_title() == "(a) Game performance" and b.get_title() == "(b) Game experience"
+    assert [t.get_text() for t in a.get_xticklabels()] == ["Exp", "Int", "Ant", "Ami"]
+    assert [t.get_text() for t in b.get_xticklabels()] == ["Won", "Ple", "Lik", "Sat"]
+    bars = [p for p in a.patches if isinstance(p, Rectangle)]
+    assert len(bars) == 8
+    wide, _ = paired_wide(responses, "expression")
+    assert bars[0].get_height() == pytest.approx(wide["imitated"].mean())  # first bar: imitated, Exp
+    assert bars[4].get_height() == pytest.approx(wide["self_learned"].mean())
+    assert fig.get_suptitle() == "SIMULATED DATA"
+
+
+def test_fig6_strategies_methods_and_bands(synth, tmp_path):
+    summary, _ = curve_summary(synth.curves())
+    fig = fig6(summary, simulated=True)
+    assert [ax.get_title() for ax in fig.axes] == ["Strategy 1 (S1)", "Strategy 2 (S2)"]
+    for ax in fig.axes:
+        assert [line.get_label() for line in ax.get_lines()] == ["GAIL", "GAILHF"]
+        assert len(ax.collections) == 2  # a CI band per method
+        assert ax.get_xlabel() == "Training step" and ax.get_ylabel() == "Episode reward"
+    assert fig.get_suptitle() == "SIMULATED DATA"
+    paths = save_figure(fig, tmp_path, "fig6")
+    assert [p.name for p in paths] == ["fig6.png", "fig6.svg"] and all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_fig7_needs_its_items(responses):
+    other = responses[~responses["item"].isin(["q1_humanlike", "q2_overall", "q3_continue"])]
+    with pytest.raises(ValueError, match="section 1"):
+        fig7(other, within_subjects(other))
+
+
+def test_stars():
+    assert [stars(p) for p in (0.0005, 0.005, 0.03, 0.2)] == ["***", "**", "*", "n.s."]

@@ -1,0 +1,200 @@
+"""The report and the `haru analyze` / `haru power` commands, from CSV files and from the database."""
+
+from __future__ import annotations
+
+import sys
+
+import pandas as pd
+import pytest
+
+from analysis.load import is_simulated, read_sessions_csv
+from analysis.report import report_from_db, report_from_files, write_report
+from study.cli import main
+
+BANNER = "SIMULATED DATA"
+
+
+def run_haru(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
+    monkeypatch.setattr(sys, "argv", ["haru", *args])
+    with pytest.raises(SystemExit) as exit_:
+        main()
+    out = capsys.readouterr()
+    return int(exit_.value.code or 0), out.out, out.err
+
+
+def test_write_report_outputs_and_banner(responses, sessions, tmp_path):
+    path = write_report(responses, sessions, tmp_path / "out", holm=True)
+    out = path.parent
+    assert path.name == "report.html"
+    for name in (
+        "table2.csv",
+        "table2.md",
+        "table2.tex",
+        "fig7.png",
+        "fig7.svg",
+        "fig8.png",
+        "fig8.svg",
+        "report.md",
+    ):
+        assert (out / name).is_file(), name
+    table = pd.read_csv(out / "table2.csv")
+    assert {"measure", "t", "dof", "p", "cohen_dz", "p_holm"} <= set(table.columns) and len(table) == 13
+    assert table["simulated"].all()
+    html, md = path.read_text(), (out / "report.md").read_text()
+    assert BANNER in html and BANNER in md and BANNER in (out / "table2.md").read_text()
+    assert "data:image/png;base64," in html and "![fig7](fig7.png)" in md
+    assert "order imitated>self_learned | 9" in md and "paired t-test" in md
+    assert r"\toprule" in (out / "table2.tex").read_text()
+
+
+def test_no_banner_for_people_but_banner_for_any_simulated(synth, tmp_path):
+    people = synth.responses(n=8, prefix="P")
+    path = write_report(people, synth.sessions(people, simulated=False), tmp_path / "a")
+    assert BANNER not in path.read_text() and BANNER not in (tmp_path / "a" / "report.md").read_text()
+    mixed = pd.concat([people, synth.responses(n=1, prefix="SIM")])
+    assert BANNER in write_report(mixed, None, tmp_path / "b").read_text()
+    flagged = synth.sessions(people, simulated=False)
+    flagged.loc[0, "simulated"] = True
+    assert is_simulated(people, flagged)
+    assert BANNER in write_report(people, flagged, tmp_path / "c").read_text()
+
+
+def test_report_lists_exclusions_and_replicates(responses, sessions, tmp_path):
+    df = responses[~((responses["participant"] == "SIM005") & (responses["condition"] == "imitated"))]
+    df = pd.concat([df, df.iloc[:1]])
+    write_report(df, sessions, tmp_path)
+    md = (tmp_path / "report.md").read_text()
+    assert "SIM005: q1_humanlike" in md and "complete pairs on every measure | 17" in md
+    assert "1 replicate row(s) averaged" in md
+
+
+def test_student_test_replicates_the_paper_option(responses, sessions, tmp_path):
+    write_report(responses, sessions, tmp_path, test="student")
+    table = pd.read_csv(tmp_path / "table2.csv")
+    assert (table["test"] == "student").all() and (table["dof"] == 34).all()
+    with pytest.raises(ValueError, match="unknown test"):
+        write_report(responses, sessions, tmp_path, test="welch")
+
+
+def test_cli_analyze_from_exported_files(synth, monkeypatch, capsys, tmp_path):
+    r = synth.responses()
+    r.to_csv(tmp_path / "responses.csv", index=False)
+    synth.sessions(r).to_csv(tmp_path / "sessions.csv", index=False)
+    assert read_sessions_csv(tmp_path / "sessions.csv")["simulated"].all()
+    code, out, _ = run_haru(
+        monkeypatch,
+        capsys,
+        "analyze",
+        "--responses",
+        str(tmp_path / "responses.csv"),
+        "--out",
+        str(tmp_path / "out"),
+    )
+    assert code == 0 and "report.html" in out and BANNER in out
+    assert (tmp_path / "out" / "fig8.svg").is_file()
+
+
+def test_cli_analyze_learning_study(synth, monkeypatch, capsys, tmp_path):
+    synth.scores().to_csv(tmp_path / "scores.csv", index=False)
+    synth.curves().to_csv(tmp_path / "curves.csv", index=False)
+    code, out, _ = run_haru(
+        monkeypatch,
+        capsys,
+        "analyze",
+        "--scores",
+        str(tmp_path / "scores.csv"),
+        "--curves",
+        str(tmp_path / "curves.csv"),
+        "--out",
+        str(tmp_path / "o"),
+    )
+    assert code == 0
+    o = tmp_path / "o"
+    assert {"table1.csv", "table1.md", "fig6.png", "fig6.svg", "report.html"} <= {p.name for p in o.iterdir()}
+    assert BANNER in (o / "table1.md").read_text() and BANNER in (o / "report.html").read_text()
+    assert "GAILHF vs GAIL" in (o / "table1.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["analyze", "--responses", "missing.csv", "--out", "o"], "no responses file at missing.csv"),
+        (["analyze", "--out", "o"], "nothing to analyse"),
+        (["analyze", "--db", "nowhere.db", "--out", "o"], "no database at nowhere.db"),
+        (["power", "--participants", "1"], "too few"),
+    ],
+)
+def test_cli_bad_input_is_one_line_and_exit_2(args, message, monkeypatch, capsys, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_haru(monkeypatch, capsys, *args)
+    assert code == 2 and err.startswith("haru: error: ") and message in err and err.count("\n") == 1
+
+
+def test_cli_wrong_columns(tmp_path, monkeypatch, capsys):
+    pd.DataFrame({"participant": ["P1"], "cond": ["imitated"], "item": ["amity"], "score": [3]}).to_csv(
+        tmp_path / "responses.csv", index=False
+    )
+    code, _, err = run_haru(
+        monkeypatch,
+        capsys,
+        "analyze",
+        "--responses",
+        str(tmp_path / "responses.csv"),
+        "--out",
+        str(tmp_path / "o"),
+    )
+    assert code == 2 and "lacks column(s) condition" in err
+
+
+def test_cli_power(monkeypatch, capsys):
+    code, out, _ = run_haru(
+        monkeypatch, capsys, "power", "--participants", "18", "--effect", "0.5", "--cohorts", "1000"
+    )
+    assert code == 0 and "n = 18: power" in out and "n needed for power 0.8: 34" in out
+
+
+def _fill_db(path, responses: pd.DataFrame) -> None:
+    from study.store.db import open_db
+    from study.store.records import add_participant, record_answer, start_session
+
+    conn = open_db(path)
+    try:
+        for i, (pid, rows) in enumerate(responses.groupby("participant")):
+            sim = pid.startswith("SIM")
+            add_participant(conn, participant=pid, demographics={}, consent_time=None, simulated=sim)
+            order = ["imitated", "self_learned"] if i % 2 == 0 else ["self_learned", "imitated"]
+            sid = start_session(
+                conn, participant=pid, protocol_id=None, order=order, seed=i, simulated=sim, status="complete"
+            )
+            for r in rows.itertuples():
+                record_answer(
+                    conn,
+                    session_id=sid,
+                    condition=r.condition,
+                    instrument="haru_experience",
+                    item=r.item,
+                    value=int(r.score),
+                )
+    finally:
+        conn.close()
+
+
+def test_report_from_db_matches_exported_files(responses, tmp_path, monkeypatch, capsys):
+    db = tmp_path / "study.db"
+    _fill_db(db, responses)
+    path = report_from_db(db, tmp_path / "from_db")
+    assert BANNER in path.read_text()
+    md = (tmp_path / "from_db" / "report.md").read_text()
+    assert "order imitated>self_learned | 9" in md and "status complete | 18" in md
+    from study.store.db import open_db
+    from study.store.export import export
+
+    conn = open_db(db)
+    export(conn, tmp_path / "export", parquet=False)
+    conn.close()
+    report_from_files(tmp_path / "from_csv", responses=tmp_path / "export" / "responses.csv")
+    a = pd.read_csv(tmp_path / "from_db" / "table2.csv")
+    b = pd.read_csv(tmp_path / "from_csv" / "table2.csv")
+    pd.testing.assert_frame_equal(a, b)
+    code, out, _ = run_haru(monkeypatch, capsys, "analyze", "--db", str(db), "--out", str(tmp_path / "cli"))
+    assert code == 0 and (tmp_path / "cli" / "fig7.png").is_file()
