@@ -1,0 +1,134 @@
+"""Resume after a real SIGKILL at several steps: nothing saved is lost, the session ends as if whole."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from session_helpers import HARU, ROOT
+
+from study.store import read
+from study.store.db import open_db
+
+DRIVER = str(Path(__file__).with_name("sim_driver.py"))
+SEED = 4242
+
+
+def drive(db: Path, protocol: Path, kill_at: str, env: dict) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, DRIVER, str(db), str(protocol), str(SEED), kill_at],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+        cwd=ROOT,
+    )
+
+
+def snapshot(db: Path) -> dict:
+    conn = open_db(db)
+    session = read.session_for(conn, "SIM01")
+    rounds = read.rounds(conn)
+    return {
+        "status": session["status"],
+        "steps": read.session_steps(conn, session["id"]),
+        "answers": read.answers_for(conn, session["id"]),
+        "rounds": sorted(zip(rounds["condition"], rounds["round"], rounds["status"], strict=True)),
+    }
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory, protocol_module, child_env) -> dict:
+    db = tmp_path_factory.mktemp("ref") / "ref.db"
+    done = drive(db, protocol_module, "never", child_env)
+    assert done.returncode == 0, done.stderr
+    return snapshot(db)
+
+
+@pytest.fixture(scope="module")
+def protocol_module(tmp_path_factory) -> Path:
+    from session_helpers import write_protocol
+
+    return write_protocol(tmp_path_factory.mktemp("protocol"))
+
+
+@pytest.fixture(scope="module")
+def child_env() -> dict:
+    import os
+
+    return dict(os.environ, SDL_VIDEODRIVER="dummy", SDL_AUDIODRIVER="dummy", PYTHONPATH=str(ROOT))
+
+
+@pytest.mark.parametrize(
+    ("kill_at", "steps_before", "answers_before", "interrupted"),
+    [
+        ("briefing", 1, 0, 0),  # only registered
+        ("round", 3, 0, 1),  # registered, briefing, intro; the first round cut
+        ("answers:2", 4, 2, 0),  # inside the first questionnaire part, two answers in
+        ("answers:13", 9, 13, 0),  # second condition's questionnaire, part 1, two answers in
+        ("debriefing", 12, 22, 0),  # everything but the debriefing
+    ],
+)
+def test_resume_after_kill(
+    tmp_path, protocol_module, child_env, reference, kill_at, steps_before, answers_before, interrupted
+):
+    db = tmp_path / "killed.db"
+    killed = drive(db, protocol_module, kill_at, child_env)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    before = snapshot(db)
+    assert before["status"] == "running"
+    assert len(before["steps"]) == steps_before
+    assert len(before["answers"]) == answers_before
+    assert before["steps"] == reference["steps"][:steps_before]
+    assert all(reference["answers"][k] == v for k, v in before["answers"].items())
+
+    resumed = subprocess.run(
+        [HARU, "session", "resume", "SIM01", "--db", str(db)],
+        capture_output=True,
+        text=True,
+        env=child_env,
+        timeout=120,
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    after = snapshot(db)
+    assert after["status"] == "complete"
+    assert after["steps"] == reference["steps"]
+    assert after["answers"] == reference["answers"]  # same answers, none lost, none asked twice
+    complete = [r for r in after["rounds"] if r[2] == "complete"]
+    assert complete == [r for r in reference["rounds"]]
+    cut = [r for r in after["rounds"] if r[2] == "interrupted"]
+    assert len(cut) == interrupted
+    if interrupted:
+        first = reference["steps"][3].split(":")[1]
+        assert cut == [(first, 1, "interrupted")]
+
+
+def test_resume_errors_are_one_line(tmp_path, protocol_module, child_env, reference):
+    db = tmp_path / "r.db"
+    assert drive(db, protocol_module, "never", child_env).returncode == 0
+    cases = {
+        "P99": "no participant 'P99' in",
+        "SIM01": "session is complete; there is nothing to resume",
+    }
+    for who, message in cases.items():
+        done = subprocess.run(
+            [HARU, "session", "resume", who, "--db", str(db)],
+            capture_output=True,
+            text=True,
+            env=child_env,
+            timeout=60,
+        )
+        assert done.returncode == 2
+        assert done.stderr.startswith("haru: error: ") and message in done.stderr
+        assert done.stderr.count("\n") == 1
+    done = subprocess.run(
+        [HARU, "session", "resume", "P01", "--db", str(tmp_path / "none.db")],
+        capture_output=True,
+        text=True,
+        env=child_env,
+        timeout=60,
+    )
+    assert done.returncode == 2 and "no database at" in done.stderr
