@@ -48,6 +48,7 @@ SCALES: dict[str, tuple[str, ...]] = {
 }
 METHODS: tuple[str, ...] = ("demonstrations", "gail", "gailhf")
 SCORE_RANGE = (1, 7)
+INSTRUMENT = "haru_experience.yaml"
 
 RESPONSE_COLUMNS = ("participant", "condition", "item", "score")
 SESSION_COLUMNS = ("participant", "order", "status", "simulated")
@@ -242,11 +243,24 @@ def read_db(path: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]
 def load_scales(path: str | Path | None = None) -> dict[str, tuple[str, ...]]:
     """The multi-item scales: from the instrument YAML if it defines them, else ``SCALES``.
 
-    The YAML may hold ``scales: {name: [item, ...]}`` or ``scales: [{id: name, items: [...]}]``.
+    Without ``path``, ``questionnaires/haru_experience.yaml`` is looked for in the working
+    folder, then beside the package; neither there gives the built-in ``SCALES``. The YAML
+    may hold ``scales: {name: [item, ...]}`` or ``scales: [{id: name, items: [...]}]``.
     """
-    file = Path(path) if path is not None else Path("questionnaires/haru_experience.yaml")
-    if not file.is_file():
-        return dict(SCALES)
+    if path is None:
+        candidates = [
+            Path("questionnaires") / INSTRUMENT,
+            Path(__file__).resolve().parents[1] / "questionnaires" / INSTRUMENT,
+        ]
+        file = next((c for c in candidates if c.is_file()), candidates[0])
+        if not file.is_file():
+            return dict(SCALES)
+    else:
+        file = Path(path)
+        if not file.is_file():
+            raise ValueError(
+                f"no instrument at {file}; give --instrument the questionnaire YAML (or leave it out)"
+            )
     import yaml
 
     try:

@@ -19,11 +19,11 @@ from analysis import figures, tables
 from analysis.learning_study import curve_summary, table1, table1_tests
 from analysis.load import (
     CONDITIONS,
-    SCALES,
     aggregate_replicates,
     check_responses,
     check_sessions,
     is_simulated,
+    load_scales,
     read_curves_csv,
     read_db,
     read_responses_csv,
@@ -263,8 +263,9 @@ def write_report(
     holm : bool
         Add Holm-adjusted p values (and use them for the figures' marks).
     scales, rounds_df, scores_df, curves_df, source
-        Scale definitions; the rounds' game scores; the learning study's ``scores`` (Table I)
-        and ``curves`` (Fig 6); a line naming where the data came from.
+        Scale definitions (default: the instrument YAML's, else the built-in ones); the
+        rounds' game scores; the learning study's ``scores`` (Table I) and ``curves``
+        (Fig 6); a line naming where the data came from.
     """
     if test not in TESTS:
         raise ValueError(f"unknown test {test!r}; choose --test {' or --test '.join(TESTS)}")
@@ -287,7 +288,7 @@ def write_report(
                 f"a within-subjects comparison needs both {' and '.join(CONDITIONS)}"
             )
         user, sim = _user_study(
-            responses, sessions, out, test=test, holm=holm, scales=scales or SCALES, rounds=rounds_df
+            responses, sessions, out, test=test, holm=holm, scales=scales or load_scales(), rounds=rounds_df
         )
         blocks += user
         simulated |= sim

@@ -28,6 +28,11 @@ def analyze(
         "paired", "--test", help="paired (right for this within-subjects design) or student (the paper's)."
     ),
     holm: bool = typer.Option(False, "--holm", help="Add Holm-adjusted p values across items (and scales)."),
+    instrument: Path | None = typer.Option(
+        None,
+        "--instrument",
+        help="Questionnaire YAML whose scales to use (default questionnaires/haru_experience.yaml).",
+    ),
 ) -> None:
     """Analyse the user study (Table II, Fig 7, Fig 8) and/or the learning study (Table I, Fig 6)."""
     if db is not None and responses is not None:
@@ -36,16 +41,21 @@ def analyze(
         raise ValueError(
             "nothing to analyse; give --db study.db, --responses responses.csv, or --scores scores.csv"
         )
-    from analysis.load import read_curves_csv, read_scores_csv
+    from analysis.load import load_scales, read_curves_csv, read_scores_csv
     from analysis.report import report_from_db, report_from_files
 
     start = time.perf_counter()
+    scales = load_scales(instrument)
     if db is not None:
         scores_df = read_scores_csv(scores) if scores is not None else None
         curves_df = read_curves_csv(curves) if curves is not None else None
-        path = report_from_db(db, out, test=test, holm=holm, scores_df=scores_df, curves_df=curves_df)
+        path = report_from_db(
+            db, out, test=test, holm=holm, scales=scales, scores_df=scores_df, curves_df=curves_df
+        )
     else:
-        path = report_from_files(out, responses=responses, scores=scores, curves=curves, test=test, holm=holm)
+        path = report_from_files(
+            out, responses=responses, scores=scores, curves=curves, test=test, holm=holm, scales=scales
+        )
     banner = "SIMULATED DATA" in path.read_text(encoding="utf-8")
     typer.echo(f"wrote {path} ({time.perf_counter() - start:.1f} s){'  [SIMULATED DATA]' if banner else ''}")
     for name in sorted(p.name for p in path.parent.iterdir() if p.stem in _OUTPUTS):

@@ -191,3 +191,17 @@ def test_bad_responses_give_one_clear_line(change, message, synth):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")) as err:
         check_responses(change(synth.responses(n=3)))
     assert "\n" not in str(err.value)
+
+
+def test_scales_from_the_instrument_yaml(tmp_path):
+    from pathlib import Path
+
+    from analysis.load import SCALES, load_scales
+
+    shipped = Path(__file__).resolve().parents[2] / "questionnaires" / "haru_experience.yaml"
+    assert load_scales(shipped) == SCALES  # the session engineer's instrument agrees with the defaults
+    custom = tmp_path / "q.yaml"
+    custom.write_text("scales:\n  - id: fun\n    items: [like, pleasantness]\n", encoding="utf-8")
+    assert load_scales(custom) == {"fun": ("like", "pleasantness")}
+    with pytest.raises(ValueError, match="no instrument at"):
+        load_scales(tmp_path / "none.yaml")
