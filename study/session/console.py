@@ -220,7 +220,7 @@ class Console:
                     continue
                 commit(item.id, value)
                 given[item.id] = value
-                index += 1
+                index = next((i for i, it in enumerate(items) if it.id not in given), len(items))
             change = self._review(items, label, given)
             if change is None:
                 return
