@@ -153,14 +153,13 @@ def _user_study(
         and len(rounds)
         and {"condition", "score_haru", "score_human"} <= set(rounds.columns)
     ):
-        game = (
-            rounds.groupby("condition")[["score_haru", "score_human"]].agg(["mean", "std", "count"]).round(2)
-        )
+        if "status" in rounds.columns:
+            rounds = rounds[rounds["status"].astype(str) == "complete"]
+        game = rounds.groupby("condition")[["score_haru", "score_human"]].agg(["mean", "std", "count"])
         game.columns = [f"{a}_{b}" for a, b in game.columns]
-        blocks += [
-            Block("p", "Game scores per condition (rounds played):"),
-            Block("table", df=game.reset_index()),
-        ]
+        if len(game):
+            text = "Game scores per condition (completed rounds; points of Haru and of the participant):"
+            blocks += [Block("p", text), Block("table", df=game.round(2).reset_index())]
     return blocks, simulated
 
 
