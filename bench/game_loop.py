@@ -89,9 +89,7 @@ def main() -> None:
     parser.add_argument("--paced-seconds", type=float, default=0.0)
     args = parser.parse_args()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout
-    print(
-        f"machine: {platform.machine()}, {os.cpu_count()} cores; commit {commit.strip()}"
-    )
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores; commit {commit.strip()}")
 
     wrapped = raw_fps(args.frames, unwrapped=False)
     unwrapped = raw_fps(args.frames, unwrapped=True)
