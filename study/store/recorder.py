@@ -1,18 +1,21 @@
 """Rounds: starting and finishing one, and ``RoundRecorder``, the match listener that writes it.
 
 Frames are committed in batches (at least every half second of play, and at each
-point), each feedback event at once; ego states are stored as 7 float32 (28 bytes).
+point) by a writer thread, so the game loop never waits on the disk; each feedback
+event is committed at once. Ego states are stored as 7 float32 (28 bytes).
 A round records the process writing it, so ``recovery.recover_interrupted`` can mark
 one left ``running`` by a dead process ``interrupted``.
 """
 
 from __future__ import annotations
 
+import queue
 import sqlite3
+import threading
 
 import numpy as np
 
-from study.store.db import StoreError, check_choice, found, write
+from study.store.db import StoreError, check_choice, db_path, found, open_db, write
 from study.store.db import now as _now
 from study.store.recovery import process_identity
 
@@ -84,13 +87,87 @@ def finish_round(
         found(cur, "round", round_id)
 
 
+class _Inline:
+    """Commits each job at once, on the caller's thread."""
+
+    def __init__(self, conn: sqlite3.Connection, round_id: int) -> None:
+        self.conn, self.round_id = conn, round_id
+        self.error: StoreError | None = None
+        self.frames_written = 0
+
+    def submit(self, batch: list[tuple], feedback: tuple | None, score: tuple[int, int], wait: bool) -> None:
+        if self.error is not None or (not batch and feedback is None):  # nothing to write: a sync point
+            return
+        try:
+            _insert(self.conn, self.round_id, batch, feedback, score)
+        except StoreError as exc:
+            self.error = exc
+            return
+        self.frames_written += len(batch)
+
+    def close(self) -> None:
+        pass
+
+
+class _Background(_Inline):
+    """Commits the jobs in order on a thread with its own connection, so play never waits on the disk."""
+
+    def __init__(self, conn: sqlite3.Connection, round_id: int) -> None:
+        super().__init__(conn, round_id)
+        self.queue: queue.Queue = queue.Queue()
+        self.thread = threading.Thread(target=self._run, name=f"haru-store-round-{round_id}", daemon=True)
+        self.thread.start()
+
+    def submit(self, batch: list[tuple], feedback: tuple | None, score: tuple[int, int], wait: bool) -> None:
+        done = threading.Event()
+        self.queue.put((batch, feedback, score, done))
+        if wait:
+            done.wait()
+
+    def _run(self) -> None:
+        while (job := self.queue.get()) is not None:
+            batch, feedback, score, done = job
+            try:
+                super().submit(batch, feedback, score, True)
+            except BaseException as exc:  # never die silently: the recorder raises it on the next frame
+                self.error = StoreError(f"cannot save round {self.round_id}: {exc}")
+            done.set()
+
+    def close(self) -> None:
+        self.queue.put(None)
+        self.thread.join()
+        self.conn.close()
+
+
+def _insert(
+    conn: sqlite3.Connection,
+    round_id: int,
+    batch: list[tuple],
+    feedback: tuple | None,
+    score: tuple[int, int],
+) -> None:
+    with write(conn, f"cannot save round {round_id} to"):
+        if batch:
+            conn.executemany("INSERT INTO frames VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", batch)
+        if feedback is not None:
+            conn.execute(
+                "INSERT INTO feedback (round_id, frame, value, state, simulated, given_at) "
+                "VALUES (?, ?, ?, ?, ?, ?)",
+                feedback,
+            )
+        conn.execute("UPDATE rounds SET score_left = ?, score_right = ? WHERE id = ?", (*score, round_id))
+
+
 class RoundRecorder:
     """A match listener that writes one round's frames and feedback to the store.
 
-    Frames are buffered and committed when ``flush_frames`` are waiting or
-    ``flush_seconds`` of play time have passed, and at every point, so a kill loses
-    at most that much; a feedback event commits at once (with the frames before it).
-    ``on_end`` finishes the round, ``interrupted`` when the trajectory says so.
+    Frames are buffered and handed over for commit when ``flush_frames`` are waiting,
+    ``flush_seconds`` of play have passed, or a point is scored, so a kill loses at
+    most that much (plus a commit under way). With ``background=True`` (the default
+    for a database file) a writer thread on its own connection commits them, so the
+    60 Hz game loop never waits for the disk. A feedback event is committed before
+    ``on_feedback`` returns. A failed write (disk full) is raised as ``StoreError``
+    on the next frame. ``on_end`` finishes the round, ``interrupted`` when cut short.
     """
 
     def __init__(
@@ -100,6 +177,7 @@ class RoundRecorder:
         *,
         flush_seconds: float = 0.5,
         flush_frames: int = 30,
+        background: bool = True,
     ) -> None:
         if not 0 < flush_seconds <= 1.0:
             raise StoreError(f"flush_seconds={flush_seconds}: must be in (0, 1] so a kill loses under 1 s")
@@ -107,7 +185,6 @@ class RoundRecorder:
         self.round_id = int(round_id)
         self.flush_seconds = flush_seconds
         self.flush_frames = max(1, int(flush_frames))
-        self.frames_written = 0
         self.feedback_written = 0
         self.failed = False
         self._buffer: list[tuple] = []
@@ -125,9 +202,26 @@ class RoundRecorder:
                 "UPDATE rounds SET writer_pid = ?, writer_host = ?, writer_start = ? WHERE id = ?",
                 (pid, host, start, self.round_id),
             )
+        path = db_path(conn)
+        if background and path != ":memory:":
+            timeout = conn.execute("PRAGMA busy_timeout").fetchone()[0] / 1000
+            self._writer: _Inline = _Background(open_db(path, busy_timeout=timeout), self.round_id)
+        else:
+            self._writer = _Inline(conn, self.round_id)
+
+    @property
+    def frames_written(self) -> int:
+        """Frames committed so far."""
+        return self._writer.frames_written
+
+    @property
+    def writer_conn(self) -> sqlite3.Connection:
+        """The connection the frames are committed on."""
+        return self._writer.conn
 
     def on_frame(self, frame) -> None:
-        """Buffer a frame; commit the batch when it is due."""
+        """Buffer a frame; hand the batch over when it is due."""
+        self._raise_failure()
         self._buffer.append(
             (
                 self.round_id,
@@ -146,25 +240,25 @@ class RoundRecorder:
         self._score = (int(frame.score_left), int(frame.score_right))
         self._time = float(frame.time)
         if len(self._buffer) >= self.flush_frames or self._time - self._last_flush_time >= self.flush_seconds:
-            self.flush()
+            self.flush(wait=False)
 
     def on_point(self, scorer: str, score_left: int, score_right: int) -> None:
-        """Commit at every point, with the running score on the round."""
+        """Hand the frames over at every point, with the running score for the round."""
         self._score = (int(score_left), int(score_right))
-        self.flush()
+        self.flush(wait=False)
 
     def on_feedback(self, event) -> None:
-        """Commit a feedback event (and the frames buffered before it) at once."""
-        self._commit(
-            (
-                self.round_id,
-                int(event.frame),
-                float(event.value),
-                state_blob(event.state),
-                int(bool(getattr(event, "simulated", False))),
-                _now(),
-            )
+        """Commit a feedback event (and the frames buffered before it) before returning."""
+        feedback = (
+            self.round_id,
+            int(event.frame),
+            float(event.value),
+            state_blob(event.state),
+            int(bool(getattr(event, "simulated", False))),
+            _now(),
         )
+        self._hand_over(feedback, wait=True)
+        self._raise_failure()
         self.feedback_written += 1
 
     def on_end(self, trajectory) -> None:
@@ -176,9 +270,11 @@ class RoundRecorder:
         failed_before = self.failed
         error: StoreError | None = None
         try:
-            self.flush()
+            self.flush(wait=True)
         except StoreError as exc:
             error = exc
+        finally:
+            self._writer.close()
         status = "interrupted" if trajectory.interrupted or self.failed else "complete"
         score = trajectory.final_score if len(trajectory) else self._score
         try:
@@ -188,32 +284,19 @@ class RoundRecorder:
         if error is not None and not failed_before:  # after a first failure the match is already stopping
             raise error
 
-    def flush(self) -> None:
-        """Commit the buffered frames now."""
-        if self._buffer:
-            self._commit(None)
+    def flush(self, wait: bool = True) -> None:
+        """Hand the buffered frames over; with ``wait``, return once they are committed."""
+        if self._buffer or wait:
+            self._hand_over(None, wait=wait)
+        if wait:
+            self._raise_failure()
 
-    def _commit(self, feedback: tuple | None) -> None:
-        batch = self._buffer
-        try:
-            with write(self.conn, f"cannot save round {self.round_id} to"):
-                if batch:
-                    self.conn.executemany(
-                        "INSERT INTO frames VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", batch
-                    )
-                if feedback is not None:
-                    self.conn.execute(
-                        "INSERT INTO feedback (round_id, frame, value, state, simulated, given_at) "
-                        "VALUES (?, ?, ?, ?, ?, ?)",
-                        feedback,
-                    )
-                self.conn.execute(
-                    "UPDATE rounds SET score_left = ?, score_right = ? WHERE id = ?",
-                    (*self._score, self.round_id),
-                )
-        except StoreError:
-            self.failed = True
-            raise
-        self.frames_written += len(batch)
+    def _hand_over(self, feedback: tuple | None, *, wait: bool) -> None:
+        self._writer.submit(self._buffer, feedback, self._score, wait)
         self._buffer = []
         self._last_flush_time = self._time
+
+    def _raise_failure(self) -> None:
+        if self._writer.error is not None and not self.failed:
+            self.failed = True
+            raise self._writer.error

@@ -89,7 +89,7 @@ def test_disk_full_during_a_match_stops_it_and_marks_the_round_interrupted(conn,
     )
     recorder = RoundRecorder(conn, round_id)
     pages = conn.execute("PRAGMA page_count").fetchone()[0]
-    conn.execute(f"PRAGMA max_page_count = {pages + 3}")
+    recorder.writer_conn.execute(f"PRAGMA max_page_count = {pages + 3}")  # the frames' connection fills up
     with pytest.raises(StoreError, match=f"cannot save round {round_id} .* is full"):
         play_match(
             make_player("s1", seed=0),

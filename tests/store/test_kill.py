@@ -12,7 +12,7 @@ from conftest import HERE, PYTHON
 from study.store.read import feedback_events, rounds
 from study.store.records import recover_interrupted
 
-KILLS = 5
+KILLS = 8
 MAX_LOST = 60  # one second of play at 60 fps
 
 

@@ -69,7 +69,6 @@ def test_stored_round_equals_the_trajectory(conn, db_path, session_id):
         listeners=(recorder, watcher),
         feedback_sources=(Feedback(),),
     )
-    assert 0 < watcher.worst <= recorder.flush_frames  # never more than one batch uncommitted
     states, actions = read.demonstrations(conn, participant="SIM001")
     np.testing.assert_array_equal(states, trajectory.state_right)
     np.testing.assert_array_equal(actions, trajectory.action_right)
@@ -88,6 +87,21 @@ def test_stored_round_equals_the_trajectory(conn, db_path, session_id):
     assert read.demonstrations(conn, participant="SIM002")[0].shape == (0, 7)
     with pytest.raises(StoreError, match="already complete"):
         RoundRecorder(conn, round_id)
+
+
+def test_inline_recorder_never_leaves_more_than_one_batch_uncommitted(conn, db_path, session_id):
+    round_id = _round(conn, session_id)
+    recorder = RoundRecorder(conn, round_id, background=False, flush_frames=20)
+    watcher = Watcher(db_path, round_id)
+    trajectory = play_match(
+        make_player("s1", seed=6),
+        make_player("s2", seed=7),
+        config=MatchConfig(points=2, seed=6),
+        listeners=(recorder, watcher),
+        feedback_sources=(Feedback(),),
+    )
+    assert 0 < watcher.worst <= 20
+    assert recorder.frames_written == len(trajectory) == read.rounds(conn).loc[0, "frames"]
 
 
 def test_a_round_cut_short_is_interrupted_with_its_frames(conn, session_id):
