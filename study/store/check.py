@@ -18,6 +18,7 @@ class CheckReport:
 
     path: str
     version: int
+    journal: str
     integrity: list[str]
     foreign_key_violations: int
     counts: dict[str, int]
@@ -33,7 +34,8 @@ class CheckReport:
         """The report as printable lines."""
         ok = self.integrity == ["ok"]
         out = [
-            f"{self.path}: schema version {self.version}, integrity {'ok' if ok else 'FAILED'}, "
+            f"{self.path}: schema version {self.version}, journal {self.journal}, "
+            f"integrity {'ok' if ok else 'FAILED'}, "
             f"foreign keys {'ok' if not self.foreign_key_violations else 'FAILED'}",
             "tables: " + ", ".join(f"{k} {v}" for k, v in self.counts.items()),
             "rounds: " + (", ".join(f"{v} {k}" for k, v in sorted(self.rounds_by_status.items())) or "none"),
@@ -105,6 +107,7 @@ def check_db(conn: sqlite3.Connection, *, recover: bool = True, strict: bool = F
     return CheckReport(
         path=db_path(conn),
         version=schema_version(conn),
+        journal=str(conn.execute("PRAGMA journal_mode").fetchone()[0]),
         integrity=integrity,
         foreign_key_violations=fk,
         counts=table_counts(conn),

@@ -3,8 +3,14 @@
 ``open_db`` creates a database or brings an older one up to ``SCHEMA_VERSION``. Every
 migration applied is recorded in the database itself (table ``schema_migrations`` and
 ``PRAGMA user_version``), inside the same transaction as its changes. Connections use
-the WAL journal, foreign keys, a busy timeout and full sync on commit, so a commit that
-returned survives a kill of the process (and a power cut).
+foreign keys, a busy timeout and full sync on commit, so a commit that returned
+survives a kill of the process (and a power cut).
+
+The journal is WAL for a new database: readers never block the writer, and processes
+on one machine (a session beside a trainer) write concurrently. WAL needs shared
+memory, so for stations on *different* machines sharing a network folder, create or
+convert the database with ``open_db(path, journal="delete")`` (rollback journal,
+file locks); the mode is kept in the file and later opens leave it as it is.
 
 Writes go through ``write(conn)``, a ``BEGIN IMMEDIATE`` transaction that turns
 SQLite's failures (locked, read-only, disk full) into one-line ``StoreError`` messages.
@@ -165,7 +171,7 @@ def migrate(conn: sqlite3.Connection, target: int = SCHEMA_VERSION) -> list[int]
         applied.append(version + 1)
 
 
-def _connect(path: str, *, readonly: bool, busy_timeout: float) -> sqlite3.Connection:
+def _connect(path: str, *, readonly: bool, busy_timeout: float, journal: str | None) -> sqlite3.Connection:
     if path == ":memory:":
         uri = "file::memory:"
     else:
@@ -175,9 +181,12 @@ def _connect(path: str, *, readonly: bool, busy_timeout: float) -> sqlite3.Conne
     conn.execute(f"PRAGMA busy_timeout = {int(busy_timeout * 1000)}")
     conn.execute("PRAGMA foreign_keys = ON")
     if not readonly and path != ":memory:":
-        mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
-        if str(mode).lower() != "wal":
-            raise sqlite3.OperationalError(f"cannot switch the journal to WAL (got {mode})")
+        new = conn.execute("PRAGMA page_count").fetchone()[0] == 0
+        want = journal or ("wal" if new else None)
+        if want is not None:
+            mode = conn.execute(f"PRAGMA journal_mode = {want}").fetchone()[0]
+            if str(mode).lower() != want:
+                raise sqlite3.OperationalError(f"cannot switch the journal to {want} (got {mode})")
     conn.execute("PRAGMA synchronous = FULL")
     return conn
 
@@ -199,12 +208,16 @@ def open_db(
     create: bool = True,
     readonly: bool = False,
     busy_timeout: float = BUSY_TIMEOUT_S,
+    journal: str | None = None,
 ) -> sqlite3.Connection:
     """Open (creating or migrating) the study database at ``path``.
 
     ``create=False`` refuses a missing file; ``readonly=True`` opens without writing and
-    refuses a database whose schema is not this code's ``SCHEMA_VERSION``.
+    refuses a database whose schema is not this code's ``SCHEMA_VERSION``. ``journal``
+    (``wal`` or ``delete``) sets the journal mode; None keeps the file's (WAL when new).
     """
+    if journal not in (None, "wal", "delete"):
+        raise StoreError(f"journal={journal!r}: use 'wal' (one machine) or 'delete' (a network folder)")
     text = str(path)
     if text != ":memory:":
         file = Path(text)
@@ -219,7 +232,7 @@ def open_db(
         if file.exists() and not readonly:
             _check_writable(file)
     try:
-        conn = _connect(text, readonly=readonly, busy_timeout=busy_timeout)
+        conn = _connect(text, readonly=readonly, busy_timeout=busy_timeout, journal=journal)
     except sqlite3.Error as exc:
         raise explain(exc, text, "cannot open") from exc
     try:

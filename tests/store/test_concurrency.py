@@ -5,13 +5,17 @@ from __future__ import annotations
 import subprocess
 
 import numpy as np
+import pytest
 from concurrent_writer import ANSWERS, FRAMES
 from conftest import HERE, PYTHON
 
 from study.store import read
+from study.store.db import open_db
 
 
-def test_two_writers_at_once_lose_nothing(conn, db_path, tmp_path):
+@pytest.mark.parametrize("journal", ["wal", "delete"])  # one machine; stations on a network folder
+def test_two_writers_at_once_lose_nothing(db_path, tmp_path, journal):
+    conn = open_db(db_path, journal=journal)
     go = tmp_path / "go"
     ids = ["SIMA", "SIMB"]
     children = [
@@ -36,6 +40,7 @@ def test_two_writers_at_once_lose_nothing(conn, db_path, tmp_path):
     (a0, a1), (b0, b1) = spans
     assert max(a0, b0) < min(a1, b1), f"the writers did not overlap: {spans}"
     assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    assert conn.execute("PRAGMA journal_mode").fetchone()[0] == journal  # the writers kept the file's mode
     answers = read.responses(conn)
     assert answers.groupby("participant").size().to_dict() == {p: ANSWERS for p in ids}
     rounds = read.rounds(conn)

@@ -167,3 +167,13 @@ def test_nested_writes_commit_together_or_not_at_all(conn, session_id):
         record_answer(conn, session_id=session_id, condition="imitated", instrument="g", item="a", value=1)
         record_answer(conn, session_id=session_id, condition="imitated", instrument="g", item="b", value=2)
     assert read.answers_for(conn, session_id) == {("imitated", "a"): 1, ("imitated", "b"): 2}
+
+
+def test_journal_mode_is_kept_in_the_file(tmp_path):
+    path = tmp_path / "shared.db"
+    open_db(path, journal="delete").close()
+    later = open_db(path)  # a plain open keeps the study's choice
+    assert later.execute("PRAGMA journal_mode").fetchone()[0] == "delete"
+    later.close()
+    with pytest.raises(StoreError, match="journal='fast'"):
+        open_db(path, journal="fast")
