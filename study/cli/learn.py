@@ -1,9 +1,170 @@
-"""`haru` commands of this room (filled in by its issue)."""
+"""`haru train`, `haru evaluate` and `haru experiment preliminary`: Haru learns and is tested."""
 
 from __future__ import annotations
 
+import json
+import shlex
+import sys
+from pathlib import Path
+
 import typer
+
+__all__ = ["register"]
+
+experiment_app = typer.Typer(help="Run the paper's experiments with simulated players.", no_args_is_help=True)
+
+
+def _load_data(demos: Path | None, db: Path | None, participant: str | None, simulate: str | None, seed: int):
+    """Demonstrations and feedback from a file, the store, or a simulated demonstrator; plus a data note."""
+    from study.learning import data as d
+
+    if demos is not None:
+        demo, fb = d.load_npz(demos)
+        return demo, fb, {"demonstrations": str(demos), "simulated": demo.simulated}
+    if db is not None:
+        demo, fb = d.from_store(db, participant=participant)
+        return demo, fb, {"db": str(db), "participant": participant, "simulated": False}
+    if simulate is not None:
+        from study.learning.simulated import record_demonstrations
+
+        trajs = record_demonstrations(simulate, rounds=4, seed=seed)
+        demo = d.from_trajectories(trajs, source=f"simulated {simulate}")
+        note = {"demonstrator": simulate, "rounds": 4, "points_per_round": 5, "simulated": True}
+        return demo, None, note
+    return None, None, {}
+
+
+def train_cmd(
+    method: str = typer.Argument(..., help="gail, gailhf or ppo"),
+    steps: int = typer.Option(30_000, "--steps", help="environment steps (policy decisions)"),
+    seed: int = typer.Option(0, "--seed"),
+    out: Path = typer.Option(
+        ..., "--out", help="model file to write (.zip; a .json sidecar and .csv curve go beside)"
+    ),
+    demos: Path | None = typer.Option(None, "--demos", help=".npz of demonstrations (and feedback)"),
+    db: Path | None = typer.Option(
+        None, "--db", help="study database: read demonstrations/feedback, store the run"
+    ),
+    participant: str | None = typer.Option(None, "--participant"),
+    simulate: str | None = typer.Option(
+        None, "--simulate", help="s1/s2: record 4 rounds of a simulated demonstrator"
+    ),
+    feedback: str | None = typer.Option(
+        None, "--feedback", help="s1/s2: simulated evaluator during training (gailhf; default: --simulate's)"
+    ),
+    opponent: list[str] = typer.Option(
+        None, "--opponent", help="training opponent(s): s1, s2, random, MODEL"
+    ),
+    n_envs: int = typer.Option(2, "--n-envs"),
+    frame_skip: int = typer.Option(4, "--frame-skip"),
+    progress: bool = typer.Option(True, "--progress/--no-progress"),
+) -> None:
+    """Train Haru by GAIL, GAILHF or self-learned PPO and save the model with its sidecar."""
+    from study.learning.config import METHODS, TrainConfig
+    from study.learning.env import EnvConfig
+
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    if steps < 1:
+        raise ValueError(f"--steps {steps} must be a positive number of env steps")
+    if simulate is not None and simulate not in ("s1", "s2"):
+        raise ValueError(f"--simulate {simulate!r}: use s1 or s2")
+    demo, fb, note = _load_data(demos, db if method != "ppo" else None, participant, simulate, seed)
+    if method != "ppo" and demo is None:
+        raise ValueError(f"{method} needs demonstrations: give --demos FILE, --db DB or --simulate s1|s2")
+    strategy = feedback or simulate
+    opponents = tuple(opponent) if opponent else (("s1",) if method == "ppo" else ("s1", "s2"))
+    config = TrainConfig(
+        method=method,
+        steps=steps,
+        seed=seed,
+        n_envs=n_envs,
+        env=EnvConfig(opponents=opponents, frame_skip=frame_skip),
+        feedback_strategy=strategy if method == "gailhf" else None,
+        **({"ppo": _imitation_ppo()} if method != "ppo" else {}),
+    )
+    if method == "gailhf" and strategy is None and (fb is None or len(fb.values) == 0):
+        raise ValueError(
+            "gailhf needs feedback: a --demos/--db with feedback, or --feedback s1|s2 (simulated)"
+        )
+    from tqdm import tqdm
+
+    from study.learning.train import record_run, save_model, train, write_curve_csv
+
+    bar = tqdm(total=steps, desc=f"haru train {method}", unit="step", disable=not progress, file=sys.stderr)
+    try:
+        result = train(config, demo, fb, progress=bar)
+    finally:
+        bar.close()
+    if strategy is not None and method == "gailhf":
+        note = {**note, "feedback": f"simulated evaluator ({strategy})", "simulated": True}
+    note["opponents"] = list(opponents)
+    command = "haru " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else ""
+    meta = save_model(result, out, name=out.stem, data=note, command=command)
+    write_curve_csv(out.with_suffix(".csv"), result.curve, method=method, strategy=simulate or "-", seed=seed)
+    if db is not None:
+        record_run(db, meta, out, result.curve, strategy=simulate, seed=seed)
+    typer.echo(
+        f"{out}: {result.steps_per_s:.0f} steps/s, {len(result.curve)} episodes, "
+        f"last evaluation {result.evals[-1] if result.evals else '-'}; sha256 {meta['sha256'][:12]}"
+    )
+
+
+def _imitation_ppo():
+    from study.learning.config import PPOConfig
+
+    return PPOConfig(learning_rate=1e-4, ent_coef=0.0)
+
+
+def evaluate_cmd(
+    model: Path = typer.Argument(..., help="a model .zip made by haru train"),
+    opponent: str = typer.Option("s1", "--opponent", help="s1, s2, random or another MODEL"),
+    rounds: int = typer.Option(10, "--rounds"),
+    points: int = typer.Option(
+        5, "--points", help="points that end a round (rounds are also capped at 6000 frames)"
+    ),
+    seed: int = typer.Option(0, "--seed"),
+    as_json: bool = typer.Option(False, "--json", help="end with one JSON line"),
+) -> None:
+    """Play test rounds and print per-round scores (Haru minus opponent), mean and sd."""
+    from study.game.players import PolicyPlayer
+    from study.learning.evaluate import EvalConfig, evaluate
+
+    config = EvalConfig(rounds=rounds, points=points, seed=seed)
+    haru = PolicyPlayer(model)
+    result = evaluate(haru, opponent, config)
+    for i, (score, (own, other), label) in enumerate(
+        zip(result.scores, result.points, result.labels, strict=True)
+    ):
+        typer.echo(f"round {i + 1}: {own}-{other} score {score:+d} ({label})")
+    fr = ", ".join(f"{k} {v:.2f}" for k, v in result.strategy_fractions().items())
+    typer.echo(f"mean {result.mean_score:+.2f} sd {result.sd:.2f} over {rounds} rounds; strategies: {fr}")
+    if as_json:
+        typer.echo(json.dumps({"model": str(model), "opponent": opponent, **result.summary()}))
+
+
+@experiment_app.command("preliminary")
+def preliminary_cmd(
+    out: Path = typer.Option(..., "--out", help="folder for scores.csv, curves.csv and models"),
+    quick: bool = typer.Option(False, "--quick", help="a tiny budget (for tests)"),
+    steps: int | None = typer.Option(None, "--steps", help="env steps per training run"),
+    seeds: int | None = typer.Option(None, "--seeds"),
+    rounds: int | None = typer.Option(None, "--rounds", help="test rounds per model"),
+) -> None:
+    """The preliminary study with simulated players (S1, S2, P1..P5): GAIL vs GAILHF vs demonstrations."""
+    from study.learning.experiment import ExperimentConfig, run_preliminary
+
+    base = ExperimentConfig.quick() if quick else ExperimentConfig()
+    overrides = {
+        k: v for k, v in {"steps": steps, "seeds": seeds, "test_rounds": rounds}.items() if v is not None
+    }
+    config = ExperimentConfig(**{**base.as_kwargs(), **overrides})
+    summary = run_preliminary(config, out, log=typer.echo)
+    typer.echo(json.dumps(summary))
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to ``app``."""
+    app.command("train")(train_cmd)
+    app.command("evaluate")(evaluate_cmd)
+    app.add_typer(experiment_app, name="experiment")

@@ -1,0 +1,156 @@
+"""GAIL and GAILHF on stable-baselines3's PPO, added through a VecEnv wrapper and a callback.
+
+- ``LearnedRewardVecEnv`` replaces the game reward by the learned one,
+  ``r = r_D(s, a) + r_h`` (``combine_rewards``), and keeps the game reward in
+  ``info["game_reward"]`` (the ``Monitor`` inside each env also still records the
+  game's episode reward, so learning curves are always game scores). It polls the
+  feedback sources on the state each action was chosen on.
+- ``AdversarialCallback`` interleaves the discriminator's updates with PPO's rounds:
+  after each rollout, D takes ``steps_per_round`` mini-batch steps on the
+  demonstrations versus that rollout's pairs, and H is refitted on its buffer.
+
+``gail`` is D's reward alone; ``gailhf`` adds the human reward (raw feedback, then
+H's prediction once ``threshold`` samples exist).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from study.learning.discriminator import DiscriminatorTrainer
+from study.learning.human_reward import HumanReward
+
+__all__ = ["combine_rewards", "LearnedRewardVecEnv", "AdversarialCallback"]
+
+
+def combine_rewards(disc_reward: np.ndarray, human_reward: np.ndarray | None) -> np.ndarray:
+    """The generator's reward: D's reward plus the human reward (none for ``gail``)."""
+    d = np.asarray(disc_reward, np.float32)
+    return d if human_reward is None else d + np.asarray(human_reward, np.float32)
+
+
+class LearnedRewardVecEnv(VecEnvWrapper):
+    """Swaps the game reward for D's reward (+ the human reward); the game's stays in ``info``."""
+
+    def __init__(
+        self,
+        venv: VecEnv,
+        *,
+        discriminator: DiscriminatorTrainer,
+        human: HumanReward | None = None,
+        sources: Sequence | None = None,
+    ) -> None:
+        super().__init__(venv)
+        self.discriminator = discriminator
+        self.human = human
+        self.sources = list(sources or [])
+        if self.sources and len(self.sources) != venv.num_envs:
+            raise ValueError(f"give one feedback source per env ({venv.num_envs}), got {len(self.sources)}")
+        self.last_obs: np.ndarray | None = None
+        self.actions: np.ndarray | None = None
+        self.labels_given = 0
+
+    def reset(self) -> np.ndarray:
+        self.last_obs = self.venv.reset()
+        return self.last_obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.actions = np.asarray(actions)
+        self.venv.step_async(actions)
+
+    def step_wait(self):
+        obs, game_reward, dones, infos = self.venv.step_wait()
+        assert self.last_obs is not None and self.actions is not None
+        disc = self.discriminator.reward(self.last_obs, self.actions)
+        human = None
+        if self.human is not None:
+            states = np.stack([info["state"] for info in infos])
+            raw = np.zeros(len(infos), np.float32)
+            for i, source in enumerate(self.sources):
+                value = source.poll(0, states[i], int(self.actions[i]))
+                if value:
+                    raw[i] = float(value)
+                    self.human.add(states[i : i + 1], raw[i : i + 1])
+                    self.labels_given += 1
+                if dones[i] and hasattr(source, "reset"):
+                    source.reset()
+            human = self.human.reward(states, raw)
+        reward = combine_rewards(disc, human)
+        for i, info in enumerate(infos):
+            info["game_reward"] = float(game_reward[i])
+            info["disc_reward"] = float(disc[i])
+            if human is not None:
+                info["human_reward"] = float(human[i])
+        self.last_obs = obs
+        return obs, reward, dones, infos
+
+
+class AdversarialCallback(BaseCallback):
+    """After each PPO rollout: update D on demonstrations vs the rollout, refit H.
+
+    With ``anchor`` (demonstrated observations and actions) and ``anchor_steps`` > 0,
+    the policy also takes that many behaviour-cloning mini-batch steps before each
+    rollout, which keeps PPO's early, noisy updates (its critic starts untrained)
+    from erasing the warm start.
+    """
+
+    def __init__(
+        self,
+        reward_env: LearnedRewardVecEnv,
+        *,
+        anchor: tuple[np.ndarray, np.ndarray] | None = None,
+        anchor_steps: int = 0,
+        anchor_lr: float = 3e-4,
+        batch_size: int = 256,
+        seed: int = 0,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        self.reward_env = reward_env
+        self.anchor = anchor
+        self.anchor_steps = anchor_steps
+        self.anchor_lr = anchor_lr
+        self.batch_size = batch_size
+        self.rng = np.random.default_rng(seed)
+        self.opt = None
+
+    def _on_rollout_start(self) -> None:
+        if self.anchor is None or self.anchor_steps <= 0:
+            return
+        import torch
+
+        policy = self.model.policy
+        if self.opt is None:
+            self.opt = torch.optim.Adam(policy.parameters(), lr=self.anchor_lr)
+        obs = torch.as_tensor(self.anchor[0], dtype=torch.float32)
+        act = torch.as_tensor(self.anchor[1], dtype=torch.long)
+        policy.set_training_mode(True)
+        for _ in range(self.anchor_steps):
+            idx = torch.as_tensor(self.rng.integers(0, len(obs), self.batch_size))
+            _, log_prob, _ = policy.evaluate_actions(obs[idx], act[idx])
+            loss = -log_prob.mean()
+            self.opt.zero_grad()
+            loss.backward()
+            self.opt.step()
+        policy.set_training_mode(False)
+        self.logger.record("train/anchor_nll", loss.item())
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        buf = self.model.rollout_buffer
+        obs = buf.observations.reshape(-1, buf.observations.shape[-1])
+        actions = buf.actions.reshape(-1)
+        stats = self.reward_env.discriminator.update(obs, actions)
+        self.logger.record("train/disc_loss", stats["disc_loss"])
+        self.logger.record("train/disc_acc", stats["disc_acc"])
+        human = self.reward_env.human
+        if human is not None:
+            if len(human) >= human.config.threshold:
+                self.logger.record("train/human_loss", human.fit())
+            self.logger.record("train/human_samples", len(human))

@@ -1,0 +1,78 @@
+"""Training settings, one frozen dataclass per concern, gathered in ``TrainConfig``."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from study.learning.discriminator import DiscConfig
+from study.learning.env import EnvConfig
+from study.learning.human_reward import HumanRewardConfig
+
+__all__ = ["Method", "METHODS", "PPOConfig", "BCConfig", "TrainConfig", "to_dict"]
+
+Method = Literal["gail", "gailhf", "ppo"]
+METHODS: tuple[str, ...] = ("gail", "gailhf", "ppo")
+
+
+@dataclass(frozen=True, slots=True)
+class PPOConfig:
+    """The generator: stable-baselines3 PPO with a tiny MLP."""
+
+    learning_rate: float = 3e-4
+    n_steps: int = 256  # per env, per rollout
+    batch_size: int = 256
+    n_epochs: int = 4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.01
+    net_arch: tuple[int, ...] = (64, 64)
+    normalize_reward: bool = True  # VecNormalize(norm_reward) over the learned reward
+
+
+@dataclass(frozen=True, slots=True)
+class BCConfig:
+    """Behaviour-cloning warm start of the policy from the demonstrations."""
+
+    epochs: int = 30
+    batch_size: int = 256
+    lr: float = 1e-3
+    anchor_steps: int = 10  # BC mini-batch steps before each PPO rollout (0: warm start only)
+    anchor_lr: float = 3e-4
+
+
+@dataclass(frozen=True, slots=True)
+class TrainConfig:
+    """Everything ``train`` needs besides the data."""
+
+    method: str = "gailhf"
+    steps: int = 50_000
+    seed: int = 0
+    n_envs: int = 2
+    subproc: bool = True
+    env: EnvConfig = field(default_factory=EnvConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    bc: BCConfig | None = field(default_factory=BCConfig)  # None: no warm start
+    disc: DiscConfig = field(default_factory=DiscConfig)
+    human: HumanRewardConfig = field(default_factory=HumanRewardConfig)
+    feedback_rate: float = 0.05  # simulated evaluator: chance of a label per step
+    feedback_mistakes: float = 0.0
+    feedback_budget: int | None = 200  # labels the simulated evaluator gives in all
+    feedback_strategy: str | None = None  # simulated evaluator's strategy; None: no online feedback
+    eval_every: int = 10_000  # steps between periodic evaluations
+    eval_rounds: int = 2
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method {self.method!r} unknown; use one of {', '.join(METHODS)}")
+        if self.steps < 1:
+            raise ValueError(f"--steps {self.steps} must be a positive number of env steps")
+        if self.n_envs < 1:
+            raise ValueError(f"n_envs={self.n_envs} must be at least 1")
+
+
+def to_dict(config: Any) -> dict:
+    """A config as plain JSON-able data."""
+    return dataclasses.asdict(config)

@@ -1,0 +1,181 @@
+"""Demonstrations and feedback as arrays: from trajectories, ``.npz`` files or the study store.
+
+Demonstrations are recorded per frame at 60 Hz; the policy decides every
+``frame_skip`` frames and holds its action. ``decision_pairs`` cuts each recorded
+round into the same windows: the state at a window's first frame and the action the
+demonstrator held most in that window (a FIRE anywhere in the window counts as the
+window's action, since a serve is one frame long and would otherwise be lost).
+Presses in opposite directions cancel (``window_action``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from study.game.match import Trajectory
+from study.game.pong import STATE_DIM, Action
+
+__all__ = [
+    "Demonstrations",
+    "Feedback",
+    "decision_pairs",
+    "window_action",
+    "from_trajectories",
+    "feedback_from_trajectories",
+    "load_npz",
+    "save_npz",
+    "from_store",
+]
+
+
+@dataclass(frozen=True)
+class Demonstrations:
+    """Per-frame demonstrated (ego state, action) pairs, split into rounds."""
+
+    states: np.ndarray  # (n, STATE_DIM)
+    actions: np.ndarray  # (n,)
+    round_starts: np.ndarray  # index of each round's first frame
+    simulated: bool = False
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        if self.states.ndim != 2 or self.states.shape[1] != STATE_DIM:
+            raise ValueError(f"demonstration states must be (n, {STATE_DIM}), got {self.states.shape}")
+        if len(self.states) != len(self.actions):
+            raise ValueError(f"{len(self.states)} demonstration states but {len(self.actions)} actions")
+        if len(self.states) == 0:
+            raise ValueError("no demonstrations: record rounds first (haru play) or give a file")
+
+
+@dataclass(frozen=True)
+class Feedback:
+    """Evaluative feedback samples [s', r_h]: Haru's ego state and +0.1/-0.1."""
+
+    states: np.ndarray
+    values: np.ndarray
+    simulated: bool = False
+
+
+def window_action(window: np.ndarray) -> int:
+    """One action for a window of per-frame actions: FIRE if served, else the net direction.
+
+    UP and DOWN presses cancel (a paddle tapped up and down stays put), and the
+    window's action is the direction pressed in more than a quarter of its frames
+    beyond the other, else NOOP.
+    """
+    w = np.asarray(window, dtype=int)
+    if (w == Action.FIRE).any():
+        return int(Action.FIRE)
+    net = int((w == Action.DOWN).sum()) - int((w == Action.UP).sum())
+    if abs(net) * 4 > len(w):
+        return int(Action.DOWN if net > 0 else Action.UP)
+    return int(Action.NOOP)
+
+
+def decision_pairs(demos: Demonstrations, frame_skip: int) -> tuple[np.ndarray, np.ndarray]:
+    """(states, actions) at the generator's decision frames: one pair per ``frame_skip`` window."""
+    states, actions = [], []
+    bounds = list(demos.round_starts) + [len(demos.states)]
+    for start, end in zip(bounds[:-1], bounds[1:], strict=True):
+        for i in range(int(start), int(end) - frame_skip + 1, frame_skip):
+            window = demos.actions[i : i + frame_skip].astype(int)
+            action = window_action(window)
+            states.append(demos.states[i])
+            actions.append(action)
+    if not states:
+        raise ValueError(f"demonstrations shorter than one frame_skip window ({frame_skip} frames)")
+    return np.asarray(states, dtype=np.float32), np.asarray(actions, dtype=np.int64)
+
+
+def from_trajectories(
+    trajectories: Iterable[Trajectory], *, side: str = "right", source: str = ""
+) -> Demonstrations:
+    """The human's (right side's) ego pairs of recorded rounds; simulated if any player was."""
+    states, actions, starts, n = [], [], [], 0
+    for traj in trajectories:
+        s, a = traj.demonstrations(side)
+        starts.append(n)
+        n += len(s)
+        states.append(s)
+        actions.append(a)
+    if not states:
+        raise ValueError("no recorded rounds given")
+    return Demonstrations(
+        np.concatenate(states).astype(np.float32),
+        np.concatenate(actions).astype(np.int64),
+        np.asarray(starts),
+        simulated=True,
+        source=source,
+    )
+
+
+def feedback_from_trajectories(trajectories: Iterable[Trajectory]) -> Feedback:
+    """All feedback events of recorded rounds as arrays."""
+    events = [e for t in trajectories for e in t.feedback]
+    if not events:
+        return Feedback(np.zeros((0, STATE_DIM), np.float32), np.zeros(0, np.float32))
+    return Feedback(
+        np.stack([e.state for e in events]).astype(np.float32),
+        np.asarray([e.value for e in events], np.float32),
+        simulated=any(e.simulated for e in events),
+    )
+
+
+def save_npz(path: str | Path, demos: Demonstrations, feedback: Feedback | None = None) -> None:
+    """Write demonstrations (and feedback) to one ``.npz`` file."""
+    fb = feedback or Feedback(np.zeros((0, STATE_DIM), np.float32), np.zeros(0, np.float32))
+    np.savez_compressed(
+        path,
+        states=demos.states,
+        actions=demos.actions,
+        round_starts=demos.round_starts,
+        simulated=np.array(demos.simulated or fb.simulated),
+        feedback_states=fb.states,
+        feedback_values=fb.values,
+    )
+
+
+def load_npz(path: str | Path) -> tuple[Demonstrations, Feedback]:
+    """Read a file written by ``save_npz`` (arrays only; nothing pickled is loaded)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"no demonstration file {p}; record one with 'haru experiment' or give --db")
+    with np.load(p, allow_pickle=False) as z:
+        simulated = bool(z["simulated"]) if "simulated" in z else False
+        demos = Demonstrations(
+            z["states"].astype(np.float32),
+            z["actions"].astype(np.int64),
+            z["round_starts"] if "round_starts" in z else np.array([0]),
+            simulated=simulated,
+            source=str(p),
+        )
+        fb = Feedback(
+            z["feedback_states"].astype(np.float32) if "feedback_states" in z else np.zeros((0, STATE_DIM)),
+            z["feedback_values"].astype(np.float32) if "feedback_values" in z else np.zeros(0),
+            simulated=simulated,
+        )
+    return demos, fb
+
+
+def from_store(db: str | Path, *, participant: str | None = None) -> tuple[Demonstrations, Feedback]:
+    """Demonstrations and feedback of a participant from the study database."""
+    from study.store.db import open_db
+    from study.store.read import demonstrations, feedback
+
+    conn = open_db(db, create=False)
+    try:
+        states, actions = demonstrations(conn, participant=participant)
+        fstates, values = feedback(conn, participant=participant)
+    finally:
+        conn.close()
+    if len(states) == 0:
+        raise ValueError(f"no demonstrations for participant {participant!r} in {db}; record rounds first")
+    demos = Demonstrations(
+        np.asarray(states, np.float32), np.asarray(actions, np.int64), np.array([0]), source=str(db)
+    )
+    fstates = np.asarray(fstates, np.float32).reshape(-1, STATE_DIM)
+    return demos, Feedback(fstates, np.asarray(values, np.float32))

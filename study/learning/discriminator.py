@@ -1,0 +1,134 @@
+r"""The GAIL discriminator D(s, a): demonstrated versus generated state-action pairs.
+
+D is a small MLP on ``pong.observation(s)`` and a one-hot action, giving a logit
+``l(s, a)`` with ``D = sigmoid(l)`` the probability that the pair is the
+demonstrator's. It is trained with binary cross-entropy, demonstrations labelled 1
+and the generator's pairs 0 (labels optionally smoothed), plus a gradient penalty
+on pairs interpolated between the two sets, which keeps D smooth so that its reward
+does not saturate while the generator is still far from the demonstrations.
+
+Reward. GAIL's generator minimises :math:`E_\pi[\log(1 - D(s, a))]`; we give PPO
+
+.. math:: r(s, a) = -\log(1 - D(s, a)) = \mathrm{softplus}(l(s, a)),
+
+which is that objective as a per-step reward to maximise. It is positive, growing
+without bound as a pair looks more demonstrated (so a pair D is sure of still gets
+a gradient) and near 0 for pairs D rejects. In Pong an episode's length is set by
+the game, not by the policy dying early, so the positive sign adds no survival
+incentive that a bounded-length episode would not have. ``log D`` would instead
+be <= 0 and vanish in gradient where D is confident, which is why it is not used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from study.game.pong import OBS_DIM
+
+__all__ = ["DiscConfig", "Discriminator", "DiscriminatorTrainer", "one_hot"]
+
+N_ACTIONS = 4
+
+
+@dataclass(frozen=True, slots=True)
+class DiscConfig:
+    """Discriminator size and schedule."""
+
+    hidden: int = 64
+    lr: float = 3e-4
+    batch_size: int = 256
+    steps_per_round: int = 16  # mini-batch updates after each PPO rollout
+    label_smoothing: float = 0.1  # demonstrations labelled 1 - eps, generator eps
+    grad_penalty: float = 1.0  # weight of (|grad l| - 0) ** 2 on interpolated pairs
+    seed: int = 0
+
+
+def one_hot(actions: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """(n,) integer actions as (n, 4) float one-hot rows."""
+    a = torch.as_tensor(np.asarray(actions).reshape(-1), dtype=torch.long)
+    return nn.functional.one_hot(a, N_ACTIONS).float()
+
+
+class Discriminator(nn.Module):
+    """Logit of D(s, a) from observation features and a one-hot action."""
+
+    def __init__(self, hidden: int = 64) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(OBS_DIM + N_ACTIONS, hidden),
+            nn.Tanh(),
+            nn.Linear(hidden, hidden),
+            nn.Tanh(),
+            nn.Linear(hidden, 1),
+        )
+
+    def forward(self, obs: torch.Tensor, act_1h: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, act_1h], dim=-1)).squeeze(-1)
+
+
+class DiscriminatorTrainer:
+    """Holds D and the demonstrations; updates D and turns it into the generator's reward."""
+
+    def __init__(
+        self, demo_obs: np.ndarray, demo_actions: np.ndarray, config: DiscConfig | None = None
+    ) -> None:
+        self.config = config or DiscConfig()
+        if len(demo_obs) == 0:
+            raise ValueError("the discriminator needs at least one demonstrated pair")
+        torch.manual_seed(self.config.seed)
+        self.rng = np.random.default_rng(self.config.seed)
+        self.net = Discriminator(self.config.hidden)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
+        self.demo_obs = torch.as_tensor(demo_obs, dtype=torch.float32)
+        self.demo_act = one_hot(demo_actions)
+        self.last_stats: dict[str, float] = {}
+
+    def update(
+        self, gen_obs: np.ndarray, gen_actions: np.ndarray, steps: int | None = None
+    ) -> dict[str, float]:
+        """``steps`` mini-batch BCE updates on demonstrated vs generated pairs; loss and accuracy."""
+        cfg = self.config
+        g_obs = torch.as_tensor(gen_obs, dtype=torch.float32).reshape(-1, OBS_DIM)
+        g_act = one_hot(gen_actions)
+        half = cfg.batch_size // 2
+        eps = cfg.label_smoothing
+        losses, accs = [], []
+        for _ in range(cfg.steps_per_round if steps is None else steps):
+            di = torch.as_tensor(self.rng.integers(0, len(self.demo_obs), half))
+            gi = torch.as_tensor(self.rng.integers(0, len(g_obs), half))
+            obs = torch.cat([self.demo_obs[di], g_obs[gi]])
+            act = torch.cat([self.demo_act[di], g_act[gi]])
+            labels = torch.cat([torch.full((half,), 1.0 - eps), torch.full((half,), eps)])
+            logits = self.net(obs, act)
+            loss = nn.functional.binary_cross_entropy_with_logits(logits, labels)
+            if cfg.grad_penalty > 0:
+                alpha = torch.rand(half, 1)
+                mix_o = (alpha * self.demo_obs[di] + (1 - alpha) * g_obs[gi]).requires_grad_(True)
+                mix_a = (alpha * self.demo_act[di] + (1 - alpha) * g_act[gi]).requires_grad_(True)
+                out = self.net(mix_o, mix_a)
+                grads = torch.autograd.grad(out.sum(), [mix_o, mix_a], create_graph=True)
+                norm2 = sum((g**2).sum(-1) for g in grads)
+                loss = loss + cfg.grad_penalty * norm2.mean()
+            self.opt.zero_grad()
+            loss.backward()
+            self.opt.step()
+            losses.append(loss.item())
+            accs.append(float(((logits > 0) == (labels > 0.5)).float().mean()))
+        self.last_stats = {"disc_loss": float(np.mean(losses)), "disc_acc": float(np.mean(accs))}
+        return self.last_stats
+
+    @torch.no_grad()
+    def probability(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """D(s, a): the probability that each pair is demonstrated."""
+        logit = self.net(torch.as_tensor(obs, dtype=torch.float32).reshape(-1, OBS_DIM), one_hot(actions))
+        return torch.sigmoid(logit).numpy()
+
+    @torch.no_grad()
+    def reward(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """The generator's reward ``-log(1 - D(s, a)) = softplus(logit)`` (see the module docstring)."""
+        logit = self.net(torch.as_tensor(obs, dtype=torch.float32).reshape(-1, OBS_DIM), one_hot(actions))
+        return nn.functional.softplus(logit).numpy().astype(np.float32)

@@ -1,0 +1,128 @@
+"""The training environment: Haru on the left paddle of the real Pong against a ``Player``.
+
+Observation: ``pong.observation`` of Haru's ego state (9 floats, the one definition
+every learner and ``PolicyPlayer`` use). Actions: ``Discrete(4)`` = NOOP, FIRE, UP,
+DOWN. One env step holds Haru's action for ``frame_skip`` emulator frames while the
+opponent acts every frame, as in a live match.
+
+Reward: the game's, ``+1`` for a point Haru wins and ``-1`` for a point it loses,
+read from the score counters (PettingZoo's extra serve-timer penalties are not
+points and are left out). ``info`` carries ``game_reward`` and ``state``, the raw ego
+state on which this step's action was chosen (for feedback sources). An episode ends
+when a side reaches ``points`` or is truncated after ``max_frames`` frames.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from study.game.players import Player, ScriptedConfig, make_player
+from study.game.pong import OBS_DIM, PongGame, observation
+
+__all__ = ["EnvConfig", "PongEnv", "make_vec_env", "opponent_factory"]
+
+
+@dataclass(frozen=True, slots=True)
+class EnvConfig:
+    """How the training env is played."""
+
+    opponents: tuple[str, ...] = ("s1",)  # player specs (s1, s2, random, model path), one drawn per episode
+    frame_skip: int = 4  # emulator frames per policy decision
+    points: int = 5  # an episode ends when a side has this many points
+    max_frames: int = 6000  # ... or is truncated after this many frames
+    reaction_frames: int = 4  # skill of scripted opponents
+    noise: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.frame_skip <= 16:
+            raise ValueError(f"frame_skip={self.frame_skip} must be 1..16")
+        if not self.opponents:
+            raise ValueError("at least one opponent is needed, e.g. ('s1',)")
+        if not 1 <= self.points <= 21:
+            raise ValueError(f"points={self.points} must be 1..21")
+
+
+def opponent_factory(spec: str, config: EnvConfig, seed: int) -> Player:
+    """A fresh opponent from its spec, with the env's scripted skill."""
+    scripted = ScriptedConfig(reaction_frames=config.reaction_frames, noise=config.noise, seed=seed)
+    return make_player(spec, seed=seed, config=scripted)
+
+
+class PongEnv(gym.Env):
+    """Gymnasium env: Haru (left) against opponents drawn from ``config.opponents``."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: EnvConfig | None = None, *, seed: int = 0) -> None:
+        self.config = config or EnvConfig()
+        self.observation_space = gym.spaces.Box(-4.0, 4.0, shape=(OBS_DIM,), dtype=np.float32)
+        self.action_space = gym.spaces.Discrete(4)
+        self.game = PongGame(seed=seed)
+        self.base_seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.opponents = [opponent_factory(s, self.config, seed) for s in self.config.opponents]
+        self.opponent = self.opponents[0]
+        self.episode = 0
+        self.frames = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.base_seed = seed
+            self.rng = np.random.default_rng(seed)
+            self.episode = 0
+        self.game.reset(self.base_seed * 1000 + self.episode)
+        self.episode += 1
+        self.opponent = self.opponents[int(self.rng.integers(len(self.opponents)))]
+        self.opponent.reset()
+        self.frames = 0
+        self.score = (0, 0)
+        state = self.game.state("left")
+        return observation(state), {"state": state}
+
+    def step(self, action):
+        a = int(action)
+        decided_on = self.game.state("left")
+        reward = 0.0
+        terminated = False
+        for _ in range(self.config.frame_skip):
+            result = self.game.step(a, self.opponent.act(self.game.state("right")))
+            self.frames += 1
+            score = (result.score_left, result.score_right)
+            reward += (score[0] - self.score[0]) - (score[1] - self.score[1])
+            self.score = score
+            if max(score) >= self.config.points or result.game_over:
+                terminated = True
+                break
+        truncated = not terminated and self.frames >= self.config.max_frames
+        state = self.game.state("left")
+        info = {"game_reward": reward, "state": decided_on, "score": self.score}
+        return observation(state), reward, terminated, truncated, info
+
+    def close(self) -> None:
+        self.game.close()
+
+
+def _env_fn(config: EnvConfig, seed: int) -> Callable[[], gym.Env]:
+    def make() -> gym.Env:
+        import torch
+        from stable_baselines3.common.monitor import Monitor
+
+        torch.set_num_threads(1)
+        return Monitor(PongEnv(config, seed=seed))
+
+    return make
+
+
+def make_vec_env(config: EnvConfig, *, n_envs: int = 2, seed: int = 0, subproc: bool = True):
+    """``n_envs`` monitored ``PongEnv`` copies, one process each when ``subproc`` (SB3 VecEnv)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    fns: Sequence[Callable[[], gym.Env]] = [_env_fn(config, seed + 7919 * i) for i in range(n_envs)]
+    if subproc and n_envs > 1:
+        return SubprocVecEnv(list(fns), start_method="fork")
+    return DummyVecEnv(list(fns))

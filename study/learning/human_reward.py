@@ -1,0 +1,110 @@
+"""The human reward: a buffer of feedback samples [s', r_h] and the network H(s') fitted to it.
+
+H is fitted by mean-squared error on random mini-batches (the paper's eq. 1),
+``L = 1/n sum (r_h - H(s'))^2``, where ``s'`` is Haru's ego state at the labelled frame
+(``pong.observation`` features). While the buffer holds fewer than ``threshold``
+samples (200 in the paper) the raw feedback given at a step is the human reward of
+that step; from then on H's prediction is, at every step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from study.game.pong import OBS_DIM, STATE_DIM, observation
+
+__all__ = ["HumanRewardConfig", "HumanRewardNet", "HumanReward"]
+
+
+@dataclass(frozen=True, slots=True)
+class HumanRewardConfig:
+    """Size, schedule and switch point of the human reward."""
+
+    threshold: int = 200  # samples needed before H's prediction replaces raw feedback
+    hidden: int = 32
+    lr: float = 1e-3
+    batch_size: int = 64
+    steps_per_fit: int = 50  # mini-batch updates each time H is fitted
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.threshold < 1:
+            raise ValueError(f"threshold={self.threshold} must be at least 1 sample")
+
+
+class HumanRewardNet(nn.Module):
+    """H(s'): predicted human reward of an observation."""
+
+    def __init__(self, hidden: int = 32) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(OBS_DIM, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, 1)
+        )
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs).squeeze(-1)
+
+
+class HumanReward:
+    """Feedback buffer plus H, with the raw-then-predicted switch."""
+
+    def __init__(self, config: HumanRewardConfig | None = None) -> None:
+        self.config = config or HumanRewardConfig()
+        torch.manual_seed(self.config.seed)
+        self.rng = np.random.default_rng(self.config.seed)
+        self.net = HumanRewardNet(self.config.hidden)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
+        self.states = np.zeros((0, STATE_DIM), np.float32)
+        self.values = np.zeros(0, np.float32)
+        self.fits = 0
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    @property
+    def predicting(self) -> bool:
+        """True once the buffer has reached the threshold and H has been fitted."""
+        return len(self) >= self.config.threshold and self.fits > 0
+
+    def add(self, states: np.ndarray, values: np.ndarray) -> None:
+        """Append feedback samples (ego states and their +0.1/-0.1 values)."""
+        s = np.asarray(states, np.float32).reshape(-1, STATE_DIM)
+        v = np.asarray(values, np.float32).reshape(-1)
+        if len(s) != len(v):
+            raise ValueError(f"{len(s)} feedback states but {len(v)} values")
+        self.states = np.concatenate([self.states, s])
+        self.values = np.concatenate([self.values, v])
+
+    def fit(self, steps: int | None = None) -> float:
+        """Mini-batch MSE updates of H on the buffer (eq. 1); the mean loss (nan if empty)."""
+        if len(self) == 0:
+            return float("nan")
+        obs = torch.as_tensor(observation(self.states))
+        vals = torch.as_tensor(self.values)
+        losses = []
+        for _ in range(self.config.steps_per_fit if steps is None else steps):
+            idx = torch.as_tensor(self.rng.integers(0, len(self), min(self.config.batch_size, len(self))))
+            loss = ((vals[idx] - self.net(obs[idx])) ** 2).mean()
+            self.opt.zero_grad()
+            loss.backward()
+            self.opt.step()
+            losses.append(loss.item())
+        self.fits += 1
+        return float(np.mean(losses))
+
+    @torch.no_grad()
+    def predict(self, states: np.ndarray) -> np.ndarray:
+        """H(s') for ego states."""
+        obs = torch.as_tensor(observation(np.asarray(states, np.float32).reshape(-1, STATE_DIM)))
+        return self.net(obs).numpy().astype(np.float32)
+
+    def reward(self, states: np.ndarray, raw: np.ndarray) -> np.ndarray:
+        """The human reward per step: the raw feedback (0 where none) before the switch, H(s') after."""
+        raw = np.asarray(raw, np.float32).reshape(-1)
+        if self.predicting:
+            return self.predict(states)
+        return raw

@@ -1,0 +1,330 @@
+"""``train``: one call that builds the env, warm-starts, trains and returns the policy and its curve.
+
+Methods: ``ppo`` learns from the game reward alone; ``gail`` from D's reward;
+``gailhf`` from D's reward plus the human reward (see ``adversarial``). The
+imitation methods start from a behaviour-cloning fit of the policy to the
+demonstrations at the generator's decision frames (``data.decision_pairs``).
+Models are saved as stable-baselines3 zips with a JSON sidecar (sha256, frame skip,
+config, data, metrics, command) that ``PolicyPlayer`` requires.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.vec_env import VecNormalize
+
+from study.game.match import MatchConfig, play_match
+from study.game.players import file_sha256
+from study.game.pong import Action, observation
+from study.learning.adversarial import AdversarialCallback, LearnedRewardVecEnv
+from study.learning.config import TrainConfig, to_dict
+from study.learning.data import Demonstrations, Feedback, decision_pairs
+from study.learning.discriminator import DiscriminatorTrainer
+from study.learning.env import make_vec_env, opponent_factory
+from study.learning.human_reward import HumanReward
+from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
+
+__all__ = [
+    "TrainResult",
+    "ModelPlayer",
+    "behaviour_clone",
+    "train",
+    "save_model",
+    "record_run",
+    "write_curve_csv",
+    "quick_eval",
+]
+
+
+@dataclass
+class TrainResult:
+    """What a training run gives back."""
+
+    model: PPO
+    config: TrainConfig
+    curve: list[tuple[int, float]] = field(default_factory=list)  # (step, game episode reward)
+    evals: list[dict] = field(default_factory=list)  # periodic evaluations
+    seconds: float = 0.0  # wall clock of the PPO phase
+    bc_seconds: float = 0.0
+    steps_per_s: float = 0.0
+    feedback_labels: int = 0
+    bc_accuracy: float | None = None
+
+
+class ModelPlayer:
+    """An in-memory policy as a ``Player`` (same decision rule as ``PolicyPlayer``)."""
+
+    simulated = True
+
+    def __init__(self, model: PPO, frame_skip: int, name: str = "haru") -> None:
+        self.model, self.frame_skip, self.name = model, frame_skip, name
+        self.reset()
+
+    def reset(self) -> None:
+        self.count, self.action = 0, int(Action.NOOP)
+
+    def act(self, state: np.ndarray) -> int:
+        if self.count % self.frame_skip == 0:
+            action, _ = self.model.predict(observation(state), deterministic=True)
+            self.action = int(action)
+        self.count += 1
+        return self.action
+
+
+def behaviour_clone(
+    model: PPO, obs: np.ndarray, actions: np.ndarray, *, epochs: int, batch_size: int, lr: float, seed: int
+) -> float:
+    """Fit the policy's action head (and trunk) to demonstrated pairs by max likelihood; train accuracy."""
+    policy = model.policy
+    gen = torch.Generator().manual_seed(seed)
+    o = torch.as_tensor(obs, dtype=torch.float32)
+    a = torch.as_tensor(actions, dtype=torch.long)
+    opt = torch.optim.Adam(policy.parameters(), lr=lr)
+    policy.set_training_mode(True)
+    for _ in range(epochs):
+        perm = torch.randperm(len(o), generator=gen)
+        for start in range(0, len(o), batch_size):
+            idx = perm[start : start + batch_size]
+            _, log_prob, _ = policy.evaluate_actions(o[idx], a[idx])
+            loss = -log_prob.mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    policy.set_training_mode(False)
+    with torch.no_grad():
+        pred = policy.get_distribution(o).distribution.probs.argmax(-1)
+    return float((pred == a).float().mean())
+
+
+class _CurveCallback(BaseCallback):
+    """Game episode rewards from ``Monitor``; a periodic evaluation every ``eval_every`` steps."""
+
+    def __init__(self, result: TrainResult, progress: object | None) -> None:
+        super().__init__()
+        self.result, self.progress = result, progress
+        self.next_eval = result.config.eval_every
+
+    def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            if "episode" in info:
+                self.result.curve.append((int(self.num_timesteps), float(info["episode"]["r"])))
+        if self.progress is not None:
+            self.progress.update(self.training_env.num_envs)
+        if self.result.config.eval_every and self.num_timesteps >= self.next_eval:
+            self.next_eval += self.result.config.eval_every
+            self.result.evals.append(
+                {"step": int(self.num_timesteps), **quick_eval(self.model, self.result.config)}
+            )
+        return True
+
+
+def quick_eval(model: PPO, config: TrainConfig) -> dict:
+    """Mean score of a few deterministic rounds against the env's first opponent."""
+    scores = []
+    for r in range(config.eval_rounds):
+        opp = opponent_factory(config.env.opponents[0], config.env, seed=10_000 + r)
+        traj = play_match(
+            ModelPlayer(model, config.env.frame_skip),
+            opp,
+            config=MatchConfig(points=config.env.points, seed=10_000 + r, max_frames=config.env.max_frames),
+        )
+        left, right = traj.final_score
+        scores.append(left - right)
+    return {"mean_score": float(np.mean(scores)), "rounds": len(scores)}
+
+
+def train(
+    config: TrainConfig,
+    demos: Demonstrations | None = None,
+    feedback: Feedback | None = None,
+    *,
+    progress: object | None = None,
+) -> TrainResult:
+    """Train Haru by ``config.method``; ``progress`` is anything with ``update(n)`` (e.g. tqdm)."""
+    torch.set_num_threads(1)
+    if config.method in ("gail", "gailhf") and demos is None:
+        raise ValueError(f"{config.method} needs demonstrations: give --demos FILE or --db")
+    venv = make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, subproc=config.subproc)
+    reward_env = None
+    callbacks: list[BaseCallback] = []
+    result_demo = None
+    if config.method != "ppo":
+        assert demos is not None
+        d_states, d_actions = decision_pairs(demos, config.env.frame_skip)
+        result_demo = (observation(d_states), d_actions)
+        disc = DiscriminatorTrainer(result_demo[0], d_actions, config.disc)
+        human = sources = None
+        if config.method == "gailhf":
+            human = HumanReward(config.human)
+            if feedback is not None and len(feedback.values):
+                human.add(feedback.states, feedback.values)
+                if len(human) >= config.human.threshold:
+                    human.fit(steps=config.human.steps_per_fit * 4)
+            if config.feedback_strategy is not None:
+                budget = config.feedback_budget
+                per_env = None if budget is None else -(-budget // config.n_envs)
+                sources = [
+                    SimulatedEvaluator(
+                        EvaluatorConfig(
+                            strategy=config.feedback_strategy,
+                            rate=config.feedback_rate,
+                            mistake_rate=config.feedback_mistakes,
+                            budget=per_env,
+                            seed=config.seed * 31 + i,
+                        )
+                    )
+                    for i in range(config.n_envs)
+                ]
+        reward_env = LearnedRewardVecEnv(venv, discriminator=disc, human=human, sources=sources)
+        venv = reward_env
+        bc = config.bc
+        callbacks.append(
+            AdversarialCallback(
+                reward_env,
+                anchor=result_demo if bc is not None else None,
+                anchor_steps=bc.anchor_steps if bc is not None else 0,
+                anchor_lr=bc.anchor_lr if bc is not None else 0.0,
+                batch_size=bc.batch_size if bc is not None else 256,
+                seed=config.seed,
+            )
+        )
+    if config.ppo.normalize_reward and config.method != "ppo":
+        venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=config.ppo.gamma)
+    p = config.ppo
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        learning_rate=p.learning_rate,
+        n_steps=p.n_steps,
+        batch_size=p.batch_size,
+        n_epochs=p.n_epochs,
+        gamma=p.gamma,
+        gae_lambda=p.gae_lambda,
+        clip_range=p.clip_range,
+        ent_coef=p.ent_coef,
+        policy_kwargs={"net_arch": list(p.net_arch)},
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+    )
+    result = TrainResult(model=model, config=config)
+    if result_demo is not None and config.bc is not None:
+        t0 = time.perf_counter()
+        result.bc_accuracy = behaviour_clone(
+            model,
+            *result_demo,
+            epochs=config.bc.epochs,
+            batch_size=config.bc.batch_size,
+            lr=config.bc.lr,
+            seed=config.seed,
+        )
+        result.bc_seconds = time.perf_counter() - t0
+    callbacks.append(_CurveCallback(result, progress))
+    t0 = time.perf_counter()
+    try:
+        model.learn(total_timesteps=config.steps, callback=CallbackList(callbacks))
+    finally:
+        venv.close()
+    result.seconds = time.perf_counter() - t0
+    result.steps_per_s = model.num_timesteps / max(result.seconds, 1e-9)
+    if reward_env is not None:
+        result.feedback_labels = reward_env.labels_given
+    return result
+
+
+def save_model(
+    result: TrainResult,
+    path: str | Path,
+    *,
+    name: str,
+    data: dict,
+    metrics: dict | None = None,
+    command: str = "",
+) -> dict:
+    """Write the model zip and its sidecar ``<path>.json``; the sidecar as a dict."""
+    path = Path(path)
+    if path.suffix != ".zip":
+        raise ValueError(f"--out {path} must end in .zip")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    result.model.save(
+        path,
+        exclude=[
+            "env",
+            "_last_obs",
+            "_last_original_obs",
+            "_last_episode_starts",
+            "ep_info_buffer",
+            "ep_success_buffer",
+            "rollout_buffer",
+        ],
+    )
+    meta = {
+        "name": name,
+        "kind": result.config.method,
+        "sha256": file_sha256(path),
+        "frame_skip": result.config.env.frame_skip,
+        "config": to_dict(result.config),
+        "data": data,
+        "metrics": {
+            "train_seconds": round(result.seconds, 2),
+            "bc_seconds": round(result.bc_seconds, 2),
+            "steps_per_s": round(result.steps_per_s, 1),
+            "bc_accuracy": result.bc_accuracy,
+            "feedback_labels": result.feedback_labels,
+            "evals": result.evals,
+            **(metrics or {}),
+        },
+        "command": command,
+    }
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    return meta
+
+
+def record_run(
+    db: str | Path,
+    meta: dict,
+    path: str | Path,
+    curve: list[tuple[int, float]],
+    *,
+    strategy: str | None,
+    seed: int,
+) -> tuple[int, int]:
+    """Store the model, its training run and learning curve in the study database; (model id, run id)."""
+    from study.store.db import open_db
+    from study.store.records import add_curve_points, add_model, add_training_run
+
+    conn = open_db(db)
+    try:
+        model_id = add_model(
+            conn,
+            kind=meta["kind"],
+            path=str(path),
+            sha256=meta["sha256"],
+            config=meta["config"],
+            data=meta["data"],
+            metrics=meta["metrics"],
+        )
+        run_id = add_training_run(
+            conn, model_id=model_id, method=meta["kind"], strategy=strategy, seed=seed, config=meta["config"]
+        )
+        add_curve_points(conn, run_id, [(int(s), float(r)) for s, r in curve])
+    finally:
+        conn.close()
+    return model_id, run_id
+
+
+def write_curve_csv(
+    path: str | Path, curve: list[tuple[int, float]], *, method: str, strategy: str, seed: int
+) -> None:
+    """The learning curve as CSV: ``method,strategy,seed,step,episode_reward``."""
+    lines = ["method,strategy,seed,step,episode_reward"]
+    lines += [f"{method},{strategy},{seed},{s},{r:g}" for s, r in curve]
+    Path(path).write_text("\n".join(lines) + "\n")
