@@ -60,7 +60,7 @@ def run(
     if existing is not None:
         from study.session.manager import _existing_message
 
-        raise ValueError(_existing_message(participant, existing["status"]) + f" --db {db}")
+        raise ValueError(_existing_message(participant, existing["status"]))
     console = Console(fullscreen=fullscreen)
     console.say(f"haru session: protocol {spec.name}, participant {participant}, database {db}")
     try:

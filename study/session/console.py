@@ -273,13 +273,13 @@ class Console:
         hint = f"type a number from 1 to {points} and press Enter (or use the arrow keys)"
 
         def draw() -> None:
-            scale = " ".join(f"[{n}]" if n == selected else f" {n} " for n in range(1, points + 1))
+            shown = int(buffer) if buffer.isdigit() and 1 <= int(buffer) <= points else selected
+            scale = " ".join(f"[{n}]" if n == shown else f" {n} " for n in range(1, points + 1))
             self.out.write(f"\r\x1b[K  {scale}    your answer: {buffer}")
             self.out.flush()
 
         def message(text: str) -> None:
             self.out.write(f"\r\x1b[K  ! {text}\n")
-            draw()
 
         with self._cbreak():
             draw()
@@ -289,8 +289,6 @@ class Console:
                     if len(buffer) > 12:
                         message(f"that is too long; {hint}")
                         buffer = ""
-                    elif buffer.isdigit() and 1 <= int(buffer) <= points:
-                        selected = int(buffer)
                 elif kind == "backspace":
                     buffer = buffer[:-1]
                 elif kind in ("up", "right", "down", "left"):
@@ -306,21 +304,23 @@ class Console:
                     self.out.write("\n")
                     with self._cooked():
                         self.interrupt_menu()
-                    draw()
                 elif kind == "enter":
                     if buffer.strip().lower() in ("b", "back"):
                         self.out.write("\n")
                         return None
                     if buffer or selected is None:
                         try:
-                            selected = parse_answer(buffer, points)
+                            value_given = parse_answer(buffer, points)
                         except ValueError as exc:
                             message(str(exc))
                             buffer = ""
+                            draw()
                             continue
-                    self.out.write(f"\r\x1b[K  answer: {selected}\n")
+                    else:
+                        value_given = selected
+                    self.out.write(f"\r\x1b[K  answer: {value_given}\n")
                     self.out.flush()
-                    return selected
+                    return value_given
                 draw()
         raise SessionPaused("the terminal closed")
 

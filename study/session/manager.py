@@ -422,7 +422,9 @@ class SessionRunner:
                 model_sha256=agent.sha256,
                 agent=agent.spec,
             )
-            recorder = records.RoundRecorder(self.conn, round_id)
+            # Headless simulated rounds run far faster than real time: commit in larger batches.
+            batch = 600 if self.frontend.simulated else 30
+            recorder = records.RoundRecorder(self.conn, round_id, flush_frames=batch)
             trajectory = None
             try:
                 trajectory = self.frontend.play_round(
@@ -434,13 +436,13 @@ class SessionRunner:
                     round_index=step.round_index,
                 )
             finally:
-                self._close_round(round_id, trajectory)
+                self._close_round(round_id, recorder)
             if trajectory is not None and not trajectory.interrupted:
                 return
             if not self.frontend.replay_interrupted(step.describe(self.protocol)):
                 raise SessionPaused("the round was cut")
 
-    def _close_round(self, round_id: int, trajectory: Any) -> None:
+    def _close_round(self, round_id: int, recorder: Any) -> None:
         """Make sure a round that did not end properly is marked interrupted, never left running."""
         from study.store import records
 
@@ -448,6 +450,9 @@ class SessionRunner:
             "SELECT status, score_left, score_right FROM rounds WHERE id = ?", (round_id,)
         ).fetchone()
         if row["status"] == "running":
+            close = getattr(recorder, "close", None)  # a recorder whose match never ran: stop its writer
+            if close is not None:
+                close()
             records.finish_round(
                 self.conn,
                 round_id,
