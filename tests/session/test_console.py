@@ -93,6 +93,7 @@ def test_a_session_by_keyboard_stores_exactly_what_was_answered(
     rejected(run, "8\r", "8 is outside the scale")
     rejected(run, "x\r", "'x' is not a whole number")
     rejected(run, "4.5\r", "'4.5' is not a whole number")
+    rejected(run, "\r", "nothing was typed")  # the 4 typed before the '.' is not taken as an answer
     rejected(run, "1234567890123456\r", "a paste")
     rejected(run, "\x04", "Ctrl-D does not skip a question")
     run.send("5\r")
