@@ -39,14 +39,9 @@ def run(
 ) -> None:
     """Register a participant and run their whole session: consent, rounds, questionnaires."""
     from study.session.console import Console
-    from study.session.manager import (
-        SessionAbandoned,
-        SessionPaused,
-        SessionRunner,
-        check_participant_id,
-        load_agents,
-    )
+    from study.session.manager import SessionAbandoned, SessionPaused, SessionRunner
     from study.session.protocol import load_protocol, search_roots
+    from study.session.registration import check_participant_id, existing_message, load_agents
     from study.store import read
     from study.store.db import open_db
 
@@ -58,13 +53,11 @@ def run(
     conn = open_db(db)
     existing = read.session_for(conn, participant)
     if existing is not None:
-        from study.session.manager import _existing_message
-
-        raise ValueError(_existing_message(participant, existing["status"]))
+        raise ValueError(existing_message(participant, existing["status"]))
     console = Console(fullscreen=fullscreen)
     console.say(f"haru session: protocol {spec.name}, participant {participant}, database {db}")
     try:
-        from study.session.manager import register as register_session
+        from study.session.registration import register as register_session
 
         session = register_session(conn, spec, console, participant)
         SessionRunner(conn, session, spec, console, agents).run()
@@ -81,13 +74,8 @@ def resume(
 ) -> None:
     """Continue a paused or crashed session at the exact step where it stopped."""
     from study.session.console import Console
-    from study.session.manager import (
-        SessionAbandoned,
-        SessionPaused,
-        SessionRunner,
-        load_agents,
-        open_session,
-    )
+    from study.session.manager import SessionAbandoned, SessionPaused, SessionRunner
+    from study.session.registration import load_agents, open_session
     from study.store.db import open_db
 
     conn = open_db(db, create=False)
@@ -117,7 +105,7 @@ def abandon(
     db: str = typer.Option("study.db", help=DB_HELP),
 ) -> None:
     """Mark an unfinished session abandoned; its condition order goes back to the counterbalancing."""
-    from study.session.manager import open_session
+    from study.session.registration import open_session
     from study.store import records
     from study.store.db import open_db
 
@@ -165,8 +153,8 @@ def simulate(
     progress: bool = typer.Option(True, help="Show a progress bar."),
 ) -> None:
     """Run simulated participants (ids SIM..) through the real session manager, headless."""
-    from study.session.manager import load_agents
     from study.session.protocol import load_protocol, search_roots
+    from study.session.registration import load_agents
     from study.session.simulate import simulate_study
     from study.store.db import open_db
 

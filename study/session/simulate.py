@@ -23,8 +23,9 @@ import numpy as np
 
 from study.game.players import ScriptedConfig
 from study.session.instrument import Instrument, Section
-from study.session.manager import Agent, SessionRunner, register
+from study.session.manager import Agent, SessionRunner
 from study.session.protocol import Condition, Demographic, Protocol
+from study.session.registration import register
 
 __all__ = ["SimulatedParticipant", "simulate_study", "next_sim_ids", "session_seed"]
 

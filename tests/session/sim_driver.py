@@ -11,8 +11,9 @@ import os
 import signal
 import sys
 
-from study.session.manager import SessionRunner, load_agents, register
+from study.session.manager import SessionRunner
 from study.session.protocol import load_protocol
+from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
 from study.store.db import open_db
 

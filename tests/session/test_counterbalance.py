@@ -6,8 +6,8 @@ from collections import Counter
 from pathlib import Path
 
 from study.session.counterbalance import assign, slot_order
-from study.session.manager import register, taken_orders
 from study.session.protocol import load_protocol
+from study.session.registration import register, taken_orders
 from study.session.simulate import SimulatedParticipant
 from study.store import read, records
 from study.store.db import open_db

@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 from session_helpers import HARU
 
-from study.session.manager import load_agents, plan
+from study.session.manager import plan
 from study.session.protocol import load_protocol
+from study.session.registration import load_agents
 from study.session.simulate import SimulatedParticipant, simulate_study
 from study.store import read
 from study.store.db import open_db

@@ -1,0 +1,172 @@
+"""Registration and reopening of sessions: consent, demographics, the counterbalanced order, resume checks.
+
+``register`` confirms consent, asks the demographics and starts a session with the
+next order of the counterbalancing (all stored); ``open_session`` finds a
+participant's unfinished session and its stored protocol for resuming; and
+``load_agents`` loads each condition's Haru before anyone sits down.
+"""
+
+from __future__ import annotations
+
+import re
+import secrets
+import sqlite3
+from pathlib import Path
+
+from study.session.counterbalance import TAKING_STATUSES, assign
+from study.session.manager import Agent, Frontend, Session, SessionAbandoned
+from study.session.protocol import Protocol, protocol_from_text, resolve_agent, search_roots
+
+__all__ = [
+    "check_participant_id",
+    "taken_orders",
+    "register",
+    "existing_message",
+    "open_session",
+    "load_agents",
+]
+
+PARTICIPANT_ID = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}$")
+
+
+def check_participant_id(participant: str, *, simulated: bool) -> None:
+    """Refuse ids that are not short pseudonymous codes, or that claim the wrong simulated flag."""
+    if not PARTICIPANT_ID.match(participant or ""):
+        raise ValueError(
+            f"participant id {participant!r} is not a pseudonymous code; "
+            "use a letter then up to 31 letters/digits, e.g. P07"
+        )
+    if participant.upper().startswith("SIM") != simulated:
+        which = "start with SIM" if simulated else "must not start with SIM (kept for simulated participants)"
+        raise ValueError(
+            f"participant id {participant!r}: ids of {'simulated' if simulated else 'real'} "
+            f"participants {which}"
+        )
+
+
+def taken_orders(conn: sqlite3.Connection, protocol_name: str) -> list[tuple[str, ...]]:
+    """Orders held by this protocol's sessions that are complete or in progress (abandoned ones are free)."""
+    import json
+
+    rows = conn.execute(
+        "SELECT s.condition_order FROM sessions s JOIN protocols p ON p.id = s.protocol_id "
+        f"WHERE p.name = ? AND s.status IN ({','.join('?' * len(TAKING_STATUSES))}) ORDER BY s.id",
+        (protocol_name, *TAKING_STATUSES),
+    )
+    return [tuple(json.loads(r[0])) for r in rows]
+
+
+def register(
+    conn: sqlite3.Connection,
+    protocol: Protocol,
+    frontend: Frontend,
+    participant: str,
+    *,
+    seed: int | None = None,
+) -> Session:
+    """Consent, demographics, then a new session with its counterbalanced order (all stored)."""
+    from study.store import read, records
+    from study.store.db import now
+
+    simulated = bool(frontend.simulated)
+    check_participant_id(participant, simulated=simulated)
+    existing = read.session_for(conn, participant)
+    if existing is not None:
+        raise ValueError(existing_message(participant, existing["status"]))
+    if not frontend.consent(protocol.fill(protocol.consent)):
+        raise SessionAbandoned(f"{participant} did not give consent; nothing was stored")
+    consent_time = now()
+    demographics = frontend.demographics(protocol.demographics)
+    protocol_id = records.add_protocol(conn, name=protocol.name, yaml_text=protocol.to_yaml())
+    assignment = assign(
+        protocol.condition_ids,
+        seed=protocol.counterbalance.seed,
+        scheme=protocol.counterbalance.scheme,
+        taken=taken_orders(conn, protocol.name),
+    )
+    session_seed = secrets.randbelow(2**31) if seed is None else int(seed)
+    records.add_participant(
+        conn,
+        participant=participant,
+        demographics=demographics,
+        consent_time=consent_time,
+        simulated=simulated,
+    )
+    session_id = records.start_session(
+        conn,
+        participant=participant,
+        protocol_id=protocol_id,
+        order=list(assignment.order),
+        seed=session_seed,
+        simulated=simulated,
+    )
+    records.log_step(conn, session_id, f"registered:slot={assignment.slot}")
+    return Session(session_id, participant, assignment.order, session_seed, simulated, protocol_id)
+
+
+def existing_message(participant: str, status: str) -> str:
+    if status == "complete":
+        return f"{participant} has already completed the study; use a new participant id"
+    if status == "abandoned":
+        return f"{participant}'s session was abandoned; give the participant a new id to start again"
+    return (
+        f"{participant} already has a session ({status}); continue it with: haru session resume {participant}"
+    )
+
+
+def open_session(conn: sqlite3.Connection, participant: str) -> tuple[Session, Protocol]:
+    """The participant's unfinished session and its stored protocol, for resuming."""
+    from study.store import read
+    from study.store.db import db_path
+
+    row = read.session_for(conn, participant)
+    if row is None:
+        known = [r[0] for r in conn.execute("SELECT participant FROM sessions ORDER BY id DESC LIMIT 5")]
+        hint = f" (latest: {', '.join(known)})" if known else " (it has no sessions yet)"
+        raise ValueError(
+            f"no participant {participant!r} in {db_path(conn)}{hint}; check the id and --db, "
+            "or start a new session with haru session run"
+        )
+    if row["status"] in ("complete", "abandoned"):
+        raise ValueError(f"{participant}'s session is {row['status']}; there is nothing to resume")
+    live = conn.execute(
+        "SELECT writer_pid, writer_start FROM rounds WHERE session_id = ? AND status = 'running'",
+        (row["id"],),
+    ).fetchall()
+    from study.store.recovery import process_alive, recover_interrupted
+
+    if any(r["writer_pid"] and process_alive(int(r["writer_pid"]), r["writer_start"]) for r in live):
+        raise ValueError(
+            f"{participant}'s session is being played right now by another haru process; end that first"
+        )
+    recover_interrupted(conn)
+    text = conn.execute(
+        "SELECT name, yaml_text FROM protocols WHERE id = ?", (row["protocol_id"],)
+    ).fetchone()
+    if text is None:
+        raise ValueError(f"{participant}'s session has no stored protocol; it cannot be resumed")
+    protocol = protocol_from_text(text["yaml_text"], f"stored protocol {text['name']!r}")
+    session = Session(
+        int(row["id"]),
+        participant,
+        tuple(row["order"]),
+        int(row["seed"]),
+        bool(row["simulated"]),
+        row["protocol_id"],
+    )
+    return session, protocol
+
+
+def load_agents(protocol: Protocol, roots: list[Path] | None = None, source: str = "") -> dict[str, Agent]:
+    """Each condition's Haru, loaded now (so a missing or changed model stops us before anyone sits down)."""
+    from study.game.players import make_player
+
+    agents: dict[str, Agent] = {}
+    for cond in protocol.conditions:
+        try:
+            spec = resolve_agent(cond.agent, roots or search_roots(None))
+            player = make_player(spec, seed=0)
+        except ValueError as exc:
+            raise ValueError(f"{source or protocol.name}: condition '{cond.id}' agent: {exc}") from None
+        agents[cond.id] = Agent(player, cond.agent, getattr(player, "sha256", None))
+    return agents
