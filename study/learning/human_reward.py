@@ -61,14 +61,15 @@ class HumanReward:
         self.states = np.zeros((0, STATE_DIM), np.float32)
         self.values = np.zeros(0, np.float32)
         self.fits = 0
+        self.fitted_at = 0  # buffer size at the last fit
 
     def __len__(self) -> int:
         return len(self.values)
 
     @property
     def predicting(self) -> bool:
-        """True once the buffer has reached the threshold and H has been fitted."""
-        return len(self) >= self.config.threshold and self.fits > 0
+        """True once the buffer has reached the threshold and H has been fitted on it."""
+        return self.fitted_at >= self.config.threshold
 
     def add(self, states: np.ndarray, values: np.ndarray) -> None:
         """Append feedback samples (ego states and their +0.1/-0.1 values)."""
@@ -94,6 +95,7 @@ class HumanReward:
             self.opt.step()
             losses.append(loss.item())
         self.fits += 1
+        self.fitted_at = len(self)
         return float(np.mean(losses))
 
     @torch.no_grad()

@@ -1,0 +1,124 @@
+"""D, H, the raw-then-predicted switch and the reward sum, on real game data."""
+
+from __future__ import annotations
+
+import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from study.game.match import MatchConfig, play_match
+from study.game.players import RandomPlayer
+from study.game.pong import observation
+from study.learning.adversarial import LearnedRewardVecEnv, combine_rewards
+from study.learning.data import decision_pairs, window_action
+from study.learning.discriminator import DiscConfig, DiscriminatorTrainer
+from study.learning.env import EnvConfig, PongEnv
+from study.learning.human_reward import HumanReward, HumanRewardConfig
+from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
+
+
+def test_window_action_cancels_taps_and_keeps_serves():
+    assert window_action(np.array([0, 1, 0, 0])) == 1
+    assert window_action(np.array([2, 3, 2, 3])) == 0
+    assert window_action(np.array([3, 3, 0, 3])) == 3
+    assert window_action(np.array([2, 0, 2, 0])) == 2
+
+
+def test_decision_pairs_one_per_window(s1_demos):
+    states, actions = decision_pairs(s1_demos, 4)
+    assert len(states) <= len(s1_demos.states) // 4 and len(states) >= len(s1_demos.states) // 4 - 2
+    np.testing.assert_array_equal(states[0], s1_demos.states[0])
+    assert set(np.unique(actions)) <= {0, 1, 2, 3}
+
+
+def test_discriminator_tells_demonstrated_from_random_pairs(s1_demos):
+    states, actions = decision_pairs(s1_demos, 4)
+    rnd = play_match(RandomPlayer(1), RandomPlayer(2), config=MatchConfig(points=2, seed=1, max_frames=3000))
+    r_states, r_actions = rnd.state_left[::4], rnd.action_left[::4].astype(int)
+    half = len(states) // 2
+    disc = DiscriminatorTrainer(observation(states[:half]), actions[:half], DiscConfig(seed=0))
+    before = disc.probability(observation(states[half:]), actions[half:]).mean()
+    for _ in range(15):
+        disc.update(observation(r_states[: len(r_states) // 2]), r_actions[: len(r_states) // 2], steps=20)
+    p_demo = disc.probability(observation(states[half:]), actions[half:])
+    p_rand = disc.probability(observation(r_states[len(r_states) // 2 :]), r_actions[len(r_states) // 2 :])
+    accuracy = 0.5 * ((p_demo > 0.5).mean() + (p_rand < 0.5).mean())
+    assert accuracy > 0.75, (accuracy, before)
+    # reward = -log(1 - D): larger for demonstrated pairs
+    r_demo = disc.reward(observation(states[half:]), actions[half:])
+    np.testing.assert_allclose(r_demo, -np.log(1 - p_demo), rtol=1e-4, atol=1e-5)
+    assert r_demo.mean() > disc.reward(observation(r_states), r_actions).mean()
+
+
+def _known_feedback(states: np.ndarray) -> np.ndarray:
+    """+0.1 when the paddle is within 20 px of the ball, else -0.1."""
+    return np.where(np.abs(states[:, 1] - states[:, 4]) < 20, 0.1, -0.1).astype(np.float32)
+
+
+def test_human_reward_fits_a_known_feedback_function(s1_demos):
+    states = s1_demos.states[s1_demos.states[:, 6] > 0]
+    rng = np.random.default_rng(0)
+    states = states[rng.permutation(len(states))]
+    train, test = states[:2000], states[2000:3000]
+    human = HumanReward(HumanRewardConfig(threshold=200, seed=0, steps_per_fit=100, lr=3e-3))
+    human.add(train, _known_feedback(train))
+    for _ in range(20):
+        human.fit()
+    truth = _known_feedback(test)
+    mse = float(((human.predict(test) - truth) ** 2).mean())
+    assert mse < 0.35 * float(truth.var()), (mse, truth.var())
+    assert (np.sign(human.predict(test)) == np.sign(truth)).mean() > 0.85
+
+
+def test_switch_from_raw_feedback_to_prediction_at_the_threshold(s1_demos):
+    states = s1_demos.states[:10]
+    human = HumanReward(HumanRewardConfig(threshold=5, seed=0))
+    raw = np.array([0.1, 0, -0.1, 0, 0, 0, 0, 0, 0, 0], np.float32)
+    human.add(states[:4], _known_feedback(states[:4]))
+    human.fit()
+    assert not human.predicting
+    np.testing.assert_array_equal(human.reward(states, raw), raw)
+    human.add(states[4:5], _known_feedback(states[4:5]))
+    assert not human.predicting  # threshold reached but H not yet refitted
+    human.fit()
+    assert human.predicting
+    np.testing.assert_allclose(human.reward(states, raw), human.predict(states))
+
+
+def test_learned_reward_is_disc_plus_human_and_keeps_game_reward(s1_demos):
+    states, actions = decision_pairs(s1_demos, 4)
+    disc = DiscriminatorTrainer(observation(states), actions, DiscConfig(seed=0))
+    venv = DummyVecEnv([lambda: PongEnv(EnvConfig(points=1, max_frames=2000), seed=5)])
+    source = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, seed=0))
+    human = HumanReward(HumanRewardConfig(threshold=10_000))
+    env = LearnedRewardVecEnv(venv, discriminator=disc, human=human, sources=[source])
+    obs = env.reset()
+    rng = np.random.default_rng(0)
+    total_game, given = 0.0, 0
+    for _ in range(300):
+        a = rng.integers(0, 4, size=1)
+        expected_disc = disc.reward(obs, a)
+        obs, reward, dones, infos = env.step(a)
+        raw = infos[0]["human_reward"]
+        given += raw != 0
+        np.testing.assert_allclose(reward, combine_rewards(expected_disc, np.array([raw])), rtol=1e-6)
+        assert infos[0]["disc_reward"] == expected_disc[0]
+        total_game += infos[0]["game_reward"]
+        if dones[0]:
+            total_game = 0.0
+    assert given > 50 and len(human) == given and env.labels_given == given
+    np.testing.assert_allclose(np.abs(human.values), 0.1)
+    venv.close()
+
+
+def test_simulated_evaluator_agrees_with_its_strategy_and_is_simulated():
+    ev = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, seed=0))
+    assert ev.simulated
+    state = np.array([60.0, 120.0, -1.0, 0.0, 60.0, 80.0, 1.0], np.float32)  # ball well below, approaching
+    assert ev.judge(state, 3) == 0.1  # DOWN follows the ball
+    assert ev.judge(state, 2) == -0.1
+    waiting = np.array([80.0, 80.0, 0.0, 0.0, 60.0, 80.0, 0.0], np.float32)
+    assert ev.poll(0, waiting, 1) is None
+    flips = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, mistake_rate=1.0, seed=0))
+    assert flips.poll(0, state, 3) == -0.1
+    capped = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, budget=2, seed=0))
+    assert [capped.poll(i, state, 3) for i in range(4)] == [0.1, 0.1, None, None]

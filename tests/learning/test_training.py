@@ -1,0 +1,156 @@
+"""Training end to end at tiny budgets: determinism, save/load, evaluation, fidelity, the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from study.game.match import MatchConfig, play_match
+from study.game.players import ModelFileError, PolicyPlayer, ScriptedConfig, Strategy1, Strategy2
+from study.game.pong import observation
+from study.learning.config import PPOConfig, TrainConfig
+from study.learning.env import EnvConfig
+from study.learning.evaluate import EvalConfig, evaluate
+from study.learning.fidelity import default_classifier, round_features
+from study.learning.train import ModelPlayer, save_model, train
+
+HARU = [sys.executable, "-c", "from study.cli import main; main()"]
+
+
+def _tiny(method: str, seed: int = 0, steps: int = 512) -> TrainConfig:
+    return TrainConfig(
+        method=method,
+        steps=steps,
+        seed=seed,
+        n_envs=1,
+        subproc=False,
+        env=EnvConfig(points=1, max_frames=600),
+        ppo=PPOConfig(n_steps=128, batch_size=64, n_epochs=2),
+        feedback_strategy="s1" if method == "gailhf" else None,
+        feedback_rate=0.5,
+        eval_every=0,
+    )
+
+
+@pytest.mark.parametrize("method", ["ppo", "gailhf"])
+def test_fixed_seed_gives_the_same_training_curve(method, s1_demos):
+    a = train(_tiny(method), s1_demos)
+    b = train(_tiny(method), s1_demos)
+    assert len(a.curve) >= 2
+    assert a.curve == b.curve
+    for pa, pb in zip(a.model.policy.parameters(), b.model.policy.parameters(), strict=True):
+        np.testing.assert_array_equal(pa.detach().numpy(), pb.detach().numpy())
+    if method == "gailhf":
+        assert a.feedback_labels > 0 and a.feedback_labels == b.feedback_labels
+
+
+def test_save_and_load_give_the_same_actions_and_a_changed_file_is_refused(tmp_path, s1_demos):
+    result = train(_tiny("gail", steps=256), s1_demos)
+    path = tmp_path / "haru_gail_test.zip"
+    meta = save_model(result, path, name="t", data={"simulated": True}, command="test")
+    side = json.loads(path.with_suffix(".json").read_text())
+    assert side["sha256"] == meta["sha256"] and side["frame_skip"] == 4 and side["kind"] == "gail"
+    loaded = PolicyPlayer(path)
+    live = ModelPlayer(result.model, 4)
+    states = s1_demos.states[::7][:200]
+    for s in states:
+        assert loaded.act(s) == live.act(s)
+    path.write_bytes(path.read_bytes() + b"\0")
+    with pytest.raises(ModelFileError, match="changed since"):
+        PolicyPlayer(path)
+
+
+def test_evaluation_scores_equal_the_games(s1_demos):
+    result = train(_tiny("ppo", steps=256), s1_demos)
+    haru = ModelPlayer(result.model, 4)
+    cfg = EvalConfig(rounds=2, points=2, max_frames=3000, seed=4)
+    res = evaluate(haru, "s2", cfg, keep_trajectories=True)
+    for score, traj, (own, other) in zip(res.scores, res.trajectories, res.points, strict=True):
+        left, right = traj.final_score
+        assert score == left - right == own - other
+        assert left == int(traj.reward_left.clip(min=0).sum())
+        assert right == int(traj.reward_right.clip(min=0).sum())
+    # the same seeds replayed outside evaluate give the same game
+    again = evaluate(haru, "s2", cfg)
+    assert again.scores == res.scores
+    summary = res.summary()
+    assert summary["rounds"] == 2 and set(summary["strategy_fractions"]) == {"s1", "s2"}
+
+
+def test_fidelity_classifier_tells_the_scripted_strategies_apart():
+    clf = default_classifier()
+    labels = []
+    for strategy, cls in (("s1", Strategy1), ("s2", Strategy2)):
+        for seed in range(2):
+            traj = play_match(
+                cls(ScriptedConfig(reaction_frames=5, noise=0.05, seed=50 + seed)),
+                Strategy1(ScriptedConfig(seed=seed)),
+                config=MatchConfig(points=2, seed=60 + seed, max_frames=2500),
+            )
+            labels.append((strategy, clf.predict(round_features(traj.state_left))[0]))
+    assert all(truth == got for truth, got in labels), labels
+
+
+def test_observation_is_the_one_definition():
+    state = np.array([40.0, 100.0, -1.0, 2.0, 70.0, 90.0, 1.0], np.float32)
+    obs = observation(state)
+    assert obs.shape == (9,) and abs(obs[7] - (100 - 70) / 80) < 1e-6
+
+
+def _haru(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([*HARU, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def test_cli_bad_input_gives_one_clear_line(tmp_path):
+    bad = _haru("train", "ppo", "--steps", "0", "--out", str(tmp_path / "m.zip"))
+    assert bad.returncode == 2 and bad.stderr.strip().startswith("haru: error: --steps 0")
+    missing = _haru("evaluate", str(tmp_path / "none.zip"))
+    assert missing.returncode == 2 and "not found" in missing.stderr
+    nodemo = _haru("train", "gail", "--steps", "10", "--out", str(tmp_path / "m.zip"))
+    assert nodemo.returncode == 2 and "needs demonstrations" in nodemo.stderr
+
+
+@pytest.mark.slow
+def test_cli_train_then_evaluate_json(tmp_path):
+    out = tmp_path / "haru_gailhf_s1.zip"
+    run = _haru(
+        "train",
+        "gailhf",
+        "--simulate",
+        "s1",
+        "--steps",
+        "512",
+        "--seed",
+        "0",
+        "--n-envs",
+        "1",
+        "--out",
+        str(out),
+        "--no-progress",
+    )
+    assert run.returncode == 0, run.stderr
+    side = json.loads(out.with_suffix(".json").read_text())
+    assert side["data"]["simulated"] is True and "--simulate s1" in side["command"]
+    assert out.with_suffix(".csv").read_text().startswith("method,strategy,seed,step,episode_reward")
+    ev = _haru("evaluate", str(out), "--opponent", "s2", "--rounds", "2", "--points", "1", "--json")
+    assert ev.returncode == 0, ev.stderr
+    last = json.loads(ev.stdout.strip().splitlines()[-1])
+    assert last["rounds"] == 2 and {"mean_score", "sd", "strategy_fractions"} <= set(last)
+    assert abs(sum(last["strategy_fractions"].values()) - 1) < 1e-9
+
+
+@pytest.mark.slow
+def test_experiment_preliminary_quick(tmp_path):
+    run = _haru("experiment", "preliminary", "--quick", "--out", str(tmp_path))
+    assert run.returncode == 0, run.stderr
+    scores = (tmp_path / "scores.csv").read_text().splitlines()
+    assert scores[0] == "player,method,round,score"
+    methods = {line.split(",")[1] for line in scores[1:]}
+    assert methods == {"demonstrations", "gail", "gailhf"}
+    assert (tmp_path / "curves.csv").read_text().startswith("method,strategy,seed,step,episode_reward")
+    assert json.loads((tmp_path / "summary.json").read_text())["simulated"] is True
