@@ -147,14 +147,19 @@ def train(
     feedback: Feedback | None = None,
     *,
     progress: object | None = None,
+    callbacks: list[BaseCallback] | None = None,
 ) -> TrainResult:
-    """Train Haru by ``config.method``; ``progress`` is anything with ``update(n)`` (e.g. tqdm)."""
+    """Train Haru by ``config.method``; ``progress`` is anything with ``update(n)`` (e.g. tqdm).
+
+    Extra SB3 ``callbacks`` run after the built-in ones (e.g. a benchmark's checkpoints).
+    """
     torch.set_num_threads(1)
     if config.method in ("gail", "gailhf") and demos is None:
         raise ValueError(f"{config.method} needs demonstrations: give --demos FILE or --db")
     venv = make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, subproc=config.subproc)
     reward_env = None
-    callbacks: list[BaseCallback] = []
+    extra = list(callbacks or [])
+    callbacks = []
     result_demo = None
     if config.method != "ppo":
         assert demos is not None
@@ -228,6 +233,7 @@ def train(
         )
         result.bc_seconds = time.perf_counter() - t0
     callbacks.append(_CurveCallback(result, progress))
+    callbacks.extend(extra)
     t0 = time.perf_counter()
     try:
         model.learn(total_timesteps=config.steps, callback=CallbackList(callbacks))
