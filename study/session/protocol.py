@@ -1,0 +1,284 @@
+"""Study protocols: YAML to a validated, frozen ``Protocol``.
+
+A protocol names its conditions (each with Haru's agent as a player spec: ``s1``,
+``s2``, ``random`` or a model .zip path relative to the repository root), the rounds
+per condition, the points to win, the counterbalancing, the demographics asked, the
+participant-facing texts and the questionnaire given after each condition. Texts the
+participant reads may use ``{haru}`` (the neutral label, "Haru A"), ``{rounds}`` and
+``{points}``; they are checked never to name a condition, a model or a method.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import Field, ValidationInfo, field_validator, model_validator
+
+from study.session.instrument import Instrument, load_instrument
+from study.session.schema import SpecError, Strict, parse_yaml, read_yaml, validate
+
+__all__ = [
+    "Demographic",
+    "Condition",
+    "Counterbalance",
+    "ResponseModel",
+    "Protocol",
+    "load_protocol",
+    "protocol_from_text",
+    "resolve_agent",
+    "check_agents",
+    "search_roots",
+    "SCRIPTED_AGENTS",
+]
+
+ID = r"^[a-z][a-z0-9_]*$"
+SCRIPTED_AGENTS = ("s1", "s2", "random")
+REVEALING = ("gailhf", "gail", "ppo", "imitat", "self-learn", "self learn", "self_learn", "reinforcement")
+
+
+class Demographic(Strict):
+    """One registration question; never a name or contact detail."""
+
+    id: str = Field(pattern=ID)
+    prompt: str = Field(min_length=1)
+    kind: Literal["int", "choice", "text"] = "text"
+    min: int | None = None
+    max: int | None = None
+    choices: tuple[str, ...] = ()
+    optional: bool = False
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Demographic:
+        if self.kind == "choice" and len(self.choices) < 2:
+            raise ValueError(f"demographic {self.id!r} of kind choice needs at least two 'choices'")
+        if self.kind != "choice" and self.choices:
+            raise ValueError(f"demographic {self.id!r}: 'choices' only go with kind: choice")
+        if self.min is not None and self.max is not None and self.min > self.max:
+            raise ValueError(f"demographic {self.id!r}: min {self.min} is above max {self.max}")
+        return self
+
+
+class Condition(Strict):
+    """One experimental condition: which Haru plays. Its id stays in the data only."""
+
+    id: str = Field(pattern=ID)
+    agent: str = Field(min_length=1, description="s1, s2, random or a model .zip path")
+    note: str = Field(default="", description="for the researcher; never shown to participants")
+    instruction: str = Field(default="", description="shown to the participant before this condition")
+    strategy: Literal["s1", "s2"] | None = Field(
+        default=None, description="what simulated participants play here (default: their own strategy)"
+    )
+
+
+class Counterbalance(Strict):
+    """How condition orders are assigned across participants."""
+
+    scheme: Literal["permuted_blocks", "fixed"] = "permuted_blocks"
+    seed: int = Field(ge=0)
+
+
+class ResponseModel(Strict):
+    """How simulated participants answer: base + own offset + condition effect + noise, rounded, clipped."""
+
+    base: float = 4.0
+    participant_sd: float = Field(default=0.6, ge=0)
+    noise_sd: float = Field(default=0.8, ge=0)
+    effects: dict[str, dict[str, float]] = Field(default_factory=dict)
+
+
+class Protocol(Strict):
+    """A whole study session, validated."""
+
+    name: str = Field(pattern=ID)
+    title: str = Field(min_length=1)
+    version: int = Field(default=1, ge=1)
+    conditions: tuple[Condition, ...] = Field(min_length=1)
+    labels: tuple[str, ...] = ("Haru A", "Haru B", "Haru C", "Haru D")
+    rounds_per_condition: int = Field(ge=1, le=20)
+    points: int = Field(default=21, ge=1, le=21)
+    feedback: bool = False
+    counterbalance: Counterbalance
+    demographics: tuple[Demographic, ...] = ()
+    consent: str = Field(min_length=1)
+    briefing: str = Field(min_length=1)
+    condition_briefing: str = (
+        "Next you will play {rounds} round(s) with {haru}. The first to {points} points wins."
+    )
+    debriefing: str = Field(min_length=1)
+    instrument: Instrument | None = None
+    simulation: ResponseModel = ResponseModel()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _load_instrument(cls, data: Any, info: ValidationInfo) -> Any:
+        if isinstance(data, dict) and isinstance(data.get("instrument"), str):
+            roots = (info.context or {}).get("roots", search_roots(None))
+            path = _find(data["instrument"], roots)
+            if path is None:
+                raise ValueError(
+                    f"instrument file {data['instrument']} not found "
+                    f"(looked in {', '.join(map(str, roots))}); "
+                    "give a questionnaires/*.yaml path"
+                )
+            data = {**data, "instrument": load_instrument(path)}
+        return data
+
+    @field_validator("conditions")
+    @classmethod
+    def _unique_conditions(cls, conditions: tuple[Condition, ...]) -> tuple[Condition, ...]:
+        ids = [c.id for c in conditions]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"condition ids {ids} repeat; give each condition its own id")
+        return conditions
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Protocol:
+        if len(self.labels) < len(self.conditions) or len(set(self.labels)) != len(self.labels):
+            raise ValueError(
+                f"'labels' needs {len(self.conditions)} distinct neutral labels such as 'Haru A'"
+            )
+        ids = [d.id for d in self.demographics]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"demographic ids {ids} repeat; give each its own id")
+        known = {c.id for c in self.conditions}
+        for cond, items in self.simulation.effects.items():
+            if cond not in known:
+                raise ValueError(
+                    f"simulation.effects names condition {cond!r}; conditions are {sorted(known)}"
+                )
+            if self.instrument is not None:
+                unknown = sorted(set(items) - set(self.instrument.item_ids))
+                if unknown:
+                    raise ValueError(f"simulation.effects.{cond} names unknown item(s) {unknown}")
+        for name, text in self.participant_texts():
+            found = self._revealing(text)
+            if found:
+                raise ValueError(
+                    f"participant-facing text '{name}' mentions {found!r}; participants may only see the "
+                    "neutral labels ({haru}), never condition ids, models or methods"
+                )
+        return self
+
+    def participant_texts(self) -> list[tuple[str, str]]:
+        """(field, text) of everything the participant reads."""
+        texts = [("consent", self.consent), ("briefing", self.briefing)]
+        texts += [("condition_briefing", self.condition_briefing), ("debriefing", self.debriefing)]
+        texts += [(f"labels[{i}]", label) for i, label in enumerate(self.labels)]
+        texts += [(f"conditions[{c.id}].instruction", c.instruction) for c in self.conditions]
+        if self.instrument is not None:
+            texts.append(("instrument.title", self.instrument.title))
+            for section in self.instrument.sections:
+                texts += [("instrument section " + section.id, section.title + " " + section.intro)]
+                texts += [(f"instrument item {i.id}", f"{i.text} {i.low} {i.high}") for i in section.items]
+        return texts
+
+    def _revealing(self, text: str) -> str | None:
+        lower = text.lower()
+        words = set(REVEALING)
+        for cond in self.conditions:
+            words |= {cond.id, cond.id.replace("_", " "), cond.id.replace("_", "-")}
+            if cond.agent not in SCRIPTED_AGENTS:
+                words.add(Path(cond.agent).stem.lower())
+        for word in sorted(words):
+            if re.search(r"(?<![a-z])" + re.escape(word), lower):
+                return word
+        return None
+
+    @property
+    def condition_ids(self) -> tuple[str, ...]:
+        return tuple(c.id for c in self.conditions)
+
+    def condition(self, condition_id: str) -> Condition:
+        for cond in self.conditions:
+            if cond.id == condition_id:
+                return cond
+        raise ValueError(
+            f"protocol {self.name} has no condition {condition_id!r}; it has {self.condition_ids}"
+        )
+
+    def label(self, position: int) -> str:
+        """The neutral label of the condition played in ``position`` (0-based) of a session's order."""
+        return self.labels[position]
+
+    def fill(self, text: str, *, label: str = "") -> str:
+        """A participant-facing text with its placeholders filled."""
+        return (
+            text.replace("{haru}", label)
+            .replace("{rounds}", str(self.rounds_per_condition))
+            .replace("{points}", str(self.points))
+        )
+
+    def to_yaml(self) -> str:
+        """The protocol resolved (instrument inline), as stored with each session."""
+        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False, allow_unicode=True)
+
+
+def search_roots(protocol_file: str | Path | None) -> list[Path]:
+    """Where relative paths in a protocol are looked up: the repo root above it, cwd, the package's root."""
+    roots: list[Path] = []
+    if protocol_file is not None:
+        here = Path(protocol_file).resolve().parent
+        roots += [here.parent, here] if here.name == "protocols" else [here, here.parent]
+    roots += [Path.cwd(), Path(__file__).resolve().parents[2]]
+    unique: list[Path] = []
+    for root in roots:
+        if root not in unique:
+            unique.append(root)
+    return unique
+
+
+def _find(relative: str, roots: list[Path]) -> Path | None:
+    path = Path(relative)
+    if path.is_absolute():
+        return path if path.is_file() else None
+    for root in roots:
+        if (root / path).is_file():
+            return root / path
+    return None
+
+
+def resolve_agent(spec: str, roots: list[Path]) -> str:
+    """A player spec, a model path made absolute; ``ValueError`` if the model or its sidecar is missing."""
+    if spec in SCRIPTED_AGENTS:
+        return spec
+    path = _find(spec, roots)
+    if path is None:
+        where = ", ".join(str(r) for r in roots)
+        raise ValueError(
+            f"model file {spec} not found (looked in {where}); train it (haru train) or fix the agent's path"
+        )
+    if not path.with_suffix(".json").is_file():
+        raise ValueError(
+            f"model {path} has no sidecar {path.with_suffix('.json').name}; only models from haru train load"
+        )
+    return str(path)
+
+
+def check_agents(protocol: Protocol, roots: list[Path], source: str) -> dict[str, str]:
+    """Every condition's agent resolved (condition -> spec); one line naming the first that is missing."""
+    resolved: dict[str, str] = {}
+    for cond in protocol.conditions:
+        try:
+            resolved[cond.id] = resolve_agent(cond.agent, roots)
+        except ValueError as exc:
+            raise SpecError(f"{source}: condition '{cond.id}' agent: {exc}") from None
+    return resolved
+
+
+def protocol_from_text(text: str, source: str, roots: list[Path] | None = None) -> Protocol:
+    """A protocol from YAML text (``source`` names it in errors)."""
+    data = parse_yaml(text, source, "protocol")
+    return validate(Protocol, data, source, context={"roots": roots or search_roots(None)})
+
+
+def load_protocol(path: str | Path, *, agents: bool = True) -> Protocol:
+    """The protocol in a YAML file, validated; with ``agents`` every model file must exist too."""
+    data, _ = read_yaml(path, "protocol")
+    roots = search_roots(path)
+    protocol = validate(Protocol, data, str(path), context={"roots": roots})
+    if agents:
+        check_agents(protocol, roots, str(path))
+    return protocol
