@@ -119,10 +119,15 @@ class _Background(_Inline):
         self.thread.start()
 
     def submit(self, batch: list[tuple], feedback: tuple | None, score: tuple[int, int], wait: bool) -> None:
+        if not self.thread.is_alive():
+            if batch or feedback is not None:
+                raise StoreError(f"round {self.round_id}'s recorder is closed; start a new RoundRecorder")
+            return
         done = threading.Event()
         self.queue.put((batch, feedback, score, done))
-        if wait:
-            done.wait()
+        while wait and not done.wait(0.5):
+            if not self.thread.is_alive():  # pragma: no cover - the thread catches everything
+                raise StoreError(f"the writer of round {self.round_id} stopped; its last frames are lost")
 
     def _run(self) -> None:
         while (job := self.queue.get()) is not None:
@@ -134,9 +139,10 @@ class _Background(_Inline):
             done.set()
 
     def close(self) -> None:
-        self.queue.put(None)
-        self.thread.join()
-        self.conn.close()
+        if self.thread.is_alive():
+            self.queue.put(None)
+            self.thread.join()
+            self.conn.close()
 
 
 def _insert(
@@ -283,6 +289,16 @@ class RoundRecorder:
             error = error or exc
         if error is not None and not failed_before:  # after a first failure the match is already stopping
             raise error
+
+    def close(self) -> None:
+        """Commit what is buffered and stop the writer thread, without finishing the round.
+
+        ``on_end`` does this itself; call it when a recorder's match never ran.
+        """
+        try:
+            self.flush(wait=True)
+        finally:
+            self._writer.close()
 
     def flush(self, wait: bool = True) -> None:
         """Hand the buffered frames over; with ``wait``, return once they are committed."""

@@ -143,3 +143,14 @@ def test_an_exception_in_play_marks_the_round_interrupted(conn, session_id):
         )
     row = read.rounds(conn).iloc[0]
     assert row["status"] == "interrupted" and row["frames"] == 101
+
+
+def test_a_recorder_whose_match_never_ran_can_be_closed(conn, session_id):
+    import threading
+
+    recorder = RoundRecorder(conn, _round(conn, session_id))
+    assert any(t.name.startswith("haru-store-round-") for t in threading.enumerate())
+    recorder.close()
+    recorder.close()  # twice is fine
+    assert not any(t.name.startswith("haru-store-round-") for t in threading.enumerate())
+    assert read.rounds(conn).loc[0, "status"] == "running"  # the caller decides how it ends
