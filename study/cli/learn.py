@@ -150,6 +150,7 @@ def preliminary_cmd(
     steps: int | None = typer.Option(None, "--steps", help="env steps per training run"),
     seeds: int | None = typer.Option(None, "--seeds"),
     rounds: int | None = typer.Option(None, "--rounds", help="test rounds per model"),
+    players: str | None = typer.Option(None, "--players", help="comma-separated subset, e.g. S1,S2,P1"),
 ) -> None:
     """The preliminary study with simulated players (S1, S2, P1..P5): GAIL vs GAILHF vs demonstrations."""
     from study.learning.experiment import ExperimentConfig, run_preliminary

@@ -175,8 +175,8 @@ def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[
             entry[f"{method}_sd"] = float(np.std(scores, ddof=1)) if len(scores) > 1 else 0.0
             entry[f"{method}_fidelity"] = float(np.mean(fidelity))
         summary["players"][name] = entry
-    (out / "scores.csv").write_text("\n".join(score_rows) + "\n")
-    (out / "curves.csv").write_text("\n".join(curve_rows) + "\n")
+        (out / "scores.csv").write_text("\n".join(score_rows) + "\n")  # rewritten after each player
+        (out / "curves.csv").write_text("\n".join(curve_rows) + "\n")
     summary["seconds"] = round(time.perf_counter() - t_start, 1)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
