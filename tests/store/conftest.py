@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
 
 from study.store.db import open_db
 from study.store.records import add_participant, add_protocol, start_session
-
-HERE = Path(__file__).parent
-PYTHON = sys.executable
 
 
 @pytest.fixture

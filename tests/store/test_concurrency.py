@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from concurrent_writer import ANSWERS, FRAMES
-from conftest import HERE, PYTHON
 
 from study.store import read
 from study.store.db import open_db
+
+HERE = Path(__file__).resolve().parent  # the child scripts live here
+PYTHON = sys.executable
 
 
 @pytest.mark.parametrize("journal", ["wal", "delete"])  # one machine; stations on a network folder

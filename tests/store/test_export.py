@@ -9,7 +9,6 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import PYTHON
 
 from study.game.match import MatchConfig, play_match
 from study.game.players import make_player
@@ -28,6 +27,7 @@ from study.store.records import (
     start_session,
 )
 
+PYTHON = sys.executable
 YAML = "name: main\nconditions:\n  - imitated\n  - self_learned\n"
 
 

@@ -5,18 +5,20 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import textwrap
 from pathlib import Path
 
 import pytest
-from conftest import PYTHON
 
 from study.game.match import MatchConfig, play_match
 from study.game.players import make_player
 from study.store import read
 from study.store.db import StoreError, open_db, open_existing
 from study.store.records import RoundRecorder, record_answer, start_round
+
+PYTHON = sys.executable
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -5,12 +5,15 @@ from __future__ import annotations
 import random
 import signal
 import subprocess
+import sys
 import time
-
-from conftest import HERE, PYTHON
+from pathlib import Path
 
 from study.store.read import feedback_events, rounds
 from study.store.records import recover_interrupted
+
+HERE = Path(__file__).resolve().parent  # the child scripts live here
+PYTHON = sys.executable
 
 KILLS = 8
 MAX_LOST = 60  # one second of play at 60 fps
