@@ -43,6 +43,9 @@ def check(
     recover: bool = typer.Option(
         True, "--recover/--no-recover", help="Mark rounds left running by a dead process as interrupted."
     ),
+    other_hosts: bool = typer.Option(
+        False, help="Also mark rounds left running on other hosts (only when no other station is playing)."
+    ),
 ) -> None:
     """Integrity, rows per table, interrupted rounds and unfinished sessions; exit 1 on a problem."""
     from study.store.check import check_db
@@ -50,7 +53,7 @@ def check(
 
     conn, writable = open_existing(db)
     try:
-        report = check_db(conn, recover=recover and writable, strict=strict)
+        report = check_db(conn, recover=recover and writable, strict=strict, other_hosts=other_hosts)
     finally:
         conn.close()
     for line in report.lines():

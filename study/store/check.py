@@ -65,17 +65,21 @@ def _ids(ids: list[int]) -> str:
     return ", ".join(str(i) for i in ids)
 
 
-def check_db(conn: sqlite3.Connection, *, recover: bool = True, strict: bool = False) -> CheckReport:
+def check_db(
+    conn: sqlite3.Connection, *, recover: bool = True, strict: bool = False, other_hosts: bool = False
+) -> CheckReport:
     """Check the database; ``recover`` marks dead writers' rounds interrupted first.
 
     Problems are a failed integrity or foreign-key check and rounds found left
     running by a dead process; with ``strict`` also any interrupted round or
-    unfinished session.
+    unfinished session. ``other_hosts`` counts rounds running on other hosts as dead.
     """
     integrity = [str(r[0]) for r in conn.execute("PRAGMA integrity_check")]
     fk = len(conn.execute("PRAGMA foreign_key_check").fetchall())
     dead, elsewhere = stale_rounds(conn)
-    recovered = recover_interrupted(conn) if recover and dead else []
+    if other_hosts:
+        dead, elsewhere = sorted(dead + [rid for rid, _ in elsewhere]), []
+    recovered = recover_interrupted(conn, other_hosts=other_hosts) if recover and dead else []
     by_status = {r[0]: int(r[1]) for r in conn.execute("SELECT status, COUNT(*) FROM rounds GROUP BY status")}
     interrupted = [
         int(r[0]) for r in conn.execute("SELECT id FROM rounds WHERE status = 'interrupted' ORDER BY id")

@@ -206,6 +206,18 @@ def codebook_text(columns: dict[str, list[str]], *, parquet: bool) -> str:
     return "\n".join(lines)
 
 
+def _snapshot(conn: sqlite3.Connection) -> dict:
+    """Every table read in one read transaction: consistent even while a session writes."""
+    own = not conn.in_transaction
+    if own:
+        conn.execute("BEGIN")
+    try:
+        return {name: fn(conn) for name, fn in EXPORTS.items()}
+    finally:
+        if own:
+            conn.execute("COMMIT")
+
+
 def export(
     conn: sqlite3.Connection, out: str | Path, *, parquet: bool | None = None, simulated: bool = True
 ) -> list[Path]:
@@ -235,7 +247,7 @@ def export(
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise StoreError(f"cannot create the export folder {folder}: {exc.strerror}") from exc
-    tables = {name: fn(conn) for name, fn in EXPORTS.items()}
+    tables = _snapshot(conn)
     if not simulated:
         sim = set(tables["participants"].loc[tables["participants"]["simulated"], "participant"])
         rounds_sim = set(tables["rounds"].loc[tables["rounds"]["participant"].isin(sim), "round_id"])

@@ -80,13 +80,16 @@ def stale_rounds(conn: sqlite3.Connection) -> tuple[list[int], list[tuple[int, s
     return dead, elsewhere
 
 
-def recover_interrupted(conn: sqlite3.Connection) -> list[int]:
+def recover_interrupted(conn: sqlite3.Connection, *, other_hosts: bool = False) -> list[int]:
     """Mark ``interrupted`` the running rounds whose writing process on this host is gone; their ids.
 
     The score kept is the last one committed with the round's frames. Rounds written
-    on another host are left alone (run this there); a live writer's round is untouched.
+    on another host are left alone (run this there) unless ``other_hosts``: use that
+    only when no other station is playing. A live writer's round here is untouched.
     """
-    dead, _ = stale_rounds(conn)
+    dead, elsewhere = stale_rounds(conn)
+    if other_hosts:
+        dead = sorted(dead + [rid for rid, _ in elsewhere])
     if not dead:
         return []
     with write(conn, "cannot mark interrupted rounds in"):

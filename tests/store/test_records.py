@@ -177,3 +177,26 @@ def test_journal_mode_is_kept_in_the_file(tmp_path):
     later.close()
     with pytest.raises(StoreError, match="journal='fast'"):
         open_db(path, journal="fast")
+
+
+def test_rounds_of_other_hosts_are_recovered_only_when_asked(conn, session_id):
+    from study.store.check import check_db
+    from study.store.recovery import recover_interrupted
+
+    round_id = start_round(
+        conn,
+        session_id=session_id,
+        condition="imitated",
+        round_index=0,
+        model_id=None,
+        model_sha256=None,
+        agent="s1",
+    )
+    assert recover_interrupted(conn) == []  # this process is alive and writing it
+    conn.execute("UPDATE rounds SET writer_host = 'station-2' WHERE id = ?", (round_id,))
+    report = check_db(conn)
+    assert report.running_elsewhere == [(round_id, "station-2")] and not report.problems
+    assert any("running on host station-2" in line for line in report.lines())
+    report = check_db(conn, other_hosts=True)
+    assert report.recovered == [round_id] and report.problems
+    assert read.rounds(conn).loc[0, "status"] == "interrupted"
