@@ -156,9 +156,9 @@ def preliminary_cmd(
     from study.learning.experiment import ExperimentConfig, run_preliminary
 
     base = ExperimentConfig.quick() if quick else ExperimentConfig()
-    overrides = {
-        k: v for k, v in {"steps": steps, "seeds": seeds, "test_rounds": rounds}.items() if v is not None
-    }
+    chosen = tuple(p.strip() for p in players.split(",")) if players else None
+    given = {"steps": steps, "seeds": seeds, "test_rounds": rounds, "players": chosen}
+    overrides = {k: v for k, v in given.items() if v is not None}
     config = ExperimentConfig(**{**base.as_kwargs(), **overrides})
     summary = run_preliminary(config, out, log=typer.echo)
     typer.echo(json.dumps(summary))
