@@ -12,7 +12,7 @@ import sys
 
 import typer
 
-from study.cli import analyze, data, learn, play, session
+from study.cli import analyze, data, demo, learn, play, session
 
 __all__ = ["app", "main"]
 
@@ -24,7 +24,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-for module in (play, data, learn, session, analyze):
+for module in (play, demo, session, data, learn, analyze):
     module.register(app)
 
 

@@ -1,4 +1,4 @@
-"""``haru play`` and ``haru demo``."""
+"""``haru play``: a person (or a scripted player) against Haru."""
 
 from __future__ import annotations
 
@@ -65,25 +65,6 @@ def play(
         print(f"feedback given: {len(trajectory.feedback)}")
 
 
-def demo(
-    points: int = typer.Option(5, min=1, max=21, help="Points to win."),
-    seed: int = typer.Option(0, help="Seed."),
-) -> None:
-    """Run the embedded demo: a headless scripted match, Strategy 1 against Strategy 2."""
-    from study.game.match import MatchConfig, play_match
-    from study.game.players import make_player
-
-    trajectory = play_match(
-        make_player("s1", seed=seed),
-        make_player("s2", seed=seed + 1),
-        config=MatchConfig(points=points, seed=seed),
-    )
-    score_left, score_right = trajectory.final_score
-    print(f"demo: Haru (Strategy 1, left) vs simulated player (Strategy 2, right), {len(trajectory)} frames")
-    print(f"left {score_left} - {score_right} right")
-
-
 def register(app: typer.Typer) -> None:
-    """Add ``play`` and ``demo``."""
+    """Add ``play``."""
     app.command()(play)
-    app.command()(demo)
