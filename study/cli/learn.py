@@ -14,7 +14,14 @@ __all__ = ["register"]
 experiment_app = typer.Typer(help="Run the paper's experiments with simulated players.", no_args_is_help=True)
 
 
-def _load_data(demos: Path | None, db: Path | None, participant: str | None, simulate: str | None, seed: int):
+def _load_data(
+    demos: Path | None,
+    db: Path | None,
+    participant: str | None,
+    conditions: list[str] | None,
+    simulate: str | None,
+    seed: int,
+):
     """Demonstrations and feedback from a file, the store, or a simulated demonstrator; plus a data note."""
     from study.learning import data as d
 
@@ -22,8 +29,18 @@ def _load_data(demos: Path | None, db: Path | None, participant: str | None, sim
         demo, fb = d.load_npz(demos)
         return demo, fb, {"demonstrations": str(demos), "simulated": demo.simulated}
     if db is not None:
-        demo, fb = d.from_store(db, participant=participant)
-        return demo, fb, {"db": str(db), "participant": participant, "simulated": False}
+        demo, fb = d.from_store(db, participant=participant, conditions=conditions)
+        note = {
+            "db": str(db),
+            "participant": participant,
+            "conditions": conditions or None,
+            "rounds": len(demo.round_starts),
+            "source": demo.source,
+            "frames": len(demo.states),
+            "feedback_samples": len(fb.values),
+            "simulated": demo.simulated,
+        }
+        return demo, fb, note
     if simulate is not None:
         from study.learning.simulated import record_demonstrations
 
@@ -45,7 +62,12 @@ def train_cmd(
     db: Path | None = typer.Option(
         None, "--db", help="study database: read demonstrations/feedback, store the run"
     ),
-    participant: str | None = typer.Option(None, "--participant"),
+    participant: str | None = typer.Option(
+        None, "--participant", help="with --db: whose rounds to learn from"
+    ),
+    condition: list[str] = typer.Option(
+        None, "--condition", help="with --db: only rounds of this condition (repeatable), e.g. strategy_1"
+    ),
     simulate: str | None = typer.Option(
         None, "--simulate", help="s1/s2: record 4 rounds of a simulated demonstrator"
     ),
@@ -57,6 +79,7 @@ def train_cmd(
     ),
     n_envs: int = typer.Option(2, "--n-envs"),
     frame_skip: int = typer.Option(4, "--frame-skip"),
+    points: int = typer.Option(5, "--points", help="points that end a training episode"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Train Haru by GAIL, GAILHF or self-learned PPO and save the model with its sidecar."""
@@ -69,7 +92,8 @@ def train_cmd(
         raise ValueError(f"--steps {steps} must be a positive number of env steps")
     if simulate is not None and simulate not in ("s1", "s2"):
         raise ValueError(f"--simulate {simulate!r}: use s1 or s2")
-    demo, fb, note = _load_data(demos, db if method != "ppo" else None, participant, simulate, seed)
+    source_db = db if method != "ppo" else None
+    demo, fb, note = _load_data(demos, source_db, participant, list(condition or []), simulate, seed)
     if method != "ppo" and demo is None:
         raise ValueError(f"{method} needs demonstrations: give --demos FILE, --db DB or --simulate s1|s2")
     strategy = feedback or simulate
@@ -79,7 +103,7 @@ def train_cmd(
         steps=steps,
         seed=seed,
         n_envs=n_envs,
-        env=EnvConfig(opponents=opponents, frame_skip=frame_skip),
+        env=EnvConfig(opponents=opponents, frame_skip=frame_skip, points=points),
         feedback_strategy=strategy if method == "gailhf" else None,
         **({"ppo": _imitation_ppo()} if method != "ppo" else {}),
     )
@@ -103,7 +127,10 @@ def train_cmd(
     meta = save_model(result, out, name=out.stem, data=note, command=command)
     write_curve_csv(out.with_suffix(".csv"), result.curve, method=method, strategy=simulate or "-", seed=seed)
     if db is not None:
-        record_run(db, meta, out, result.curve, strategy=simulate, seed=seed)
+        model_id, run_id = record_run(
+            db, meta, out, result.curve, strategy=participant or simulate, seed=seed
+        )
+        typer.echo(f"{db}: model {model_id}, training run {run_id} with {len(result.curve)} curve points")
     typer.echo(
         f"{out}: {result.steps_per_s:.0f} steps/s, {len(result.curve)} episodes, "
         f"last evaluation {result.evals[-1] if result.evals else '-'}; sha256 {meta['sha256'][:12]}"

@@ -161,21 +161,41 @@ def load_npz(path: str | Path) -> tuple[Demonstrations, Feedback]:
     return demos, fb
 
 
-def from_store(db: str | Path, *, participant: str | None = None) -> tuple[Demonstrations, Feedback]:
-    """Demonstrations and feedback of a participant from the study database."""
+def from_store(
+    db: str | Path, *, participant: str | None = None, conditions: list[str] | None = None
+) -> tuple[Demonstrations, Feedback]:
+    """Demonstrations (split into their recorded rounds) and feedback of a participant from the store.
+
+    Only rounds of ``conditions`` are used when given; rounds still ``running`` are left out.
+    """
     from study.store.db import open_db
-    from study.store.read import demonstrations, feedback
+    from study.store.read import demonstrations, feedback, rounds, sessions
 
     conn = open_db(db, create=False)
     try:
-        states, actions = demonstrations(conn, participant=participant)
-        fstates, values = feedback(conn, participant=participant)
+        table = rounds(conn)
+        if participant is not None:
+            table = table[table["participant"] == participant]
+        if conditions:
+            table = table[table["condition"].isin(list(conditions))]
+        table = table[(table["status"] != "running") & (table["frames"] > 0)]
+        ids = [int(i) for i in table["round_id"]]
+        parts = [demonstrations(conn, round_ids=[i]) for i in ids]
+        fstates, values = feedback(conn, round_ids=ids)
+        flags = sessions(conn).set_index("session_id")["simulated"]
+        simulated = bool(ids) and all(bool(flags[int(sid)]) for sid in table["session_id"])
     finally:
         conn.close()
-    if len(states) == 0:
-        raise ValueError(f"no demonstrations for participant {participant!r} in {db}; record rounds first")
+    if not parts:
+        who = f"participant {participant!r}" if participant else "any participant"
+        raise ValueError(f"no recorded rounds of {who} in {db}; record rounds first (haru session run)")
+    starts = np.cumsum([0] + [len(a) for _, a in parts[:-1]])
     demos = Demonstrations(
-        np.asarray(states, np.float32), np.asarray(actions, np.int64), np.array([0]), source=str(db)
+        np.concatenate([s for s, _ in parts]).astype(np.float32),
+        np.concatenate([a for _, a in parts]).astype(np.int64),
+        starts,
+        simulated=simulated,
+        source=f"{db} rounds {ids}",
     )
     fstates = np.asarray(fstates, np.float32).reshape(-1, STATE_DIM)
-    return demos, Feedback(fstates, np.asarray(values, np.float32))
+    return demos, Feedback(fstates, np.asarray(values, np.float32), simulated=simulated)

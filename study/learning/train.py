@@ -321,10 +321,18 @@ def record_run(
         run_id = add_training_run(
             conn, model_id=model_id, method=meta["kind"], strategy=strategy, seed=seed, config=meta["config"]
         )
-        add_curve_points(conn, run_id, [(int(s), float(r)) for s, r in curve])
+        add_curve_points(conn, run_id, _one_point_per_step(curve))
     finally:
         conn.close()
     return model_id, run_id
+
+
+def _one_point_per_step(curve: list[tuple[int, float]]) -> list[tuple[int, float]]:
+    """One curve point per step: parallel envs' episodes ending on one step are averaged (the store's key)."""
+    by_step: dict[int, list[float]] = {}
+    for step, reward in curve:
+        by_step.setdefault(int(step), []).append(float(reward))
+    return [(s, float(np.mean(r))) for s, r in sorted(by_step.items())]
 
 
 def write_curve_csv(
