@@ -192,14 +192,17 @@ def _connect(path: str, *, readonly: bool, busy_timeout: float, journal: str | N
 
 
 def _check_writable(file: Path) -> None:
-    """Refuse at once a file SQLite could only open read-only (it tries O_RDWR the same way)."""
-    try:
-        os.close(os.open(file, os.O_RDWR))
-    except OSError as exc:
+    """Refuse at once a file SQLite could only open read-only.
+
+    ``os.access``, never ``open``/``close``: closing any descriptor of the file drops all of
+    this process's POSIX locks on it, those of its open connections included; a reader in
+    another process then took itself for the last user and deleted the WAL under us.
+    """
+    if not os.access(file, os.W_OK):
         raise StoreError(
-            f"cannot open {file} for writing: the file is read-only ({exc.strerror}); make it and its folder "
+            f"cannot open {file} for writing: the file is read-only; make it and its folder "
             "writable (chmod u+w) or give --db a writable path (data already saved is kept)"
-        ) from exc
+        )
 
 
 def open_db(
