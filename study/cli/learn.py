@@ -140,7 +140,7 @@ def train_cmd(
 def _imitation_ppo():
     from study.learning.config import PPOConfig
 
-    return PPOConfig(learning_rate=1e-4, ent_coef=0.0)
+    return PPOConfig(ent_coef=0.0)  # lr 3e-4: at 1e-4 PPO moved the policy less than the BC anchor did
 
 
 def evaluate_cmd(

@@ -10,7 +10,9 @@
   demonstrations versus that rollout's pairs, and H is refitted on its buffer.
 
 ``gail`` is D's reward alone; ``gailhf`` adds the human reward (raw feedback, then
-H's prediction once ``threshold`` samples exist).
+H(s') once ``threshold`` samples exist). A simulated evaluator judges the action
+taken in state s; the sample kept is [s', r_h] with s' the state the action led to,
+as a person watching the game labels what they see.
 """
 
 from __future__ import annotations
@@ -69,16 +71,17 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         human = None
         if self.human is not None:
             states = np.stack([info["state"] for info in infos])
+            after = np.stack([info.get("next_state", info["state"]) for info in infos])
             raw = np.zeros(len(infos), np.float32)
             for i, source in enumerate(self.sources):
                 value = source.poll(0, states[i], int(self.actions[i]))
-                if value:
+                if value:  # judged on (s, a); stored as the sample [s', r_h]
                     raw[i] = float(value)
-                    self.human.add(states[i : i + 1], raw[i : i + 1])
+                    self.human.add(after[i : i + 1], raw[i : i + 1])
                     self.labels_given += 1
                 if dones[i] and hasattr(source, "reset"):
                     source.reset()
-            human = self.human.reward(states, raw)
+            human = self.human.reward(after, raw)
         reward = combine_rewards(disc, human)
         for i, info in enumerate(infos):
             info["game_reward"] = float(game_reward[i])
@@ -93,9 +96,10 @@ class AdversarialCallback(BaseCallback):
     """After each PPO rollout: update D on demonstrations vs the rollout, refit H.
 
     With ``anchor`` (demonstrated observations and actions) and ``anchor_steps`` > 0,
-    the policy also takes that many behaviour-cloning mini-batch steps before each
-    rollout, which keeps PPO's early, noisy updates (its critic starts untrained)
-    from erasing the warm start.
+    the policy also takes up to that many behaviour-cloning mini-batch steps before
+    each rollout, which keeps PPO's early, noisy updates (its critic starts
+    untrained) from erasing the warm start; the count fades to 0 at ``anchor_until``
+    (a fraction of ``total_steps``), after which the learned reward alone drives PPO.
     """
 
     def __init__(
@@ -105,6 +109,8 @@ class AdversarialCallback(BaseCallback):
         anchor: tuple[np.ndarray, np.ndarray] | None = None,
         anchor_steps: int = 0,
         anchor_lr: float = 3e-4,
+        anchor_until: float = 1.0,
+        total_steps: int = 0,
         batch_size: int = 256,
         seed: int = 0,
         verbose: int = 0,
@@ -114,12 +120,24 @@ class AdversarialCallback(BaseCallback):
         self.anchor = anchor
         self.anchor_steps = anchor_steps
         self.anchor_lr = anchor_lr
+        self.anchor_until = anchor_until
+        self.total_steps = total_steps
         self.batch_size = batch_size
         self.rng = np.random.default_rng(seed)
         self.opt = None
 
-    def _on_rollout_start(self) -> None:
+    def anchor_steps_now(self) -> int:
+        """BC steps for the coming rollout: ``anchor_steps`` fading linearly to 0 at ``anchor_until``."""
         if self.anchor is None or self.anchor_steps <= 0:
+            return 0
+        if self.total_steps <= 0:
+            return self.anchor_steps
+        left = 1.0 - self.num_timesteps / (self.anchor_until * self.total_steps)
+        return max(0, round(self.anchor_steps * left))
+
+    def _on_rollout_start(self) -> None:
+        steps = self.anchor_steps_now()
+        if steps <= 0:
             return
         import torch
 
@@ -129,7 +147,7 @@ class AdversarialCallback(BaseCallback):
         obs = torch.as_tensor(self.anchor[0], dtype=torch.float32)
         act = torch.as_tensor(self.anchor[1], dtype=torch.long)
         policy.set_training_mode(True)
-        for _ in range(self.anchor_steps):
+        for _ in range(steps):
             idx = torch.as_tensor(self.rng.integers(0, len(obs), self.batch_size))
             _, log_prob, _ = policy.evaluate_actions(obs[idx], act[idx])
             loss = -log_prob.mean()
@@ -151,6 +169,7 @@ class AdversarialCallback(BaseCallback):
         self.logger.record("train/disc_acc", stats["disc_acc"])
         human = self.reward_env.human
         if human is not None:
-            if len(human) >= human.config.threshold:
-                self.logger.record("train/human_loss", human.fit())
+            if len(human) >= human.config.threshold:  # a longer first fit at the switch to H(s')
+                steps = None if human.predicting else 4 * human.config.steps_per_fit
+                self.logger.record("train/human_loss", human.fit(steps))
             self.logger.record("train/human_samples", len(human))

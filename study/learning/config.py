@@ -39,8 +39,9 @@ class BCConfig:
     epochs: int = 30
     batch_size: int = 256
     lr: float = 1e-3
-    anchor_steps: int = 10  # BC mini-batch steps before each PPO rollout (0: warm start only)
+    anchor_steps: int = 10  # BC mini-batch steps before each early PPO rollout (0: warm start only)
     anchor_lr: float = 3e-4
+    anchor_until: float = 0.5  # fraction of training over which the anchor fades to 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,12 +58,21 @@ class TrainConfig:
     bc: BCConfig | None = field(default_factory=BCConfig)  # None: no warm start
     disc: DiscConfig = field(default_factory=DiscConfig)
     human: HumanRewardConfig = field(default_factory=HumanRewardConfig)
-    feedback_rate: float = 0.05  # simulated evaluator: chance of a label per step
+    feedback_rate: float | None = None  # simulated evaluator's chance of a label per step (None: auto)
     feedback_mistakes: float = 0.0
     feedback_budget: int | None = 200  # labels the simulated evaluator gives in all
     feedback_strategy: str | None = None  # simulated evaluator's strategy; None: no online feedback
     eval_every: int = 10_000  # steps between periodic evaluations
     eval_rounds: int = 2
+
+    def evaluator_rate(self) -> float:
+        """The evaluator's label rate: given, or one that spends the budget in about the first
+        quarter of training (balls are in play most of the time), so H(s') drives the rest."""
+        if self.feedback_rate is not None:
+            return self.feedback_rate
+        if self.feedback_budget is None:
+            return 0.05
+        return min(1.0, 5.0 * self.feedback_budget / self.steps)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:

@@ -8,7 +8,8 @@ opponent acts every frame, as in a live match.
 Reward: the game's, ``+1`` for a point Haru wins and ``-1`` for a point it loses,
 read from the score counters (PettingZoo's extra serve-timer penalties are not
 points and are left out). ``info`` carries ``game_reward`` and ``state``, the raw ego
-state on which this step's action was chosen (for feedback sources). An episode ends
+state on which this step's action was chosen (for feedback sources), and ``next_state``,
+the ego state the action led to (the labelled state s' of the feedback). An episode ends
 when a side reaches ``points`` or is truncated after ``max_frames`` frames.
 """
 
@@ -100,7 +101,7 @@ class PongEnv(gym.Env):
                 break
         truncated = not terminated and self.frames >= self.config.max_frames
         state = self.game.state("left")
-        info = {"game_reward": reward, "state": decided_on, "score": self.score}
+        info = {"game_reward": reward, "state": decided_on, "next_state": state, "score": self.score}
         return observation(state), reward, terminated, truncated, info
 
     def close(self) -> None:

@@ -71,7 +71,7 @@ class ExperimentConfig:
     test_rounds: int = 50
     demo_rounds: int = 4
     feedback_labels: int = 200
-    feedback_rate: float = 0.05
+    feedback_rate: float | None = None  # None: the budget is spent in about the first quarter
     points: int = 5
     max_frames: int = 6000
     n_envs: int = 2
@@ -137,7 +137,7 @@ def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[
                     n_envs=config.n_envs,
                     subproc=config.subproc,
                     env=EnvConfig(opponents=("s1", "s2"), points=config.points, max_frames=config.max_frames),
-                    ppo=PPOConfig(learning_rate=1e-4, ent_coef=0.0),
+                    ppo=PPOConfig(ent_coef=0.0),
                     bc=BCConfig(),
                     feedback_strategy=player.strategy if method == "gailhf" else None,
                     feedback_rate=config.feedback_rate,

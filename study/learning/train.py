@@ -180,7 +180,7 @@ def train(
                     SimulatedEvaluator(
                         EvaluatorConfig(
                             strategy=config.feedback_strategy,
-                            rate=config.feedback_rate,
+                            rate=config.evaluator_rate(),
                             mistake_rate=config.feedback_mistakes,
                             budget=per_env,
                             seed=config.seed * 31 + i,
@@ -197,6 +197,8 @@ def train(
                 anchor=result_demo if bc is not None else None,
                 anchor_steps=bc.anchor_steps if bc is not None else 0,
                 anchor_lr=bc.anchor_lr if bc is not None else 0.0,
+                anchor_until=bc.anchor_until if bc is not None else 1.0,
+                total_steps=config.steps,
                 batch_size=bc.batch_size if bc is not None else 256,
                 seed=config.seed,
             )

@@ -93,13 +93,15 @@ def test_learned_reward_is_disc_plus_human_and_keeps_game_reward(s1_demos):
     env = LearnedRewardVecEnv(venv, discriminator=disc, human=human, sources=[source])
     obs = env.reset()
     rng = np.random.default_rng(0)
-    total_game, given = 0.0, 0
+    total_game, given, labelled = 0.0, 0, []
     for _ in range(300):
         a = rng.integers(0, 4, size=1)
         expected_disc = disc.reward(obs, a)
         obs, reward, dones, infos = env.step(a)
         raw = infos[0]["human_reward"]
         given += raw != 0
+        if raw != 0:
+            labelled.append(infos[0]["next_state"])
         np.testing.assert_allclose(reward, combine_rewards(expected_disc, np.array([raw])), rtol=1e-6)
         assert infos[0]["disc_reward"] == expected_disc[0]
         total_game += infos[0]["game_reward"]
@@ -107,6 +109,7 @@ def test_learned_reward_is_disc_plus_human_and_keeps_game_reward(s1_demos):
             total_game = 0.0
     assert given > 50 and len(human) == given and env.labels_given == given
     np.testing.assert_allclose(np.abs(human.values), 0.1)
+    np.testing.assert_array_equal(human.states, np.stack(labelled))  # samples [s', r_h]
     venv.close()
 
 
@@ -122,3 +125,15 @@ def test_simulated_evaluator_agrees_with_its_strategy_and_is_simulated():
     assert flips.poll(0, state, 3) == -0.1
     capped = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, budget=2, seed=0))
     assert [capped.poll(i, state, 3) for i in range(4)] == [0.1, 0.1, None, None]
+
+
+def test_bc_anchor_fades_out_over_its_share_of_training():
+    from study.learning.adversarial import AdversarialCallback
+
+    anchor = (np.zeros((4, 9), np.float32), np.zeros(4, np.int64))
+    cb = AdversarialCallback(None, anchor=anchor, anchor_steps=10, anchor_until=0.5, total_steps=1000)
+    seen = []
+    for t in (0, 250, 499, 500, 900):
+        cb.num_timesteps = t
+        seen.append(cb.anchor_steps_now())
+    assert seen == [10, 5, 0, 0, 0]

@@ -1,0 +1,135 @@
+"""Why (or whether) human feedback changes GAILHF: reward scales, BC anchor vs PPO, labels over time.
+
+Trains one GAILHF run on a simulated player's demonstrations and prints, per quarter
+of training: D's reward (mean, sd), the human reward (share of steps with one, mean
+|r_h|, H's predictions once used), the reward normaliser's scale, labels given, and
+the policy change (mean KL on demonstrated states) from the per-rollout BC anchor
+steps versus from PPO's update. Example::
+
+    python bench/learning_feedback.py --player S1 --steps 6000 --anchor-steps 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
+from study.game.pong import observation
+from study.learning import adversarial
+from study.learning.config import BCConfig, PPOConfig, TrainConfig
+from study.learning.data import decision_pairs, from_trajectories
+from study.learning.env import EnvConfig
+from study.learning.experiment import PLAYERS
+from study.learning.simulated import record_demonstrations
+from study.learning.train import train
+
+
+def _probs(policy, obs: torch.Tensor) -> torch.Tensor:
+    with torch.no_grad():
+        return policy.get_distribution(obs).distribution.probs
+
+
+def _kl(p: torch.Tensor, q: torch.Tensor) -> float:
+    return float((p * (p.clamp_min(1e-8).log() - q.clamp_min(1e-8).log())).sum(-1).mean())
+
+
+class Probe(BaseCallback):
+    """Collects per-step reward parts and per-rollout policy changes."""
+
+    def __init__(self, demo_obs: np.ndarray) -> None:
+        super().__init__()
+        self.obs = torch.as_tensor(demo_obs[:2000])
+        self.rows: list[dict] = []
+        self.kl_anchor: list[float] = []
+        self.kl_ppo: list[float] = []
+        self.after_anchor: torch.Tensor | None = None
+        self.before_anchor: torch.Tensor | None = None
+
+    def _on_rollout_start(self) -> None:  # runs after the anchor steps of this rollout
+        now = _probs(self.model.policy, self.obs)
+        if self.before_anchor is not None:
+            self.kl_anchor.append(_kl(self.before_anchor, now))
+        if self.after_anchor is not None and self.before_anchor is not None:
+            self.kl_ppo.append(_kl(self.after_anchor, self.before_anchor))
+        self.after_anchor = now
+
+    def _on_step(self) -> bool:
+        venv = self.model.get_env()
+        norm = getattr(venv, "ret_rms", None)
+        scale = 1.0 / np.sqrt(norm.var + 1e-8) if norm is not None else 1.0
+        for info in self.locals["infos"]:
+            self.rows.append(
+                {
+                    "step": self.num_timesteps,
+                    "disc": info["disc_reward"],
+                    "human": info.get("human_reward", 0.0),
+                    "scale": float(scale),
+                }
+            )
+        return True
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--player", default="S1")
+    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--anchor-steps", type=int, default=BCConfig().anchor_steps)
+    ap.add_argument("--rate", type=float, default=None, help="label rate (default: TrainConfig's auto)")
+    ap.add_argument("--lr", type=float, default=1e-4, help="PPO learning rate")
+    args = ap.parse_args()
+    player = {p.name: p for p in PLAYERS}[args.player]
+    trajs = record_demonstrations(player.strategy, rounds=4, seed=1, player_config=player.scripted())
+    demos = from_trajectories(trajs)
+    probe = Probe(observation(decision_pairs(demos, 4)[0]))
+    # see the policy just before each rollout's anchor steps
+    original = adversarial.AdversarialCallback._on_rollout_start
+
+    def hooked(self):
+        probe.before_anchor = _probs(self.model.policy, probe.obs)
+        original(self)
+
+    adversarial.AdversarialCallback._on_rollout_start = hooked
+    cfg = TrainConfig(
+        method="gailhf",
+        steps=args.steps,
+        seed=args.seed,
+        env=EnvConfig(opponents=("s1", "s2")),
+        ppo=PPOConfig(learning_rate=args.lr, ent_coef=0.0),
+        bc=BCConfig(anchor_steps=args.anchor_steps),
+        feedback_strategy=player.strategy,
+        feedback_rate=args.rate,
+        feedback_mistakes=player.mistake_rate,
+        eval_every=0,
+    )
+    result = train(cfg, demos, callbacks=[probe])
+    rows = probe.rows
+    steps = np.array([r["step"] for r in rows])
+    disc = np.array([r["disc"] for r in rows])
+    human = np.array([r["human"] for r in rows])
+    scale = np.array([r["scale"] for r in rows])
+    out = {"labels_given": result.feedback_labels, "quarters": []}
+    for q in range(4):
+        m = (steps > q * args.steps / 4) & (steps <= (q + 1) * args.steps / 4)
+        out["quarters"].append(
+            {
+                "steps": f"{q * args.steps // 4}-{(q + 1) * args.steps // 4}",
+                "disc_mean": round(float(disc[m].mean()), 4),
+                "disc_sd": round(float(disc[m].std()), 4),
+                "human_nonzero": round(float((human[m] != 0).mean()), 4),
+                "human_abs_mean": round(float(np.abs(human[m]).mean()), 4),
+                "human_sd": round(float(human[m].std()), 4),
+                "norm_scale": round(float(scale[m].mean()), 4),
+            }
+        )
+    out["kl_anchor_mean"] = float(np.mean(probe.kl_anchor)) if probe.kl_anchor else None
+    out["kl_ppo_mean"] = float(np.mean(probe.kl_ppo)) if probe.kl_ppo else None
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
