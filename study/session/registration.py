@@ -64,9 +64,14 @@ def register(
     *,
     seed: int | None = None,
 ) -> Session:
-    """Consent, demographics, then a new session with its counterbalanced order (all stored)."""
+    """Consent, demographics, then a new session with its counterbalanced order (all stored).
+
+    Taking the order and storing the session are one ``BEGIN IMMEDIATE`` transaction:
+    registrations on one database from several processes at once are serialised, so
+    each takes its own slot of the counterbalancing.
+    """
     from study.store import read, records
-    from study.store.db import now
+    from study.store.db import now, write
 
     simulated = bool(frontend.simulated)
     check_participant_id(participant, simulated=simulated)
@@ -77,30 +82,36 @@ def register(
         raise SessionAbandoned(f"{participant} did not give consent; nothing was stored")
     consent_time = now()
     demographics = frontend.demographics(protocol.demographics)
-    protocol_id = records.add_protocol(conn, name=protocol.name, yaml_text=protocol.to_yaml())
-    assignment = assign(
-        protocol.condition_ids,
-        seed=protocol.counterbalance.seed,
-        scheme=protocol.counterbalance.scheme,
-        taken=taken_orders(conn, protocol.name),
-    )
     session_seed = secrets.randbelow(2**31) if seed is None else int(seed)
-    records.add_participant(
-        conn,
-        participant=participant,
-        demographics=demographics,
-        consent_time=consent_time,
-        simulated=simulated,
-    )
-    session_id = records.start_session(
-        conn,
-        participant=participant,
-        protocol_id=protocol_id,
-        order=list(assignment.order),
-        seed=session_seed,
-        simulated=simulated,
-    )
-    records.log_step(conn, session_id, f"registered:slot={assignment.slot}")
+    # One write transaction from reading the orders taken to storing the new session, so two
+    # stations registering at the same moment never both take the same slot of the sequence.
+    with write(conn, "cannot register the participant in"):
+        existing = read.session_for(conn, participant)
+        if existing is not None:
+            raise ValueError(existing_message(participant, existing["status"]))
+        protocol_id = records.add_protocol(conn, name=protocol.name, yaml_text=protocol.to_yaml())
+        assignment = assign(
+            protocol.condition_ids,
+            seed=protocol.counterbalance.seed,
+            scheme=protocol.counterbalance.scheme,
+            taken=taken_orders(conn, protocol.name),
+        )
+        records.add_participant(
+            conn,
+            participant=participant,
+            demographics=demographics,
+            consent_time=consent_time,
+            simulated=simulated,
+        )
+        session_id = records.start_session(
+            conn,
+            participant=participant,
+            protocol_id=protocol_id,
+            order=list(assignment.order),
+            seed=session_seed,
+            simulated=simulated,
+        )
+        records.log_step(conn, session_id, f"registered:slot={assignment.slot}")
     return Session(session_id, participant, assignment.order, session_seed, simulated, protocol_id)
 
 
