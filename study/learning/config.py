@@ -41,7 +41,8 @@ class BCConfig:
     lr: float = 1e-3
     anchor_steps: int = 10  # BC mini-batch steps before each early PPO rollout (0: warm start only)
     anchor_lr: float = 3e-4
-    anchor_until: float = 0.5  # fraction of training over which the anchor fades to 0
+    anchor_until: float | None = None  # fade the anchor to 0 by this fraction of training (None: never;
+    # fading by 0.5 let S1's GAIL drift to fidelity 0.00 on D's weak reward)
 
 
 @dataclass(frozen=True, slots=True)

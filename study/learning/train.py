@@ -197,7 +197,7 @@ def train(
                 anchor=result_demo if bc is not None else None,
                 anchor_steps=bc.anchor_steps if bc is not None else 0,
                 anchor_lr=bc.anchor_lr if bc is not None else 0.0,
-                anchor_until=bc.anchor_until if bc is not None else 1.0,
+                anchor_until=bc.anchor_until if bc is not None and bc.anchor_until else float("inf"),
                 total_steps=config.steps,
                 batch_size=bc.batch_size if bc is not None else 256,
                 seed=config.seed,
