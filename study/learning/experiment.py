@@ -82,13 +82,14 @@ class ExperimentConfig:
         """A tiny budget that runs every step of the study in well under a minute."""
         return cls(
             players=("S1", "P2"),
-            steps=512,
+            steps=384,
             seeds=1,
             test_rounds=2,
             demo_rounds=2,
             feedback_labels=20,
             feedback_rate=0.2,
-            max_frames=1500,
+            points=2,
+            max_frames=1200,
             n_envs=1,
             subproc=False,
         )

@@ -67,7 +67,7 @@ def test_store_rounds_stay_separate_rounds(study_db):
 def test_train_from_the_store_records_model_run_and_curve(study_db, tmp_path):
     out = tmp_path / "haru_gailhf_sim001.zip"
     args = ["train", "gailhf", "--db", str(study_db), "--participant", "SIM001", "--condition", "strategy_1"]
-    args += ["--steps", "512", "--n-envs", "1", "--points", "1", "--out", str(out), "--no-progress"]
+    args += ["--steps", "384", "--n-envs", "1", "--points", "1", "--out", str(out), "--no-progress"]
     run = CliRunner().invoke(app, args)
     assert run.exit_code == 0, (run.output, run.exception)
     conn = open_db(study_db, create=False)
@@ -79,7 +79,7 @@ def test_train_from_the_store_records_model_run_and_curve(study_db, tmp_path):
     data = json.loads(model["data"])
     assert data["participant"] == "SIM001" and data["rounds"] == 2 and data["simulated"] is True
     assert data["feedback_samples"] > 0 and data["conditions"] == ["strategy_1"]
-    assert json.loads(model["config"])["steps"] == 512
+    assert json.loads(model["config"])["steps"] == 384
     assert json.loads(model["metrics"])["bc_accuracy"] is not None
     run_row = runs.iloc[0]
     assert run_row["model_id"] == model["model_id"] and run_row["method"] == "gailhf"

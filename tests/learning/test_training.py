@@ -14,6 +14,7 @@ from study.game.match import MatchConfig, play_match
 from study.game.players import ModelFileError, PolicyPlayer, ScriptedConfig, Strategy1, Strategy2
 from study.game.pong import observation
 from study.learning.config import PPOConfig, TrainConfig
+from study.learning.data import save_npz
 from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
 from study.learning.fidelity import default_classifier, round_features
@@ -115,30 +116,30 @@ def test_cli_bad_input_gives_one_clear_line(tmp_path):
     assert nodemo.returncode == 2 and "needs demonstrations" in nodemo.stderr
 
 
+def _cli(*args: str):
+    """The ``haru`` app run in this process (same commands and options, no interpreter start-up)."""
+    from typer.testing import CliRunner
+
+    from study.cli import app
+
+    return CliRunner().invoke(app, list(args))
+
+
 @pytest.mark.slow
-def test_cli_train_then_evaluate_json(tmp_path):
+def test_cli_train_then_evaluate_json(tmp_path, monkeypatch, s1_demos):
     out = tmp_path / "haru_gailhf_s1.zip"
-    run = _haru(
-        "train",
-        "gailhf",
-        "--simulate",
-        "s1",
-        "--steps",
-        "512",
-        "--seed",
-        "0",
-        "--n-envs",
-        "1",
-        "--out",
-        str(out),
-        "--no-progress",
-    )
-    assert run.returncode == 0, run.stderr
+    save_npz(tmp_path / "demos.npz", s1_demos)
+    args = ["train", "gailhf", "--demos", str(tmp_path / "demos.npz"), "--feedback", "s1", "--steps", "256"]
+    args += ["--seed", "0", "--n-envs", "1", "--points", "1", "--out", str(out), "--no-progress"]
+    monkeypatch.setattr(sys, "argv", ["haru", *args])
+    run = _cli(*args)
+    assert run.exit_code == 0, (run.output, run.exception)
     side = json.loads(out.with_suffix(".json").read_text())
-    assert side["data"]["simulated"] is True and "--simulate s1" in side["command"]
+    assert side["data"]["simulated"] is True and side["config"]["env"]["points"] == 1
+    assert "--feedback s1" in side["command"] and side["metrics"]["feedback_labels"] > 0
     assert out.with_suffix(".csv").read_text().startswith("method,strategy,seed,step,episode_reward")
-    ev = _haru("evaluate", str(out), "--opponent", "s2", "--rounds", "2", "--points", "1", "--json")
-    assert ev.returncode == 0, ev.stderr
+    ev = _cli("evaluate", str(out), "--opponent", "s2", "--rounds", "2", "--points", "1", "--json")
+    assert ev.exit_code == 0, (ev.output, ev.exception)
     last = json.loads(ev.stdout.strip().splitlines()[-1])
     assert last["rounds"] == 2 and {"mean_score", "sd", "strategy_fractions"} <= set(last)
     assert abs(sum(last["strategy_fractions"].values()) - 1) < 1e-9
@@ -146,11 +147,12 @@ def test_cli_train_then_evaluate_json(tmp_path):
 
 @pytest.mark.slow
 def test_experiment_preliminary_quick(tmp_path):
-    run = _haru("experiment", "preliminary", "--quick", "--out", str(tmp_path))
-    assert run.returncode == 0, run.stderr
+    run = _cli("experiment", "preliminary", "--quick", "--out", str(tmp_path))
+    assert run.exit_code == 0, (run.output, run.exception)
     scores = (tmp_path / "scores.csv").read_text().splitlines()
     assert scores[0] == "player,method,round,score"
     methods = {line.split(",")[1] for line in scores[1:]}
     assert methods == {"demonstrations", "gail", "gailhf"}
+    assert {line.split(",")[0] for line in scores[1:]} == {"S1", "P2"}
     assert (tmp_path / "curves.csv").read_text().startswith("method,strategy,seed,step,episode_reward")
     assert json.loads((tmp_path / "summary.json").read_text())["simulated"] is True
