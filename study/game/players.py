@@ -11,6 +11,7 @@ from __future__ import annotations
 import collections
 import hashlib
 import json
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol, runtime_checkable
@@ -210,7 +211,7 @@ class PolicyPlayer:
 
     simulated = True
 
-    def __init__(self, path: str | Path, *, deterministic: bool = True) -> None:
+    def __init__(self, path: str | Path, *, deterministic: bool = True, background: bool = True) -> None:
         self.path = Path(path)
         if not self.path.is_file():
             raise ModelFileError(f"model file {self.path} not found; train one with 'haru train'")
@@ -219,26 +220,55 @@ class PolicyPlayer:
             raise ModelFileError(
                 f"{self.path} has no sidecar {sidecar.name}; only models made by 'haru train' load"
             )
-        self.meta = json.loads(sidecar.read_text())
+        try:
+            self.meta = json.loads(sidecar.read_text())
+        except ValueError as exc:
+            raise ModelFileError(
+                f"{sidecar} is not valid JSON ({exc}); restore it from the model's source"
+            ) from None
         self.sha256 = file_sha256(self.path)
         if self.meta.get("sha256") != self.sha256:
             raise ModelFileError(
                 f"{self.path} changed since it was made (sha256 {self.sha256[:12]} != "
                 f"{str(self.meta.get('sha256'))[:12]} in {sidecar.name}); retrain or restore it"
             )
-        from stable_baselines3 import PPO
-
-        self.model = PPO.load(
-            self.path,
-            device="cpu",
-            custom_objects={"lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0},
-        )
         self.frame_skip = int(self.meta.get("frame_skip", 4))
         self.deterministic = deterministic
         self.name = str(self.meta.get("name", self.path.stem))
-        self.reset()
+        self._model = None
+        self._error: BaseException | None = None
+        self.count, self.action = 0, int(Action.NOOP)
+        # torch and stable-baselines3 take seconds to import: load in the background, so a
+        # session's first screens appear at once; the first round waits for it in reset().
+        self._loader = threading.Thread(target=self._load, name=f"load {self.path.name}", daemon=True)
+        self._loader.start()
+        if not background:
+            self._loader.join()
+            _ = self.model
+
+    def _load(self) -> None:
+        try:
+            from stable_baselines3 import PPO
+
+            self._model = PPO.load(
+                self.path,
+                device="cpu",
+                custom_objects={"lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0},
+            )
+        except Exception as exc:  # reported in the caller's thread by ``model``
+            self._error = exc
+
+    @property
+    def model(self):
+        """The loaded stable-baselines3 policy (waits for the background load)."""
+        if self._model is None:
+            self._loader.join()
+            if self._error is not None:
+                raise ModelFileError(f"{self.path} could not be loaded as a PPO model: {self._error}")
+        return self._model
 
     def reset(self) -> None:
+        _ = self.model
         self.count = 0
         self.action = int(Action.NOOP)
 

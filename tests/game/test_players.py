@@ -118,3 +118,24 @@ def test_bad_player_names_and_configs_say_what_to_do():
         make_player("x3")
     with pytest.raises(ValueError, match="serve limit"):
         ScriptedConfig(serve_frames=130)
+
+
+def test_policy_player_checks_files_at_once_and_reports_a_bad_model_before_the_round(tmp_path):
+    import json
+
+    from study.game.players import ModelFileError, PolicyPlayer, file_sha256
+
+    with pytest.raises(ModelFileError, match="not found"):
+        PolicyPlayer(tmp_path / "missing.zip")
+    model = tmp_path / "broken.zip"
+    model.write_bytes(b"not a zip at all")
+    (tmp_path / "broken.json").write_text("{not json")
+    with pytest.raises(ModelFileError, match="not valid JSON"):
+        PolicyPlayer(model)
+    (tmp_path / "broken.json").write_text(json.dumps({"sha256": "0" * 64}))
+    with pytest.raises(ModelFileError, match="changed since it was made"):
+        PolicyPlayer(model)
+    (tmp_path / "broken.json").write_text(json.dumps({"sha256": file_sha256(model)}))
+    player = PolicyPlayer(model)  # files check out; the (slow) load runs in the background
+    with pytest.raises(ModelFileError, match="could not be loaded as a PPO model"):
+        player.reset()  # ... and a round's reset reports its failure before play starts
