@@ -7,6 +7,7 @@ Haru (the left paddle) each frame. It returns a ``Trajectory``.
 
 from __future__ import annotations
 
+import gc
 import time
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -250,6 +251,10 @@ def play_match(
     late = 0
     interrupted = False
     frame = 0
+    # In real time a cyclic-garbage pass could take a frame's slot; the loop makes no cycles.
+    paused_gc = cfg.paced and gc.isenabled()
+    if paused_gc:
+        gc.disable()
     try:
         while True:
             if cfg.paced:
@@ -314,6 +319,8 @@ def play_match(
         interrupted = True
         raise
     finally:
+        if paused_gc:
+            gc.enable()
         trajectory = cols.trajectory(
             feedback=feedback,
             left_name=getattr(left, "name", ""),
