@@ -163,6 +163,9 @@ def fig8(
     return fig
 
 
+_STRATEGY = re.compile(r"(?:s|strategy)?[ _]?(\d+)")
+
+
 def fig6(summary: pd.DataFrame, *, simulated: bool = True) -> Figure:
     """Fig 6: per strategy, the mean episode reward over seeds with its 95% CI band, per method.
 
@@ -170,7 +173,9 @@ def fig6(summary: pd.DataFrame, *, simulated: bool = True) -> Figure:
     """
     if summary.empty:
         raise ValueError("the learning curves are empty; give --curves a curves.csv with rows")
-    strategies = sorted(set(summary["strategy"]))
+    named = sorted(set(summary["strategy"]))
+    # The paper's Fig 6 shows the two demonstrated strategies; other players' curves stay in the CSV.
+    strategies = [s for s in named if _STRATEGY.fullmatch(s.strip().lower())] or named
     fig = Figure(figsize=(4.6 * len(strategies), 3.6), layout="constrained")
     axes = fig.subplots(1, len(strategies), squeeze=False, sharey=True)[0]
     for ax, strategy in zip(axes, strategies, strict=True):
@@ -181,7 +186,7 @@ def fig6(summary: pd.DataFrame, *, simulated: bool = True) -> Figure:
             label = METHOD_LABELS.get(method, method)
             ax.plot(m["step"], m["mean"], color=color, lw=2, label=label)
             ax.fill_between(m["step"], m["ci_low"], m["ci_high"], color=color, alpha=0.25, lw=0)
-        m = re.fullmatch(r"(?:s|strategy)?[ _]?(\d+)", strategy.strip().lower())
+        m = _STRATEGY.fullmatch(strategy.strip().lower())
         ax.set_title(f"Strategy {m.group(1)} (S{m.group(1)})" if m else f"Strategy {strategy}")
         ax.set_xlabel("Training step")
         ax.set_ylabel("Episode reward")

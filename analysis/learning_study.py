@@ -95,8 +95,30 @@ def table1_tests(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=columns)
 
 
-def curve_summary(curves: pd.DataFrame) -> tuple[pd.DataFrame, Cleaned]:
-    """Mean episode reward over seeds at each step, with a t-based 95% CI across seeds.
+def _on_common_steps(data: pd.DataFrame, bins: int) -> pd.DataFrame:
+    """Each seed's episodes averaged in ``bins`` equal-width step bins (empty bins carry the last value).
+
+    Episodes end at different steps in different seeds, so raw steps rarely line up;
+    a bin's step is its right edge.
+    """
+    rows = []
+    for (method, strategy), group in data.groupby(["method", "strategy"]):
+        edges = np.linspace(0, group["step"].max(), bins + 1)
+        for seed, run in group.groupby("seed"):
+            idx = np.clip(np.searchsorted(edges, run["step"].to_numpy(), side="left"), 1, bins)
+            means = pd.Series(run["episode_reward"].to_numpy()).groupby(idx).mean()
+            means = means.reindex(range(1, bins + 1)).ffill()
+            for b, value in means.dropna().items():
+                rows.append((method, strategy, seed, float(edges[b]), float(value)))
+    return pd.DataFrame(rows, columns=["method", "strategy", "seed", "step", "episode_reward"])
+
+
+def curve_summary(curves: pd.DataFrame, *, bins: int | None = None) -> tuple[pd.DataFrame, Cleaned]:
+    """Mean episode reward over seeds along training, with a t-based 95% CI across seeds.
+
+    Where every seed reports the same steps they are used as they are; otherwise (or
+    with ``bins``) each seed's episodes are first averaged in ``bins`` (default 30)
+    equal-width step bins, so that seeds are compared at the same steps.
 
     Returns
     -------
@@ -107,7 +129,13 @@ def curve_summary(curves: pd.DataFrame) -> tuple[pd.DataFrame, Cleaned]:
     """
     keys = ["method", "strategy", "seed", "step"]
     cleaned = aggregate_replicates(curves, keys, "episode_reward")
-    g = cleaned.data.groupby(["method", "strategy", "step"])["episode_reward"]
+    data = cleaned.data
+    seeds = data.groupby(["method", "strategy"])["seed"].nunique().rename("all")
+    per_step = data.groupby(["method", "strategy", "step"])["seed"].nunique().rename("n").reset_index()
+    aligned = bool((per_step.join(seeds, on=["method", "strategy"]).eval("n == all")).all())
+    if bins is not None or not aligned:
+        data = _on_common_steps(data, bins or 30)
+    g = data.groupby(["method", "strategy", "step"])["episode_reward"]
     out = g.agg(n_seeds="count", mean="mean", sd="std").reset_index()
     half = st.t.ppf(0.975, np.maximum(out["n_seeds"] - 1, 1)) * out["sd"] / np.sqrt(out["n_seeds"])
     half = half.where(out["n_seeds"] > 1)

@@ -111,3 +111,29 @@ def test_power_rejects_bad_settings():
         simulate_power(10, 0.5, cohorts=0)
     with pytest.raises(ValueError, match="non-zero"):
         n_for_power(0.0)
+
+
+def test_curves_whose_seeds_end_episodes_at_different_steps_are_compared_on_common_steps():
+    rng = np.random.default_rng(3)
+    rows = []
+    for seed in range(3):
+        steps = np.sort(rng.choice(np.arange(1, 10_000), size=80, replace=False))
+        for step in steps:  # reward rises from -5 to 0 along training, plus noise
+            rows.append(("gail", "S1", seed, int(step), -5 + 5 * step / 10_000 + rng.normal(0, 0.3)))
+    curves = pd.DataFrame(rows, columns=["method", "strategy", "seed", "step", "episode_reward"])
+    summary, _ = curve_summary(curves)
+    assert len(summary) <= 30 and (summary["n_seeds"].iloc[3:] == 3).all()
+    assert summary["ci_high"].iloc[5:].notna().all()
+    first, last = summary["mean"].iloc[1], summary["mean"].iloc[-1]
+    assert first < -3.5 and last > -1.0  # the trend survives the binning
+
+
+def test_fig6_shows_the_two_strategies_when_other_players_are_in_the_file(synth):
+    from analysis.figures import fig6
+
+    curves = synth.curves()
+    extra = curves[curves["strategy"] == "S1"].assign(strategy="P3")
+    summary, _ = curve_summary(pd.concat([curves, extra]))
+    fig = fig6(summary)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles == ["Strategy 1 (S1)", "Strategy 2 (S2)"]
