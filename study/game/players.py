@@ -26,6 +26,7 @@ __all__ = [
     "Strategy1",
     "Strategy2",
     "RandomPlayer",
+    "PolicyActor",
     "PolicyPlayer",
     "ModelFileError",
     "make_player",
@@ -201,8 +202,35 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-class PolicyPlayer:
-    """A stable-baselines3 PPO policy, acting on ``pong.observation`` every ``frame_skip`` frames.
+class PolicyActor:
+    """A stable-baselines3 policy as a player: acts on ``pong.observation`` every ``frame_skip`` frames."""
+
+    simulated = True
+
+    def __init__(self, model, frame_skip: int, *, name: str = "haru", deterministic: bool = True) -> None:
+        self._model = model
+        self.frame_skip, self.name, self.deterministic = int(frame_skip), name, deterministic
+        self.count, self.action = 0, int(Action.NOOP)
+
+    @property
+    def model(self):
+        """The stable-baselines3 model that chooses the actions."""
+        return self._model
+
+    def reset(self) -> None:
+        _ = self.model
+        self.count, self.action = 0, int(Action.NOOP)
+
+    def act(self, state: np.ndarray) -> int:
+        if self.count % self.frame_skip == 0:
+            action, _ = self.model.predict(observation(state), deterministic=self.deterministic)
+            self.action = int(action)
+        self.count += 1
+        return self.action
+
+
+class PolicyPlayer(PolicyActor):
+    """A PPO model file made by ``haru train``, as a player (see ``PolicyActor``).
 
     The model's sidecar ``<model>.json`` (written by ``haru train``) must carry the
     file's sha256; a file that changed since is refused. The schedules stored in
@@ -266,18 +294,6 @@ class PolicyPlayer:
             if self._error is not None:
                 raise ModelFileError(f"{self.path} could not be loaded as a PPO model: {self._error}")
         return self._model
-
-    def reset(self) -> None:
-        _ = self.model
-        self.count = 0
-        self.action = int(Action.NOOP)
-
-    def act(self, state: np.ndarray) -> int:
-        if self.count % self.frame_skip == 0:
-            action, _ = self.model.predict(observation(state), deterministic=self.deterministic)
-            self.action = int(action)
-        self.count += 1
-        return self.action
 
 
 SCRIPTED = {"s1": Strategy1, "s2": Strategy2}

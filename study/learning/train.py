@@ -22,8 +22,8 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecNormalize
 
 from study.game.match import MatchConfig, play_match
-from study.game.players import file_sha256
-from study.game.pong import Action, observation
+from study.game.players import PolicyActor, file_sha256
+from study.game.pong import observation
 from study.learning.adversarial import AdversarialCallback, LearnedRewardVecEnv
 from study.learning.config import TrainConfig, to_dict
 from study.learning.data import Demonstrations, Feedback, decision_pairs
@@ -59,24 +59,8 @@ class TrainResult:
     bc_accuracy: float | None = None
 
 
-class ModelPlayer:
-    """An in-memory policy as a ``Player`` (same decision rule as ``PolicyPlayer``)."""
-
-    simulated = True
-
-    def __init__(self, model: PPO, frame_skip: int, name: str = "haru") -> None:
-        self.model, self.frame_skip, self.name = model, frame_skip, name
-        self.reset()
-
-    def reset(self) -> None:
-        self.count, self.action = 0, int(Action.NOOP)
-
-    def act(self, state: np.ndarray) -> int:
-        if self.count % self.frame_skip == 0:
-            action, _ = self.model.predict(observation(state), deterministic=True)
-            self.action = int(action)
-        self.count += 1
-        return self.action
+# An in-memory policy as a ``Player``: the same decision rule as a loaded ``PolicyPlayer``.
+ModelPlayer = PolicyActor
 
 
 def behaviour_clone(
