@@ -18,6 +18,7 @@ from study.session.manager import Agent, Frontend, Session, SessionAbandoned
 from study.session.protocol import Protocol, protocol_from_text, resolve_agent, search_roots
 
 __all__ = [
+    "ParticipantExists",
     "check_participant_id",
     "taken_orders",
     "register",
@@ -25,6 +26,10 @@ __all__ = [
     "open_session",
     "load_agents",
 ]
+
+class ParticipantExists(ValueError):
+    """The participant id already has a session in this database."""
+
 
 PARTICIPANT_ID = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}$")
 
@@ -77,7 +82,7 @@ def register(
     check_participant_id(participant, simulated=simulated)
     existing = read.session_for(conn, participant)
     if existing is not None:
-        raise ValueError(existing_message(participant, existing["status"]))
+        raise ParticipantExists(existing_message(participant, existing["status"]))
     if not frontend.consent(protocol.fill(protocol.consent)):
         raise SessionAbandoned(f"{participant} did not give consent; nothing was stored")
     consent_time = now()
@@ -88,7 +93,7 @@ def register(
     with write(conn, "cannot register the participant in"):
         existing = read.session_for(conn, participant)
         if existing is not None:
-            raise ValueError(existing_message(participant, existing["status"]))
+            raise ParticipantExists(existing_message(participant, existing["status"]))
         protocol_id = records.add_protocol(conn, name=protocol.name, yaml_text=protocol.to_yaml())
         assignment = assign(
             protocol.condition_ids,

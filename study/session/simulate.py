@@ -25,7 +25,7 @@ from study.game.players import ScriptedConfig
 from study.session.instrument import Instrument, Section
 from study.session.manager import Agent, SessionRunner
 from study.session.protocol import Condition, Demographic, Protocol
-from study.session.registration import register
+from study.session.registration import ParticipantExists, register
 
 __all__ = ["SimulatedParticipant", "simulate_study", "next_sim_ids", "session_seed"]
 
@@ -162,18 +162,24 @@ def simulate_study(
     """Run ``participants`` simulated sessions through the session manager; their ids."""
     if participants < 1:
         raise ValueError(f"--participants {participants}: simulate at least one participant")
-    ids = next_sim_ids(conn, participants)
-    first = int(ids[0][3:]) - 1
     rounds = len(protocol.conditions) * protocol.rounds_per_condition
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    ids: list[str] = []
     with Progress(*columns, disable=not progress, transient=False) as bar:
         task = bar.add_task("simulated rounds", total=participants * rounds)
-        for n, participant in enumerate(ids):
-            bar.update(task, description=f"{participant} (simulated)")
-            sseed = session_seed(seed, first + n)
+        while len(ids) < participants:
+            # Take the next free id now, not up front: another process may be simulating into
+            # the same database, and then the id it took first is skipped.
+            participant = next_sim_ids(conn, 1)[0]
+            sseed = session_seed(seed, int(participant[3:]) - 1)
             person = SimulatedParticipant(protocol, sseed, on_round=lambda: bar.advance(task))
-            session = register(conn, protocol, person, participant, seed=sseed)
+            try:
+                session = register(conn, protocol, person, participant, seed=sseed)
+            except ParticipantExists:
+                continue
+            bar.update(task, description=f"{participant} (simulated)")
             SessionRunner(conn, session, protocol, person, agents).run()
+            ids.append(participant)
     return ids

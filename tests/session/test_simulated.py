@@ -90,3 +90,36 @@ def test_haru_simulate_and_study_status_commands(tmp_path: Path, protocol_file: 
     )
     assert missing.returncode == 2
     assert missing.stderr.startswith("haru: error: protocol file") and missing.stderr.count("\n") == 1
+
+
+def test_two_simulations_into_one_database_at_once_take_distinct_ids(
+    tmp_path: Path, protocol_file: Path, env: dict
+):
+    import sqlite3
+
+    db = tmp_path / "both.db"
+    cmd = [
+        HARU,
+        "simulate",
+        "--participants",
+        "3",
+        "--db",
+        str(db),
+        "--points",
+        "1",
+        "--no-progress",
+        "--protocol",
+        str(protocol_file),
+    ]
+    procs = [
+        subprocess.Popen(
+            [*cmd, "--seed", str(s)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+        )
+        for s in (1, 2)
+    ]
+    outs = [p.communicate(timeout=180) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [o[1] for o in outs]
+    with sqlite3.connect(db) as conn:
+        rows = conn.execute("SELECT participant, status FROM sessions ORDER BY participant").fetchall()
+    assert [r[0] for r in rows] == [f"SIM0{i}" for i in range(1, 7)]
+    assert {r[1] for r in rows} == {"complete"}
