@@ -90,6 +90,7 @@ class Trajectory:
     right_name: str = ""
     interrupted: bool = False
     late_frames: int = 0  # paced mode: frames that started after their slot ended
+    right_simulated: bool = True  # False when a person played the right (demonstrating) side
 
     def __len__(self) -> int:
         return len(self.time)
@@ -110,7 +111,9 @@ class Trajectory:
             feedback_value=np.array([e.value for e in fb], dtype=np.float32),
             feedback_state=np.array([e.state for e in fb], dtype=np.float32).reshape(len(fb), STATE_DIM),
             feedback_simulated=np.array([e.simulated for e in fb], dtype=bool),
-            meta=np.array([self.left_name, self.right_name, str(int(self.interrupted))]),
+            meta=np.array(
+                [self.left_name, self.right_name, str(int(self.interrupted)), str(int(self.right_simulated))]
+            ),
         )
 
     @classmethod
@@ -134,13 +137,14 @@ class Trajectory:
                     strict=True,
                 )
             ]
-            left, right, interrupted = (str(x) for x in data["meta"])
+            meta = [str(x) for x in data["meta"]] + ["1"]  # older files: right side simulated
             return cls(
                 **{name: data[name] for name in _COLUMNS},
                 feedback=feedback,
-                left_name=left,
-                right_name=right,
-                interrupted=interrupted == "1",
+                left_name=meta[0],
+                right_name=meta[1],
+                interrupted=meta[2] == "1",
+                right_simulated=meta[3] == "1",
             )
 
     def demonstrations(self, side: str = "right") -> tuple[np.ndarray, np.ndarray]:
@@ -327,6 +331,7 @@ def play_match(
             right_name=getattr(right, "name", ""),
             interrupted=interrupted,
             late_frames=late,
+            right_simulated=bool(getattr(right, "simulated", True)),
         )
         for listener in listeners:
             listener.on_end(trajectory)
