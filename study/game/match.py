@@ -333,8 +333,10 @@ def play_match(
             late_frames=late,
             right_simulated=bool(getattr(right, "simulated", True)),
         )
-        for listener in listeners:
-            listener.on_end(trajectory)
-        if own_game:
-            game.close()
+        try:
+            for listener in listeners:
+                listener.on_end(trajectory)
+        finally:
+            if own_game:
+                game.close()
     return trajectory

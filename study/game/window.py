@@ -97,6 +97,7 @@ class GameWindow:
         self.ack: tuple[float, int] | None = None
         self.wants_stop = False
         self.scores = (0, 0)
+        self._texts: dict[tuple, pygame.Surface] = {}
 
     # keyboard -----------------------------------------------------------------
     def pump(self) -> None:
@@ -143,23 +144,30 @@ class GameWindow:
         rgb = self.game.rgb()
         frame = pygame.image.frombuffer(rgb.tobytes(), (rgb.shape[1], rgb.shape[0]), "RGB")
         screen.blit(pygame.transform.scale(frame, (160 * SCALE, 210 * SCALE)), (0, TOP_BAR))
-        left, right = self.scores
-        screen.blit(self.font.render(f"Haru {left}", True, ORANGE), (16, 8))
-        you = self.font.render(f"You {right}", True, GREEN)
+        haru, you = self._text(f"Haru {self.scores[0]}", ORANGE), self._text(f"You {self.scores[1]}", GREEN)
+        screen.blit(haru, (16, 8))
         screen.blit(you, (160 * SCALE - you.get_width() - 16, 8))
         panel = pygame.Rect(160 * SCALE + 20, TOP_BAR + 20, PANEL_W - 40, PANEL_W - 40)
         draw_face(screen, panel, self.face.emotion)
         if self.face.caption:
-            text = self.small.render(self.face.caption, True, WHITE)
-            screen.blit(text, (panel.left, panel.bottom + 16))
+            screen.blit(self._text(self.face.caption, WHITE, small=True), (panel.left, panel.bottom + 16))
         if self.ack is not None:
             value = self.ack[0]
             label = f"feedback {value:+.1f} noted"
             colour = GREEN if value > 0 else (230, 90, 80)
-            screen.blit(self.font.render(label, True, colour), (panel.left, panel.bottom + 56))
-        hint = "P +0.1   N -0.1   Esc ends"
-        screen.blit(self.small.render(hint, True, (160, 160, 170)), (panel.left, 210 * SCALE + TOP_BAR - 30))
+            screen.blit(self._text(label, colour), (panel.left, panel.bottom + 56))
+        hint = self._text("P +0.1   N -0.1   Esc ends", (160, 160, 170), small=True)
+        screen.blit(hint, (panel.left, 210 * SCALE + TOP_BAR - 30))
         pygame.display.flip()
+
+    def _text(self, text: str, colour: tuple[int, int, int], *, small: bool = False) -> pygame.Surface:
+        """Rendered text, cached: the same few labels are drawn 60 times a second."""
+        key = (text, colour, small)
+        if key not in self._texts:
+            if len(self._texts) > 256:
+                self._texts.clear()
+            self._texts[key] = (self.small if small else self.font).render(text, True, colour)
+        return self._texts[key]
 
     def close(self) -> None:
         pygame.display.quit()
@@ -202,14 +210,15 @@ def play_in_window(
     """Play one round in a real window, paced at 60 Hz; the window's keys give feedback."""
     cfg = config or MatchConfig(paced=True)
     game = PongGame(seed=cfg.seed, render=True)
-    face = FaceState()
-    window = GameWindow(game, face=face, caption=caption, fullscreen=fullscreen)
-    robot = Robot((face, *robot_backends))
-    human = KeyboardPlayer(window) if right == "human" else right
-    if isinstance(human, str):
-        human = make_player(human)
-    robot.react("round_start")
+    window = None
     try:
+        face = FaceState()
+        window = GameWindow(game, face=face, caption=caption, fullscreen=fullscreen)
+        robot = Robot((face, *robot_backends))
+        human = KeyboardPlayer(window) if right == "human" else right
+        if isinstance(human, str):
+            human = make_player(human)
+        robot.react("round_start")
         return play_match(
             haru,
             human,
@@ -219,5 +228,6 @@ def play_in_window(
             feedback_sources=(window, *feedback_sources),
         )
     finally:
-        window.close()
+        if window is not None:
+            window.close()
         game.close()
