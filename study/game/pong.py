@@ -46,6 +46,8 @@ from typing import Literal
 
 import numpy as np
 
+from study.state import STATE_DIM, STATE_FIELDS
+
 __all__ = [
     "Action",
     "ACTIONS",
@@ -95,16 +97,6 @@ RAM_PADDLE = {"left": 50, "right": 51}
 PADDLE_OFFSET = {"left": 14, "right": 13}
 RAM_SCORE = {"left": 13, "right": 14}
 
-STATE_FIELDS: tuple[str, ...] = (
-    "ball_x",  # ball centre x, ego frame (own paddle on the left)
-    "ball_y",  # ball centre y, play-area pixels
-    "ball_dx",  # ball x velocity per frame, ego frame (negative = towards own paddle)
-    "ball_dy",  # ball y velocity per frame
-    "own_y",  # own paddle centre y
-    "opp_y",  # opponent paddle centre y
-    "in_play",  # 1 when a ball is on the field, 0 while waiting for a serve
-)
-STATE_DIM = len(STATE_FIELDS)
 OBS_DIM = 9
 
 
