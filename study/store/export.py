@@ -77,7 +77,7 @@ CODEBOOK: dict[str, dict[str, str]] = {
         "participant": _P,
         "session_id": "session id",
         "condition": "condition id the round was played in",
-        "round": "round index within the condition, from 0",
+        "round": "round index within the condition, from 1 (a replayed round keeps its index)",
         "score_haru": "Haru's (left paddle's) points; for an interrupted round the last committed score",
         "score_human": "the human's (right paddle's) points",
         "winner": "haru, human or tie (by score); empty when no score was recorded",

@@ -216,3 +216,17 @@ def test_db_check_recovers_a_round_whose_writer_died(study_db, tmp_path):
     assert read.rounds(conn).set_index("round_id").loc[round_id, "status"] == "interrupted"
     second = _haru("db", "check", "--db", str(path))
     assert second.returncode == 0 and f"interrupted rounds: {round_id}" in second.stdout
+
+
+def test_codebook_numbers_rounds_as_the_session_plan_does():
+    from study.session.manager import plan
+    from study.session.protocol import load_protocol
+    from study.store.export import CODEBOOK
+
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    protocol = load_protocol(root / "protocols" / "user_study.yaml", agents=False)
+    first = min(s.round_index for s in plan(protocol, protocol.condition_ids) if s.kind == "round")
+    assert first == 1
+    assert CODEBOOK["rounds"]["round"].startswith("round index within the condition, from 1")
