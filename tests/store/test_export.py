@@ -219,11 +219,11 @@ def test_db_check_recovers_a_round_whose_writer_died(study_db, tmp_path):
 
 
 def test_codebook_numbers_rounds_as_the_session_plan_does():
+    from pathlib import Path
+
     from study.session.manager import plan
     from study.session.protocol import load_protocol
     from study.store.export import CODEBOOK
-
-    from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
     protocol = load_protocol(root / "protocols" / "user_study.yaml", agents=False)
