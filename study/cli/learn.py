@@ -27,7 +27,8 @@ def _load_data(
 
     if demos is not None:
         demo, fb = d.load_npz(demos)
-        return demo, fb, {"demonstrations": str(demos), "simulated": demo.simulated}
+        note = {"demonstrations": str(demos), "frames": len(demo.states), "feedback_samples": len(fb.values)}
+        return demo, fb, {**note, "simulated": demo.simulated or fb.simulated}
     if db is not None:
         demo, fb = d.from_store(db, participant=participant, conditions=conditions)
         note = {
@@ -58,7 +59,9 @@ def train_cmd(
     out: Path = typer.Option(
         ..., "--out", help="model file to write (.zip; a .json sidecar and .csv curve go beside)"
     ),
-    demos: Path | None = typer.Option(None, "--demos", help=".npz of demonstrations (and feedback)"),
+    demos: Path | None = typer.Option(
+        None, "--demos", help="a trajectory saved by 'haru play --save' (or a save_npz file)"
+    ),
     db: Path | None = typer.Option(
         None, "--db", help="study database: read demonstrations/feedback, store the run"
     ),

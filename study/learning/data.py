@@ -10,6 +10,7 @@ Presses in opposite directions cancel (``window_action``).
 
 from __future__ import annotations
 
+import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -94,9 +95,11 @@ def decision_pairs(demos: Demonstrations, frame_skip: int) -> tuple[np.ndarray, 
 def from_trajectories(
     trajectories: Iterable[Trajectory], *, side: str = "right", source: str = ""
 ) -> Demonstrations:
-    """The human's (right side's) ego pairs of recorded rounds; simulated if any player was."""
+    """The human's (right side's) ego pairs of recorded rounds; simulated if any round's right side was."""
     states, actions, starts, n = [], [], [], 0
+    simulated = False
     for traj in trajectories:
+        simulated = simulated or side != "right" or bool(traj.right_simulated)
         s, a = traj.demonstrations(side)
         starts.append(n)
         n += len(s)
@@ -108,7 +111,7 @@ def from_trajectories(
         np.concatenate(states).astype(np.float32),
         np.concatenate(actions).astype(np.int64),
         np.asarray(starts),
-        simulated=True,
+        simulated=simulated,
         source=source,
     )
 
@@ -140,24 +143,54 @@ def save_npz(path: str | Path, demos: Demonstrations, feedback: Feedback | None 
 
 
 def load_npz(path: str | Path) -> tuple[Demonstrations, Feedback]:
-    """Read a file written by ``save_npz`` (arrays only; nothing pickled is loaded)."""
+    """Read a trajectory saved by ``haru play --save`` or a file written by ``save_npz``.
+
+    Arrays only; nothing pickled is loaded. Any other file is refused with one line
+    naming it and what it should hold.
+    """
     p = Path(path)
     if not p.is_file():
-        raise ValueError(f"no demonstration file {p}; record one with 'haru experiment' or give --db")
-    with np.load(p, allow_pickle=False) as z:
-        simulated = bool(z["simulated"]) if "simulated" in z else False
-        demos = Demonstrations(
-            z["states"].astype(np.float32),
-            z["actions"].astype(np.int64),
-            z["round_starts"] if "round_starts" in z else np.array([0]),
-            simulated=simulated,
-            source=str(p),
-        )
-        fb = Feedback(
-            z["feedback_states"].astype(np.float32) if "feedback_states" in z else np.zeros((0, STATE_DIM)),
-            z["feedback_values"].astype(np.float32) if "feedback_values" in z else np.zeros(0),
-            simulated=simulated,
-        )
+        raise ValueError(f"no demonstration file {p}; record one with 'haru play --save' or give --db")
+    expected = (
+        "expected a trajectory saved by 'haru play --save' (state_right, action_right, ...) "
+        "or demonstrations written by save_npz (states, actions)"
+    )
+    try:
+        z = np.load(p, allow_pickle=False)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+        raise ValueError(f"{p} is not an .npz file numpy can read without pickle; {expected}") from None
+    if not hasattr(z, "files"):
+        raise ValueError(f"{p} holds one array, not an .npz archive; {expected}")
+    with z:
+        keys = set(z.files)
+        if {"state_right", "action_right"} <= keys:
+            kind = "trajectory"
+        elif {"states", "actions"} <= keys:
+            kind = "demonstrations"
+            simulated = bool(z["simulated"]) if "simulated" in z else False
+            demos = Demonstrations(
+                z["states"].astype(np.float32),
+                z["actions"].astype(np.int64),
+                z["round_starts"] if "round_starts" in z else np.array([0]),
+                simulated=simulated,
+                source=str(p),
+            )
+            fb = Feedback(
+                z["feedback_states"].astype(np.float32)
+                if "feedback_states" in z
+                else np.zeros((0, STATE_DIM), np.float32),
+                z["feedback_values"].astype(np.float32)
+                if "feedback_values" in z
+                else np.zeros(0, np.float32),
+                simulated=simulated,
+            )
+        else:
+            held = ", ".join(sorted(keys)) or "nothing"
+            raise ValueError(f"{p} is not a demonstration file: it holds {held}; {expected}")
+    if kind == "trajectory":
+        traj = Trajectory.load(p)
+        demos = from_trajectories([traj], source=str(p))
+        fb = feedback_from_trajectories([traj])
     return demos, fb
 
 
