@@ -131,7 +131,7 @@ def train_cmd(
     write_curve_csv(out.with_suffix(".csv"), result.curve, method=method, strategy=simulate or "-", seed=seed)
     if db is not None:
         model_id, run_id = record_run(
-            db, meta, out, result.curve, strategy=participant or simulate, seed=seed
+            db, meta, out, result.curve, strategy=simulate, seed=seed, participant=participant
         )
         typer.echo(f"{db}: model {model_id}, training run {run_id} with {len(result.curve)} curve points")
     typer.echo(

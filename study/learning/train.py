@@ -288,8 +288,13 @@ def record_run(
     *,
     strategy: str | None,
     seed: int,
+    participant: str | None = None,
 ) -> tuple[int, int]:
-    """Store the model, its training run and learning curve in the study database; (model id, run id)."""
+    """Store the model, its training run and learning curve in the study database; (model id, run id).
+
+    ``strategy`` is the strategy imitated (a simulated demonstrator's, or None); whose
+    recorded rounds were learned from goes into the run's config as ``participant``.
+    """
     from study.store.db import open_db
     from study.store.records import add_curve_points, add_model, add_training_run
 
@@ -304,8 +309,9 @@ def record_run(
             data=meta["data"],
             metrics=meta["metrics"],
         )
+        run_config = {**meta["config"], "participant": participant} if participant else meta["config"]
         run_id = add_training_run(
-            conn, model_id=model_id, method=meta["kind"], strategy=strategy, seed=seed, config=meta["config"]
+            conn, model_id=model_id, method=meta["kind"], strategy=strategy, seed=seed, config=run_config
         )
         add_curve_points(conn, run_id, _one_point_per_step(curve))
     finally:

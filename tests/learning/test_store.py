@@ -83,7 +83,9 @@ def test_train_from_the_store_records_model_run_and_curve(study_db, tmp_path):
     assert json.loads(model["metrics"])["bc_accuracy"] is not None
     run_row = runs.iloc[0]
     assert run_row["model_id"] == model["model_id"] and run_row["method"] == "gailhf"
-    assert run_row["strategy"] == "SIM001" and run_row["seed"] == 0
+    assert run_row["seed"] == 0
+    # strategy is the strategy imitated (none simulated here); the participant goes into the run's config
+    assert run_row["strategy"] is None and json.loads(run_row["config"])["participant"] == "SIM001"
     csv = out.with_suffix(".csv").read_text().splitlines()[1:]
     assert len(curves) == len(csv) > 0
     stored = list(zip(curves["step"], curves["episode_reward"], strict=True))
