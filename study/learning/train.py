@@ -140,16 +140,31 @@ def train(
     torch.set_num_threads(1)
     if config.method in ("gail", "gailhf") and demos is None:
         raise ValueError(f"{config.method} needs demonstrations: give --demos FILE or --db")
-    venv = make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, subproc=config.subproc)
-    reward_env = None
-    extra = list(callbacks or [])
-    callbacks = []
-    result_demo = None
+    demo_pairs = None
     if config.method != "ppo":
         assert demos is not None
         d_states, d_actions = decision_pairs(demos, config.env.frame_skip)
-        result_demo = (observation(d_states), d_actions)
-        disc = DiscriminatorTrainer(result_demo[0], d_actions, config.disc)
+        demo_pairs = (observation(d_states), d_actions)
+    venv = make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, subproc=config.subproc)
+    try:  # the env's worker processes end however training ends
+        return _train_on(venv, config, demo_pairs, feedback, progress, list(callbacks or []))
+    finally:
+        venv.close()
+
+
+def _train_on(
+    venv,
+    config: TrainConfig,
+    demo_pairs: tuple[np.ndarray, np.ndarray] | None,
+    feedback: Feedback | None,
+    progress: object | None,
+    extra: list[BaseCallback],
+) -> TrainResult:
+    """``train`` on an open vec env (``train`` closes it): reward wrappers, warm start, PPO."""
+    reward_env = None
+    callbacks = []
+    if demo_pairs is not None:
+        disc = DiscriminatorTrainer(demo_pairs[0], demo_pairs[1], config.disc)
         human = sources = None
         if config.method == "gailhf":
             human = HumanReward(config.human)
@@ -178,7 +193,7 @@ def train(
         callbacks.append(
             AdversarialCallback(
                 reward_env,
-                anchor=result_demo if bc is not None else None,
+                anchor=demo_pairs if bc is not None else None,
                 anchor_steps=bc.anchor_steps if bc is not None else 0,
                 anchor_lr=bc.anchor_lr if bc is not None else 0.0,
                 anchor_until=bc.anchor_until if bc is not None and bc.anchor_until else float("inf"),
@@ -207,11 +222,11 @@ def train(
         verbose=0,
     )
     result = TrainResult(model=model, config=config)
-    if result_demo is not None and config.bc is not None:
+    if demo_pairs is not None and config.bc is not None:
         t0 = time.perf_counter()
         result.bc_accuracy = behaviour_clone(
             model,
-            *result_demo,
+            *demo_pairs,
             epochs=config.bc.epochs,
             batch_size=config.bc.batch_size,
             lr=config.bc.lr,
@@ -221,10 +236,7 @@ def train(
     callbacks.append(_CurveCallback(result, progress))
     callbacks.extend(extra)
     t0 = time.perf_counter()
-    try:
-        model.learn(total_timesteps=config.steps, callback=CallbackList(callbacks))
-    finally:
-        venv.close()
+    model.learn(total_timesteps=config.steps, callback=CallbackList(callbacks))
     result.seconds = time.perf_counter() - t0
     result.steps_per_s = model.num_timesteps / max(result.seconds, 1e-9)
     if reward_env is not None:

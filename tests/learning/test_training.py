@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -156,3 +157,26 @@ def test_experiment_preliminary_quick(tmp_path):
     assert {line.split(",")[0] for line in scores[1:]} == {"S1", "P2"}
     assert (tmp_path / "curves.csv").read_text().startswith("method,strategy,seed,step,episode_reward")
     assert json.loads((tmp_path / "summary.json").read_text())["simulated"] is True
+
+
+def test_an_early_error_leaves_no_env_workers(monkeypatch, s1_demos):
+    import study.learning.train as train_module
+    from study.learning.data import Demonstrations
+
+    made = []
+
+    def spy(*args, **kwargs):
+        made.append(real(*args, **kwargs))
+        return made[-1]
+
+    real = train_module.make_vec_env
+    monkeypatch.setattr(train_module, "make_vec_env", spy)
+    short = Demonstrations(s1_demos.states[:3], s1_demos.actions[:3], np.array([0]))
+    with pytest.raises(ValueError, match="shorter than one frame_skip window"):
+        train(_tiny("gail"), short)
+    assert made == []  # the demonstrations are checked before any worker starts
+    bad = dataclasses.replace(_tiny("gailhf"), n_envs=2, subproc=True, feedback_strategy="s9")
+    with pytest.raises(ValueError, match="evaluator strategy 's9' unknown"):
+        train(bad, s1_demos)
+    (venv,) = made
+    assert venv.closed and not any(proc.is_alive() for proc in venv.processes)
