@@ -59,7 +59,7 @@ def run(
     try:
         from study.session.registration import register as register_session
 
-        session = register_session(conn, spec, console, participant)
+        session = register_session(conn, spec, console, participant, agents=agents)
         SessionRunner(conn, session, spec, console, agents).run()
     except (SessionPaused, SessionAbandoned) as exc:
         _stopped(exc)
@@ -75,12 +75,16 @@ def resume(
     """Continue a paused or crashed session at the exact step where it stopped."""
     from study.session.console import Console
     from study.session.manager import SessionAbandoned, SessionPaused, SessionRunner
-    from study.session.registration import load_agents, open_session
+    from study.session.registration import load_agents, open_session, registered_agents
     from study.store.db import open_db
 
     conn = open_db(db, create=False)
     session, spec = open_session(conn, participant)
-    agents = load_agents(spec)
+    # The model files stored at registration (sessions registered before that was kept: looked up
+    # from the working folder and the package root).
+    agents = load_agents(
+        spec, source=f"{participant}'s session", registered=registered_agents(conn, session.id)
+    )
     if session.simulated:
         from study.session.simulate import SimulatedParticipant
 

@@ -138,6 +138,9 @@ class Console(QuestionnairePrompt):
             except ValueError as exc:
                 self.warn(str(exc))
 
+    def ready(self, caption: str) -> None:
+        self.line(f"{caption}: press Enter when the participant is ready (the game window opens). ")
+
     def play_round(
         self,
         haru: Any,
@@ -148,7 +151,6 @@ class Console(QuestionnairePrompt):
         condition: Condition,
         round_index: int,
     ) -> Any:
-        self.line(f"{caption}: press Enter when the participant is ready (the game window opens). ")
         try:
             from study.game.window import play_in_window
         except ImportError as exc:

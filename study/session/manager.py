@@ -12,6 +12,7 @@ a person, a simulated participant for ``haru simulate``; both go through this co
 
 from __future__ import annotations
 
+import json
 import sqlite3
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,6 +36,9 @@ __all__ = [
     "SessionAbandoned",
     "plan",
     "SessionRunner",
+    "AGENTS_STEP",
+    "agents_record",
+    "registered_agents",
 ]
 
 
@@ -83,11 +87,35 @@ class Session:
 
 @dataclass(frozen=True, slots=True)
 class Agent:
-    """Haru's player for one condition, with what identifies it in the data."""
+    """Haru's player for one condition, with what identifies it in the data.
+
+    ``spec`` is the protocol's agent as written (kept in the rounds' data); ``path`` is what
+    was loaded: the model file's absolute path, or the scripted player's name.
+    """
 
     player: Any
     spec: str
     sha256: str | None
+    path: str = ""
+
+
+AGENTS_STEP = "agents="
+
+
+def agents_record(agents: dict[str, Agent]) -> str:
+    """The session step that keeps each condition's loaded agent (path and sha256) from registration."""
+    payload = {cid: {"path": a.path or a.spec, "sha256": a.sha256} for cid, a in sorted(agents.items())}
+    return AGENTS_STEP + json.dumps(payload, sort_keys=True)
+
+
+def registered_agents(conn: sqlite3.Connection, session_id: int) -> dict[str, dict[str, Any]] | None:
+    """``{condition: {"path", "sha256"}}`` stored when the session was registered; None if not stored."""
+    from study.store import read
+
+    for step in read.session_steps(conn, session_id):
+        if step.startswith(AGENTS_STEP):
+            return dict(json.loads(step[len(AGENTS_STEP) :]))
+    return None
 
 
 class Frontend(TypingProtocol):
@@ -104,6 +132,9 @@ class Frontend(TypingProtocol):
     def demographics(self, fields: tuple[Demographic, ...]) -> dict[str, Any]:
         """Answers to the protocol's demographic questions."""
 
+    def ready(self, caption: str) -> None:
+        """Wait until the participant is ready for the round ``caption`` (before anything is stored)."""
+
     def play_round(
         self,
         haru: Any,
@@ -114,7 +145,7 @@ class Frontend(TypingProtocol):
         condition: Condition,
         round_index: int,
     ) -> Any:
-        """Play one round against ``haru``; the trajectory, or None if it was cut."""
+        """Play one round against ``haru`` at once; the trajectory, or None if it was cut."""
 
     def replay_interrupted(self, description: str) -> bool:
         """A round was cut: True to play it again now, False to pause the session."""
@@ -173,6 +204,15 @@ class SessionRunner:
         self._check_models()
 
     def _check_models(self) -> None:
+        for cid, stored in (registered_agents(self.conn, self.session.id) or {}).items():
+            agent = self.agents.get(cid)
+            if agent is not None and agent.sha256 != stored.get("sha256"):
+                raise ValueError(
+                    f"condition '{cid}': the agent {agent.path or agent.spec} "
+                    f"(sha256 {str(agent.sha256)[:12]}) is not the one registered with this session "
+                    f"({stored.get('path')}, sha256 {str(stored.get('sha256'))[:12]}); "
+                    "restore the file the session started with"
+                )
         rows = self.conn.execute(
             "SELECT DISTINCT condition, model_sha256 FROM rounds "
             "WHERE session_id = ? AND model_sha256 IS NOT NULL",
@@ -256,6 +296,9 @@ class SessionRunner:
         label = self.protocol.label(step.position)
         caption = f"{label} - round {step.round_index} of {self.protocol.rounds_per_condition}"
         while True:
+            # Readiness is asked before the round is stored: pausing at that prompt leaves no
+            # empty interrupted round behind.
+            self.frontend.ready(caption)
             round_id = records.start_round(
                 self.conn,
                 session_id=self.session.id,
@@ -318,7 +361,13 @@ class SessionRunner:
         meta = dict(getattr(agent.player, "meta", {}) or {})
         kind = next((str(meta[k]) for k in ("kind", "method") if str(meta.get(k, "")) in _MODEL_KINDS), "ppo")
         return records.add_model(
-            self.conn, kind=kind, path=agent.spec, sha256=agent.sha256, config=meta, data={}, metrics={}
+            self.conn,
+            kind=kind,
+            path=agent.spec,
+            sha256=agent.sha256,
+            config=meta.get("config", {}),
+            data=meta.get("data", {}),
+            metrics=meta.get("metrics", {}),
         )
 
     def _questionnaire(self, step: Step) -> None:

@@ -14,8 +14,15 @@ import sqlite3
 from pathlib import Path
 
 from study.session.counterbalance import TAKING_STATUSES, assign
-from study.session.manager import Agent, Frontend, Session, SessionAbandoned
-from study.session.protocol import Protocol, protocol_from_text, resolve_agent, search_roots
+from study.session.manager import (
+    Agent,
+    Frontend,
+    Session,
+    SessionAbandoned,
+    agents_record,
+    registered_agents,
+)
+from study.session.protocol import SCRIPTED_AGENTS, Protocol, check_agents, protocol_from_text, search_roots
 
 __all__ = [
     "ParticipantExists",
@@ -25,7 +32,9 @@ __all__ = [
     "existing_message",
     "open_session",
     "load_agents",
+    "registered_agents",
 ]
+
 
 class ParticipantExists(ValueError):
     """The participant id already has a session in this database."""
@@ -68,8 +77,13 @@ def register(
     participant: str,
     *,
     seed: int | None = None,
+    agents: dict[str, Agent] | None = None,
 ) -> Session:
     """Consent, demographics, then a new session with its counterbalanced order (all stored).
+
+    With ``agents`` (from ``load_agents``), each condition's loaded model path and sha256 are
+    stored with the session, so ``haru session resume`` loads those very files (from any
+    working folder) and refuses one that changed.
 
     Taking the order and storing the session are one ``BEGIN IMMEDIATE`` transaction:
     registrations on one database from several processes at once are serialised, so
@@ -117,6 +131,8 @@ def register(
             simulated=simulated,
         )
         records.log_step(conn, session_id, f"registered:slot={assignment.slot}")
+        if agents is not None:
+            records.log_step(conn, session_id, agents_record(agents))
     return Session(session_id, participant, assignment.order, session_seed, simulated, protocol_id)
 
 
@@ -173,16 +189,46 @@ def open_session(conn: sqlite3.Connection, participant: str) -> tuple[Session, P
     return session, protocol
 
 
-def load_agents(protocol: Protocol, roots: list[Path] | None = None, source: str = "") -> dict[str, Agent]:
-    """Each condition's Haru, loaded now (so a missing or changed model stops us before anyone sits down)."""
-    from study.game.players import make_player
+def load_agents(
+    protocol: Protocol,
+    roots: list[Path] | None = None,
+    source: str = "",
+    *,
+    registered: dict[str, dict] | None = None,
+) -> dict[str, Agent]:
+    """Each condition's Haru, loaded now (so a missing or changed model stops us before anyone sits down).
 
+    ``registered`` (``registered_agents`` of a session being resumed) gives the model paths
+    and sha256 stored at registration: those files are loaded, and one whose sha256 differs
+    is refused.
+    """
+    from study.game.players import file_sha256, make_player
+
+    where = source or protocol.name
+    registered = registered or {}
+    lookup = protocol
+    if registered:
+        conditions = tuple(
+            c.model_copy(update={"agent": registered[c.id]["path"]}) if c.id in registered else c
+            for c in protocol.conditions
+        )
+        lookup = protocol.model_copy(update={"conditions": conditions})
+    resolved = check_agents(lookup, roots or search_roots(None), where)
     agents: dict[str, Agent] = {}
     for cond in protocol.conditions:
+        spec = resolved[cond.id]
+        stored = registered.get(cond.id, {}).get("sha256")
+        if stored is not None and spec not in SCRIPTED_AGENTS:
+            now = file_sha256(spec)
+            if now != stored:
+                raise ValueError(
+                    f"{where}: condition '{cond.id}' agent: the model {spec} changed since the session "
+                    f"was registered (sha256 {now[:12]} != {stored[:12]}); "
+                    "restore the file the session started with"
+                )
         try:
-            spec = resolve_agent(cond.agent, roots or search_roots(None))
             player = make_player(spec, seed=0)
         except ValueError as exc:
-            raise ValueError(f"{source or protocol.name}: condition '{cond.id}' agent: {exc}") from None
-        agents[cond.id] = Agent(player, cond.agent, getattr(player, "sha256", None))
+            raise ValueError(f"{where}: condition '{cond.id}' agent: {exc}") from None
+        agents[cond.id] = Agent(player, cond.agent, getattr(player, "sha256", None), spec)
     return agents

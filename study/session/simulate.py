@@ -77,6 +77,9 @@ class SimulatedParticipant:
                 out[field.id] = "simulated"
         return out
 
+    def ready(self, caption: str) -> None:
+        """A simulated participant is always ready."""
+
     def play_round(
         self,
         haru: Any,
@@ -176,7 +179,7 @@ def simulate_study(
             sseed = session_seed(seed, int(participant[3:]) - 1)
             person = SimulatedParticipant(protocol, sseed, on_round=lambda: bar.advance(task))
             try:
-                session = register(conn, protocol, person, participant, seed=sseed)
+                session = register(conn, protocol, person, participant, seed=sseed, agents=agents)
             except ParticipantExists:
                 continue
             bar.update(task, description=f"{participant} (simulated)")

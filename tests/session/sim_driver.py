@@ -12,7 +12,7 @@ import signal
 import sys
 
 from study.session.manager import SessionRunner
-from study.session.protocol import load_protocol
+from study.session.protocol import load_protocol, search_roots
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
 from study.store.db import open_db
@@ -80,8 +80,9 @@ def main() -> None:
     protocol = load_protocol(protocol_path)
     conn = open_db(db)
     person = Doomed(protocol, seed, kill_at)
-    session = register(conn, protocol, person, "SIM01", seed=seed)
-    SessionRunner(conn, session, protocol, person, load_agents(protocol)).run()
+    agents = load_agents(protocol, search_roots(protocol_path), protocol_path)
+    session = register(conn, protocol, person, "SIM01", seed=seed, agents=agents)
+    SessionRunner(conn, session, protocol, person, agents).run()
 
 
 if __name__ == "__main__":

@@ -65,11 +65,11 @@ def child_env() -> dict:
 @pytest.mark.parametrize(
     ("kill_at", "steps_before", "answers_before", "interrupted"),
     [
-        ("briefing", 1, 0, 0),  # only registered
-        ("round", 3, 0, 1),  # registered, briefing, intro; the first round cut
-        ("answers:2", 4, 2, 0),  # inside the first questionnaire part, two answers in
-        ("answers:13", 9, 13, 0),  # second condition's questionnaire, part 1, two answers in
-        ("debriefing", 12, 22, 0),  # everything but the debriefing
+        ("briefing", 2, 0, 0),  # only registered (with its agents)
+        ("round", 4, 0, 1),  # registered, agents, briefing, intro; the first round cut
+        ("answers:2", 5, 2, 0),  # inside the first questionnaire part, two answers in
+        ("answers:13", 10, 13, 0),  # second condition's questionnaire, part 1, two answers in
+        ("debriefing", 13, 22, 0),  # everything but the debriefing
     ],
 )
 def test_resume_after_kill(
@@ -102,7 +102,7 @@ def test_resume_after_kill(
     cut = [r for r in after["rounds"] if r[2] == "interrupted"]
     assert len(cut) == interrupted
     if interrupted:
-        first = reference["steps"][3].split(":")[1]
+        first = reference["steps"][4].split(":")[1]
         assert cut == [(first, 1, "interrupted")]
 
 
@@ -132,3 +132,51 @@ def test_resume_errors_are_one_line(tmp_path, protocol_module, child_env, refere
         timeout=60,
     )
     assert done.returncode == 2 and "no database at" in done.stderr
+
+
+def test_resume_loads_the_models_registered_with_the_session_from_any_folder(tmp_path, child_env):
+    import shutil
+
+    from session_helpers import write_protocol
+
+    folder = tmp_path / "study_a"
+    (folder / "mine").mkdir(parents=True)
+    for suffix in (".zip", ".json"):
+        shutil.copy(ROOT / "models" / f"haru_ppo{suffix}", folder / "mine" / f"own_b{suffix}")
+    protocol = write_protocol(folder)
+    protocol.write_text(protocol.read_text().replace("agent: s2", "agent: mine/own_b.zip"))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+
+    def resume(db: Path) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [HARU, "session", "resume", "SIM01", "--db", str(db)],
+            capture_output=True,
+            text=True,
+            env=child_env,
+            timeout=120,
+            cwd=elsewhere,
+        )
+
+    db = tmp_path / "a.db"
+    assert drive(db, protocol, "briefing", child_env).returncode == -signal.SIGKILL
+    done = resume(db)
+    assert done.returncode == 0, done.stderr
+    conn = open_db(db)
+    rounds = read.rounds(conn)
+    played = rounds[rounds["agent"] == "mine/own_b.zip"]
+    assert len(played) == 1 and (played["status"] == "complete").all()
+    assert played["model_sha256"].iloc[0] == read.models(conn)["sha256"].iloc[0]
+    conn.close()
+
+    # The model file is replaced (a consistent model and sidecar, but not the registered one): refused.
+    db = tmp_path / "b.db"
+    assert drive(db, protocol, "briefing", child_env).returncode == -signal.SIGKILL
+    for suffix in (".zip", ".json"):
+        shutil.copy(ROOT / "models" / f"haru_gailhf_s1{suffix}", folder / "mine" / f"own_b{suffix}")
+    done = resume(db)
+    assert done.returncode == 2
+    assert done.stderr.startswith("haru: error: ") and done.stderr.count("\n") == 1
+    assert "changed since the session was registered" in done.stderr and "own_b.zip" in done.stderr
+    conn = open_db(db)
+    assert read.rounds(conn).empty
