@@ -37,6 +37,10 @@ __all__ = [
     "aggregate_replicates",
     "paired_wide",
     "is_simulated",
+    "simulated_participants",
+    "session_status",
+    "keep_complete_sessions",
+    "INCOMPLETE_STATUSES",
 ]
 
 CONDITIONS: tuple[str, str] = ("imitated", "self_learned")
@@ -48,6 +52,9 @@ SCALES: dict[str, tuple[str, ...]] = {
 }
 METHODS: tuple[str, ...] = ("demonstrations", "gail", "gailhf")
 SCORE_RANGE = (1, 7)
+# Sessions that are still going (their participant may yet finish); ``abandoned`` is never kept.
+INCOMPLETE_STATUSES = ("registered", "running", "paused")
+NO_SESSION = "no session record"
 INSTRUMENT = "haru_experience.yaml"
 
 RESPONSE_COLUMNS = ("participant", "condition", "item", "score")
@@ -327,13 +334,60 @@ def paired_wide(df: pd.DataFrame, measure: str) -> tuple[pd.DataFrame, list[str]
     return wide[complete].sort_index(), dropped
 
 
+def simulated_participants(ids: set[str] | list[str], sessions: pd.DataFrame | None = None) -> set[str]:
+    """Those of ``ids`` that are simulated: an id ``SIM...`` or flagged simulated in ``sessions``."""
+    ids = {str(p) for p in ids}
+    out = {p for p in ids if p.upper().startswith("SIM")}
+    if sessions is not None and len(sessions):
+        flagged = sessions.loc[sessions["simulated"].map(_truthy), "participant"].astype(str)
+        out |= set(flagged) & ids
+    return out
+
+
 def is_simulated(responses: pd.DataFrame, sessions: pd.DataFrame | None = None) -> bool:
     """True if any participant in ``responses`` is simulated (flag in ``sessions`` or id ``SIM...``)."""
     ids = set(responses["participant"].astype(str))
-    if any(p.upper().startswith("SIM") for p in ids):
+    if simulated_participants(ids, sessions):
         return True
-    if sessions is not None and len(sessions):
-        flagged = sessions.loc[sessions["simulated"].map(_truthy), "participant"].astype(str)
-        if set(flagged) & ids or (len(flagged) and not ids):
-            return True
+    if sessions is not None and len(sessions) and not ids:
+        return bool(sessions["simulated"].map(_truthy).any())
     return False
+
+
+def session_status(sessions: pd.DataFrame) -> dict[str, str]:
+    """Each participant's session status: ``complete`` if any of their sessions is, else the latest's."""
+    df = sessions.sort_values("session_id", kind="stable") if "session_id" in sessions.columns else sessions
+    out: dict[str, str] = {}
+    for participant, status in zip(df["participant"].astype(str), df["status"].astype(str), strict=True):
+        if out.get(participant) != "complete":
+            out[participant] = status.strip() or "(none)"
+    return out
+
+
+def keep_complete_sessions(
+    responses: pd.DataFrame, sessions: pd.DataFrame, *, include_incomplete: bool = False
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Only the responses of participants whose session is ``complete``.
+
+    With ``include_incomplete`` those whose session is still registered, running or paused
+    are kept too; an abandoned session (the participant withdrew), an unknown status and a
+    participant without a session record are always left out.
+
+    Returns
+    -------
+    tuple
+        The responses kept; the participants left out and the participants kept although
+        their session is not complete, each as a frame with columns ``participant, status``.
+    """
+    status = session_status(sessions)
+    ids = sorted(set(responses["participant"].astype(str)))
+    keep = {"complete", *(INCOMPLETE_STATUSES if include_incomplete else ())}
+    per = {p: status.get(p, NO_SESSION) for p in ids}
+    out = sorted(p for p, s in per.items() if s not in keep)
+    kept_incomplete = sorted(p for p, s in per.items() if s in keep and s != "complete")
+    kept = responses[~responses["participant"].astype(str).isin(out)].reset_index(drop=True)
+
+    def frame(people: list[str]) -> pd.DataFrame:
+        return pd.DataFrame({"participant": people, "status": [per[p] for p in people]})
+
+    return kept, frame(out), frame(kept_incomplete)

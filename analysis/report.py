@@ -23,12 +23,14 @@ from analysis.load import (
     check_responses,
     check_sessions,
     is_simulated,
+    keep_complete_sessions,
     load_scales,
     read_curves_csv,
     read_db,
     read_responses_csv,
     read_scores_csv,
     read_sessions_csv,
+    simulated_participants,
 )
 from analysis.stats import TESTS, exclusions, reliability, within_subjects
 
@@ -44,10 +46,27 @@ class Block:
     df: pd.DataFrame | None = None
 
 
+def _who(people: pd.DataFrame | None) -> str:
+    if people is None or not len(people):
+        return "none"
+    return "; ".join(f"{p}: {s}" for p, s in zip(people["participant"], people["status"], strict=True))
+
+
 def design_summary(
-    responses: pd.DataFrame, sessions: pd.DataFrame | None, excluded: pd.DataFrame, test: str, replicates: int
+    responses: pd.DataFrame,
+    sessions: pd.DataFrame | None,
+    excluded: pd.DataFrame,
+    test: str,
+    replicates: int,
+    *,
+    not_complete: pd.DataFrame | None = None,
+    kept_incomplete: pd.DataFrame | None = None,
 ) -> pd.DataFrame:
     """The design in a few lines.
+
+    ``not_complete`` and ``kept_incomplete`` (``participant, status``, from
+    ``load.keep_complete_sessions``) are the participants left out because their session is
+    not complete, and those kept all the same (``include_incomplete``).
 
     Returns
     -------
@@ -58,10 +77,7 @@ def design_summary(
     """
     ids = sorted(set(responses["participant"]))
     rows = [("participants with responses", str(len(ids)))]
-    sim_ids = {p for p in ids if p.upper().startswith("SIM")}
-    if sessions is not None and len(sessions):
-        sim_ids |= set(sessions.loc[sessions["simulated"], "participant"]) & set(ids)
-    rows.append(("of them simulated", str(len(sim_ids))))
+    rows.append(("of them simulated", str(len(simulated_participants(ids, sessions)))))
     rows.append(("complete pairs on every measure", str(len(set(ids) - set(excluded["participant"])))))
     if sessions is not None and len(sessions):
         mine = sessions[sessions["participant"].isin(ids)]
@@ -74,6 +90,14 @@ def design_summary(
             rows.append((f"status {status}", str(count)))
     else:
         rows.append(("orders", "unknown (no sessions.csv beside the responses, or no sessions stored)"))
+    if sessions is None:
+        rows.append(("excluded (session not complete)", "unknown: no session status to check"))
+    else:
+        rows.append(("excluded (session not complete)", _who(not_complete)))
+        if kept_incomplete is not None and len(kept_incomplete):
+            rows.append(
+                ("kept although the session is not complete (include_incomplete)", _who(kept_incomplete))
+            )
     if len(excluded):
         per = excluded.groupby("participant")["measure"].apply(lambda m: ", ".join(m))
         rows.append(
@@ -95,6 +119,8 @@ def _user_study(
     holm: bool,
     scales: dict[str, tuple[str, ...]],
     rounds: pd.DataFrame | None,
+    not_complete: pd.DataFrame | None = None,
+    kept_incomplete: pd.DataFrame | None = None,
 ) -> tuple[list[Block], bool]:
     simulated = is_simulated(responses, sessions)
     cleaned = aggregate_replicates(responses, ["participant", "condition", "item"], "score")
@@ -105,7 +131,16 @@ def _user_study(
     tables.write_table2(results, out, simulated=simulated)
     p_column = "p_holm" if holm else "p"
     blocks = [Block("h2", "User study: imitated vs self-learned Haru")]
-    blocks.append(Block("table", df=design_summary(data, sessions, excluded, test, cleaned.replicates)))
+    summary = design_summary(
+        data,
+        sessions,
+        excluded,
+        test,
+        cleaned.replicates,
+        not_complete=not_complete,
+        kept_incomplete=kept_incomplete,
+    )
+    blocks.append(Block("table", df=summary))
     blocks += [Block("p", note) for note in cleaned.notes]
     blocks.append(
         Block(
@@ -246,8 +281,12 @@ def write_report(
     scores_df: pd.DataFrame | None = None,
     curves_df: pd.DataFrame | None = None,
     source: str = "",
+    include_incomplete: bool = False,
 ) -> Path:
     """Write the tables, figures and report of the given data into ``out_dir``; the report.html path.
+
+    Only participants whose session is ``complete`` are analysed (when ``sessions_df`` is
+    given); the others are listed with their status in the design summary.
 
     Parameters
     ----------
@@ -265,6 +304,9 @@ def write_report(
         Scale definitions (default: the instrument YAML's, else the built-in ones); the
         rounds' game scores; the learning study's ``scores`` (Table I) and ``curves``
         (Fig 6); a line naming where the data came from.
+    include_incomplete : bool
+        Keep participants whose session is still registered, running or paused too;
+        abandoned sessions (withdrawn participants) are always left out.
     """
     if test not in TESTS:
         raise ValueError(f"unknown test {test!r}; choose --test {' or --test '.join(TESTS)}")
@@ -281,13 +323,36 @@ def write_report(
     if responses_df is not None:
         responses = check_responses(responses_df)
         sessions = check_sessions(sessions_df) if sessions_df is not None else None
+        not_complete = kept_incomplete = None
+        if sessions is not None:
+            everyone = sorted(set(responses["participant"]))
+            responses, not_complete, kept_incomplete = keep_complete_sessions(
+                responses, sessions, include_incomplete=include_incomplete
+            )
+            if responses.empty:
+                raise ValueError(
+                    f"none of the {len(everyone)} participant(s) with responses has a complete session "
+                    f"({_who(not_complete)}); finish the sessions, or keep paused ones "
+                    "with include_incomplete"
+                )
+            if rounds_df is not None and "participant" in rounds_df.columns:
+                out_ids = set(not_complete["participant"])
+                rounds_df = rounds_df[~rounds_df["participant"].astype(str).isin(out_ids)]
         if not set(CONDITIONS) <= set(responses["condition"]):
             raise ValueError(
                 f"the responses hold only condition(s) {', '.join(sorted(set(responses['condition'])))}; "
                 f"a within-subjects comparison needs both {' and '.join(CONDITIONS)}"
             )
         user, sim = _user_study(
-            responses, sessions, out, test=test, holm=holm, scales=scales or load_scales(), rounds=rounds_df
+            responses,
+            sessions,
+            out,
+            test=test,
+            holm=holm,
+            scales=scales or load_scales(),
+            rounds=rounds_df,
+            not_complete=not_complete,
+            kept_incomplete=kept_incomplete,
         )
         blocks += user
         simulated |= sim

@@ -153,7 +153,7 @@ def test_cli_power(monkeypatch, capsys):
     assert code == 0 and "n = 18: power" in out and "n needed for power 0.8: 34" in out
 
 
-def _fill_db(path, responses: pd.DataFrame) -> None:
+def _fill_db(path, responses: pd.DataFrame, statuses: dict[str, str] | None = None) -> None:
     from study.store.db import open_db
     from study.store.records import add_participant, record_answer, start_session
 
@@ -164,7 +164,13 @@ def _fill_db(path, responses: pd.DataFrame) -> None:
             add_participant(conn, participant=pid, demographics={}, consent_time=None, simulated=sim)
             order = ["imitated", "self_learned"] if i % 2 == 0 else ["self_learned", "imitated"]
             sid = start_session(
-                conn, participant=pid, protocol_id=None, order=order, seed=i, simulated=sim, status="complete"
+                conn,
+                participant=pid,
+                protocol_id=None,
+                order=order,
+                seed=i,
+                simulated=sim,
+                status=(statuses or {}).get(pid, "complete"),
             )
             for r in rows.itertuples():
                 record_answer(
@@ -198,3 +204,68 @@ def test_report_from_db_matches_exported_files(responses, tmp_path, monkeypatch,
     pd.testing.assert_frame_equal(a, b)
     code, out, _ = run_haru(monkeypatch, capsys, "analyze", "--db", str(db), "--out", str(tmp_path / "cli"))
     assert code == 0 and (tmp_path / "cli" / "fig7.png").is_file()
+
+
+WITHDRAWN = {"SIM003": "abandoned", "SIM007": "paused", "SIM011": "running"}
+
+
+def _n(out) -> set[int]:
+    return set(pd.read_csv(out / "table2.csv")["n"])
+
+
+def test_only_complete_sessions_are_analysed_from_the_db_and_the_export(responses, tmp_path):
+    db = tmp_path / "study.db"
+    _fill_db(db, responses, WITHDRAWN)
+    from study.store.db import open_db
+    from study.store.export import export
+
+    conn = open_db(db)
+    export(conn, tmp_path / "export", parquet=False)
+    conn.close()
+    csv = tmp_path / "export" / "responses.csv"
+    assert set(pd.read_csv(csv)["participant"]) >= set(WITHDRAWN)  # the export keeps everything
+    for name, make in (
+        ("db", lambda out, **kw: report_from_db(db, out, **kw)),
+        ("csv", lambda out, **kw: report_from_files(out, responses=csv, **kw)),
+    ):
+        out = tmp_path / name
+        make(out)
+        assert _n(out) == {15}, name
+        md = (out / "report.md").read_text()
+        assert "excluded (session not complete) | SIM003: abandoned; SIM007: paused; SIM011: running" in md
+        assert "status complete | 15" in md and "status abandoned" not in md
+        # Paused and running sessions may be kept; an abandoned one never is.
+        kept = tmp_path / f"{name}_incomplete"
+        make(kept, include_incomplete=True)
+        assert _n(kept) == {17}, name
+        md = (kept / "report.md").read_text()
+        assert "excluded (session not complete) | SIM003: abandoned |" in md
+        assert "SIM007: paused; SIM011: running" in md
+
+
+def test_participants_without_a_complete_session_are_listed_and_left_out(responses, sessions, tmp_path):
+    sessions = sessions.copy()
+    sessions.loc[sessions["participant"] == "SIM002", "status"] = "abandoned"
+    sessions = sessions[sessions["participant"] != "SIM004"]  # no session record at all
+    write_report(responses, sessions, tmp_path)
+    assert _n(tmp_path) == {16}
+    md = (tmp_path / "report.md").read_text()
+    assert "SIM002: abandoned; SIM004: no session record" in md
+    everyone_out = sessions.assign(status="abandoned")
+    with pytest.raises(ValueError, match="has a complete session"):
+        write_report(responses, everyone_out, tmp_path / "none")
+
+
+def test_design_summary_counts_simulated_participants_as_is_simulated_does(synth):
+    from analysis.load import simulated_participants
+    from analysis.report import design_summary
+
+    people = synth.responses(n=4, prefix="P")
+    sessions = synth.sessions(people, simulated=False)
+    sessions["simulated"] = ["false", "true", "false", "false"]  # as text, the way a CSV may hold it
+    mixed = pd.concat([people, synth.responses(n=1, prefix="SIM")])
+    none = pd.DataFrame(columns=["participant", "measure"])
+    summary = design_summary(mixed, sessions, none, "paired", 0).set_index("what")["value"]
+    assert summary["of them simulated"] == "2"
+    assert simulated_participants(set(mixed["participant"]), sessions) == {"P002", "SIM001"}
+    assert is_simulated(people, sessions)
