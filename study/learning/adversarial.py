@@ -26,7 +26,20 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from study.learning.discriminator import DiscriminatorTrainer
 from study.learning.human_reward import HumanReward
 
-__all__ = ["combine_rewards", "LearnedRewardVecEnv", "AdversarialCallback"]
+__all__ = ["combine_rewards", "bc_step", "LearnedRewardVecEnv", "AdversarialCallback"]
+
+
+def bc_step(policy, optimizer, obs, actions) -> float:
+    """One behaviour-cloning step: ``optimizer`` lowers the policy's mean NLL of ``actions`` in ``obs``.
+
+    ``obs`` and ``actions`` are one minibatch of tensors; returns the loss before the step.
+    """
+    _, log_prob, _ = policy.evaluate_actions(obs, actions)
+    loss = -log_prob.mean()
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    return float(loss.detach())
 
 
 def combine_rewards(disc_reward: np.ndarray, human_reward: np.ndarray | None) -> np.ndarray:
@@ -149,13 +162,9 @@ class AdversarialCallback(BaseCallback):
         policy.set_training_mode(True)
         for _ in range(steps):
             idx = torch.as_tensor(self.rng.integers(0, len(obs), self.batch_size))
-            _, log_prob, _ = policy.evaluate_actions(obs[idx], act[idx])
-            loss = -log_prob.mean()
-            self.opt.zero_grad()
-            loss.backward()
-            self.opt.step()
+            loss = bc_step(policy, self.opt, obs[idx], act[idx])
         policy.set_training_mode(False)
-        self.logger.record("train/anchor_nll", loss.item())
+        self.logger.record("train/anchor_nll", loss)
 
     def _on_step(self) -> bool:
         return True

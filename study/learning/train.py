@@ -24,7 +24,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from study.game.match import MatchConfig, play_match
 from study.game.players import PolicyActor, file_sha256
 from study.game.pong import observation
-from study.learning.adversarial import AdversarialCallback, LearnedRewardVecEnv
+from study.learning.adversarial import AdversarialCallback, LearnedRewardVecEnv, bc_step
 from study.learning.config import TrainConfig, to_dict
 from study.learning.data import Demonstrations, Feedback, decision_pairs
 from study.learning.discriminator import DiscriminatorTrainer
@@ -77,11 +77,7 @@ def behaviour_clone(
         perm = torch.randperm(len(o), generator=gen)
         for start in range(0, len(o), batch_size):
             idx = perm[start : start + batch_size]
-            _, log_prob, _ = policy.evaluate_actions(o[idx], a[idx])
-            loss = -log_prob.mean()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
+            bc_step(policy, opt, o[idx], a[idx])
     policy.set_training_mode(False)
     with torch.no_grad():
         pred = policy.get_distribution(o).distribution.probs.argmax(-1)

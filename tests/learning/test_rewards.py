@@ -11,7 +11,7 @@ from study.game.pong import observation
 from study.learning.adversarial import LearnedRewardVecEnv, combine_rewards
 from study.learning.data import decision_pairs, window_action
 from study.learning.discriminator import DiscConfig, DiscriminatorTrainer
-from study.learning.env import EnvConfig, PongEnv
+from study.learning.env import EnvConfig, PongEnv, make_vec_env
 from study.learning.human_reward import HumanReward, HumanRewardConfig
 from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
 
@@ -138,3 +138,42 @@ def test_bc_anchor_fades_out_over_its_share_of_training():
         cb.num_timesteps = t
         seen.append(cb.anchor_steps_now())
     assert seen == [10, 5, 0, 0, 0]
+
+
+def test_both_behaviour_cloning_loops_take_the_one_bc_step(monkeypatch, s1_demos):
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
+
+    import study.learning.adversarial as adversarial
+    import study.learning.train as train_module
+    from study.learning.adversarial import AdversarialCallback, bc_step
+
+    venv = make_vec_env(EnvConfig(points=1), n_envs=1, seed=0, subproc=False)
+    model = PPO("MlpPolicy", venv, seed=0, device="cpu", n_steps=64, batch_size=32)
+    states, actions = decision_pairs(s1_demos, 4)
+    obs = observation(states)
+    o, a = torch.as_tensor(obs[:64]), torch.as_tensor(actions[:64])
+    # one step: returns the batch's NLL before the step, and lowers it
+    opt = torch.optim.Adam(model.policy.parameters(), lr=1e-3)
+    before = -model.policy.evaluate_actions(o, a)[1].mean().item()
+    assert abs(bc_step(model.policy, opt, o, a) - before) < 1e-6
+    assert -model.policy.evaluate_actions(o, a)[1].mean().item() < before
+
+    calls = []
+
+    def counted(*args):
+        calls.append(len(args[2]))
+        return bc_step(*args)
+
+    monkeypatch.setattr(train_module, "bc_step", counted)
+    monkeypatch.setattr(adversarial, "bc_step", counted)
+    train_module.behaviour_clone(model, obs, actions, epochs=2, batch_size=100, lr=1e-3, seed=0)
+    assert len(calls) == 2 * -(-len(obs) // 100) and sum(calls) == 2 * len(obs)
+    calls.clear()
+    cb = AdversarialCallback(None, anchor=(obs, actions), anchor_steps=3, batch_size=16)
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    cb.init_callback(model)
+    cb.on_rollout_start()
+    assert calls == [16, 16, 16]
+    venv.close()
