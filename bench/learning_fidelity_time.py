@@ -17,12 +17,13 @@ import time
 
 from stable_baselines3.common.callbacks import BaseCallback
 
+from study.game.players import PolicyActor
 from study.learning.config import PPOConfig, TrainConfig
 from study.learning.data import from_trajectories
 from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
 from study.learning.simulated import record_demonstrations
-from study.learning.train import ModelPlayer, train
+from study.learning.train import train
 
 
 class Checkpoints(BaseCallback):
@@ -38,7 +39,7 @@ class Checkpoints(BaseCallback):
     def _check(self) -> None:
         elapsed = time.perf_counter() - self.t0 - self.paused
         p0 = time.perf_counter()
-        res = evaluate(ModelPlayer(self.model, 4), "s2", EvalConfig(rounds=self.rounds, points=3, seed=7))
+        res = evaluate(PolicyActor(self.model, 4), "s2", EvalConfig(rounds=self.rounds, points=3, seed=7))
         fid = res.strategy_fractions()["s1"]
         self.rows.append((self.num_timesteps, elapsed, fid, res.mean_score))
         print(

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from study.game.players import ScriptedConfig
+from study.game.players import PolicyActor, ScriptedConfig
 from study.learning.config import BCConfig, PPOConfig, TrainConfig
 from study.learning.data import from_trajectories
 from study.learning.env import EnvConfig
@@ -156,10 +156,8 @@ def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[
                 )
                 for step, r in result.curve:
                     curve_rows.append(f"{method},{name},{seed},{step},{r:g}")
-                from study.learning.train import ModelPlayer
-
                 res = evaluate(
-                    ModelPlayer(result.model, tc.env.frame_skip),
+                    PolicyActor(result.model, tc.env.frame_skip),
                     "s1",
                     EvalConfig(rounds=config.test_rounds, seed=1000 + seed, **ev_cfg),
                 )

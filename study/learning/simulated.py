@@ -10,7 +10,7 @@ nothing, so it counts as NOOP. It implements ``study.game.match.FeedbackSource``
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -68,9 +68,11 @@ class SimulatedEvaluator:
         return FEEDBACK if same else -FEEDBACK
 
     def poll(self, frame: int, haru_state: np.ndarray, haru_action: int) -> float | None:
-        verdict = self.judge(haru_state, haru_action)
         cfg = self.config
-        if verdict is None or (cfg.budget is not None and self.given >= cfg.budget):
+        if cfg.budget is not None and self.given >= cfg.budget:
+            return None  # spent: no more judging
+        verdict = self.judge(haru_state, haru_action)
+        if verdict is None:
             return None
         if self.rng.random() >= cfg.rate:
             return None
@@ -105,14 +107,7 @@ def record_demonstrations(
 
     trajs = []
     for r in range(rounds):
-        base = player_config or ScriptedConfig()
-        cfg = ScriptedConfig(
-            reaction_frames=base.reaction_frames,
-            noise=base.noise,
-            aim_sd=base.aim_sd,
-            serve_frames=base.serve_frames,
-            seed=seed * 1000 + 100 + r,
-        )
+        cfg = replace(player_config or ScriptedConfig(), seed=seed * 1000 + 100 + r)
         demonstrator = SCRIPTED[strategy](cfg)
         opp = make_player(opponent, seed=seed * 1000 + r)
         trajs.append(

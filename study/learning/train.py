@@ -34,7 +34,6 @@ from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
 
 __all__ = [
     "TrainResult",
-    "ModelPlayer",
     "behaviour_clone",
     "train",
     "save_model",
@@ -57,10 +56,6 @@ class TrainResult:
     steps_per_s: float = 0.0
     feedback_labels: int = 0
     bc_accuracy: float | None = None
-
-
-# An in-memory policy as a ``Player``: the same decision rule as a loaded ``PolicyPlayer``.
-ModelPlayer = PolicyActor
 
 
 def behaviour_clone(
@@ -112,7 +107,7 @@ def quick_eval(model: PPO, config: TrainConfig) -> dict:
     for r in range(config.eval_rounds):
         opp = opponent_factory(config.env.opponents[0], config.env, seed=10_000 + r)
         traj = play_match(
-            ModelPlayer(model, config.env.frame_skip),
+            PolicyActor(model, config.env.frame_skip),
             opp,
             config=MatchConfig(points=config.env.points, seed=10_000 + r, max_frames=config.env.max_frames),
         )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -177,3 +179,25 @@ def test_both_behaviour_cloning_loops_take_the_one_bc_step(monkeypatch, s1_demos
     cb.on_rollout_start()
     assert calls == [16, 16, 16]
     venv.close()
+
+
+def test_a_spent_evaluator_stops_judging(monkeypatch):
+    state = np.array([60.0, 120.0, -1.0, 0.0, 60.0, 80.0, 1.0], np.float32)
+    capped = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, budget=2, seed=0))
+    judged = []
+    real = capped.judge
+    monkeypatch.setattr(capped, "judge", lambda s, a: judged.append(a) or real(s, a))
+    assert [capped.poll(i, state, 3) for i in range(5)] == [0.1, 0.1, None, None, None]
+    assert len(judged) == 2  # once the budget is spent, frames are no longer judged
+
+
+def test_recorded_demonstrators_keep_the_given_skill(monkeypatch):
+    import study.learning.simulated as simulated
+    from study.game.players import ScriptedConfig
+
+    seen = []
+    real = simulated.SCRIPTED["s2"]
+    monkeypatch.setitem(simulated.SCRIPTED, "s2", lambda cfg: seen.append(cfg) or real(cfg))
+    skill = ScriptedConfig(reaction_frames=7, noise=0.2, aim_sd=5.0, serve_frames=11, seed=99)
+    simulated.record_demonstrations("s2", rounds=2, seed=1, player_config=skill, points=1, max_frames=200)
+    assert seen == [dataclasses.replace(skill, seed=1100), dataclasses.replace(skill, seed=1101)]

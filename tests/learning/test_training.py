@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 
 from study.game.match import MatchConfig, play_match
-from study.game.players import ModelFileError, PolicyPlayer, ScriptedConfig, Strategy1, Strategy2
+from study.game.players import ModelFileError, PolicyActor, PolicyPlayer, ScriptedConfig, Strategy1, Strategy2
 from study.game.pong import observation
 from study.learning.config import PPOConfig, TrainConfig
 from study.learning.data import save_npz
 from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
 from study.learning.fidelity import default_classifier, round_features
-from study.learning.train import ModelPlayer, save_model, train
+from study.learning.train import save_model, train
 
 HARU = [sys.executable, "-c", "from study.cli import main; main()"]
 
@@ -58,7 +58,7 @@ def test_save_and_load_give_the_same_actions_and_a_changed_file_is_refused(tmp_p
     side = json.loads(path.with_suffix(".json").read_text())
     assert side["sha256"] == meta["sha256"] and side["frame_skip"] == 4 and side["kind"] == "gail"
     loaded = PolicyPlayer(path)
-    live = ModelPlayer(result.model, 4)
+    live = PolicyActor(result.model, 4)
     states = s1_demos.states[::7][:200]
     for s in states:
         assert loaded.act(s) == live.act(s)
@@ -69,7 +69,7 @@ def test_save_and_load_give_the_same_actions_and_a_changed_file_is_refused(tmp_p
 
 def test_evaluation_scores_equal_the_games(s1_demos):
     result = train(_tiny("ppo", steps=256), s1_demos)
-    haru = ModelPlayer(result.model, 4)
+    haru = PolicyActor(result.model, 4)
     cfg = EvalConfig(rounds=2, points=2, max_frames=3000, seed=4)
     res = evaluate(haru, "s2", cfg, keep_trajectories=True)
     for score, traj, (own, other) in zip(res.scores, res.trajectories, res.points, strict=True):
@@ -180,3 +180,9 @@ def test_an_early_error_leaves_no_env_workers(monkeypatch, s1_demos):
         train(bad, s1_demos)
     (venv,) = made
     assert venv.closed and not any(proc.is_alive() for proc in venv.processes)
+
+
+def test_one_name_for_an_in_memory_policy_player():
+    import study.learning.train as train_module
+
+    assert not hasattr(train_module, "ModelPlayer")  # use study.game.players.PolicyActor
