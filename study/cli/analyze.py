@@ -28,6 +28,11 @@ def analyze(
         "paired", "--test", help="paired (right for this within-subjects design) or student (the paper's)."
     ),
     holm: bool = typer.Option(False, "--holm", help="Add Holm-adjusted p values across items (and scales)."),
+    include_incomplete: bool = typer.Option(
+        False,
+        "--include-incomplete",
+        help="Also analyse registered, running and paused sessions (abandoned ones never are).",
+    ),
     instrument: Path | None = typer.Option(
         None,
         "--instrument",
@@ -50,11 +55,25 @@ def analyze(
         scores_df = read_scores_csv(scores) if scores is not None else None
         curves_df = read_curves_csv(curves) if curves is not None else None
         path = report_from_db(
-            db, out, test=test, holm=holm, scales=scales, scores_df=scores_df, curves_df=curves_df
+            db,
+            out,
+            test=test,
+            holm=holm,
+            scales=scales,
+            scores_df=scores_df,
+            curves_df=curves_df,
+            include_incomplete=include_incomplete,
         )
     else:
         path = report_from_files(
-            out, responses=responses, scores=scores, curves=curves, test=test, holm=holm, scales=scales
+            out,
+            responses=responses,
+            scores=scores,
+            curves=curves,
+            test=test,
+            holm=holm,
+            scales=scales,
+            include_incomplete=include_incomplete,
         )
     banner = "SIMULATED DATA" in path.read_text(encoding="utf-8")
     typer.echo(f"wrote {path} ({time.perf_counter() - start:.1f} s){'  [SIMULATED DATA]' if banner else ''}")

@@ -11,7 +11,7 @@ import sqlite3
 from collections.abc import Callable
 from pathlib import Path
 
-from study.game.pong import STATE_FIELDS
+from study.state import STATE_FIELDS
 from study.store import read
 from study.store.db import StoreError
 

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from study.game.pong import STATE_DIM
+from study.state import STATE_DIM
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -230,7 +230,7 @@ def frames(conn: sqlite3.Connection, *, round_ids: list[int] | None = None) -> p
     the human's as ``human_<field>`` for each of ``pong.STATE_FIELDS``."""
     import pandas as pd
 
-    from study.game.pong import STATE_FIELDS
+    from study.state import STATE_FIELDS
 
     where, params = _round_filter(None, round_ids, None)
     rows = conn.execute(
@@ -262,7 +262,7 @@ def frames(conn: sqlite3.Connection, *, round_ids: list[int] | None = None) -> p
 def feedback_events(conn: sqlite3.Connection) -> pd.DataFrame:
     """One row per feedback event: ``participant, round_id, frame, value, simulated, given_at``
     and Haru's ego state as ``haru_<field>``."""
-    from study.game.pong import STATE_FIELDS
+    from study.state import STATE_FIELDS
 
     df = _frame(
         conn,
