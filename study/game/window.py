@@ -61,8 +61,11 @@ def draw_face(surface: pygame.Surface, rect: pygame.Rect, emotion: Emotion) -> N
         pygame.draw.arc(surface, INK, mouth.move(0, -mouth.height // 2), np.pi, 2 * np.pi, 6)
         if emotion is Emotion.EXCITED:
             pygame.draw.ellipse(surface, INK, mouth.inflate(-mouth.width // 2, 0))
-    elif emotion in (Emotion.SAD, Emotion.DISAPPOINTED):
+    elif emotion is Emotion.SAD:
         pygame.draw.arc(surface, INK, mouth.move(0, mouth.height // 2), 0, np.pi, 6)
+    elif emotion is Emotion.DISAPPOINTED:  # a lopsided, wavering mouth
+        left, right = mouth.midleft, mouth.midright
+        pygame.draw.lines(surface, INK, False, [left, (mouth.centerx, mouth.centery - 6), right], 6)
     else:
         pygame.draw.line(surface, INK, mouth.midleft, mouth.midright, 6)
 

@@ -107,6 +107,16 @@ def test_faces_differ_by_emotion(emotion):
         assert (surfaces[emotion] != surfaces[Emotion.NEUTRAL]).any()
 
 
+def test_every_emotion_has_its_own_face():
+    pygame.display.init()
+    faces = []
+    for e in Emotion:
+        s = pygame.Surface((200, 200))
+        draw_face(s, s.get_rect(), e)
+        faces.append(pygame.surfarray.array3d(s).tobytes())
+    assert len(set(faces)) == len(Emotion)
+
+
 def test_play_in_window_runs_a_paced_round_with_harus_reactions():
     t = play_in_window(
         make_player("s1", seed=3), "s2", config=MatchConfig(points=1, paced=True, seed=3, max_frames=120)
