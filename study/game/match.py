@@ -20,6 +20,8 @@ from study.game.pong import STATE_DIM, PongGame
 __all__ = [
     "MatchConfig",
     "Frame",
+    "Serve",
+    "ROUND_ENDS",
     "FeedbackEvent",
     "Trajectory",
     "MatchListener",
@@ -29,6 +31,9 @@ __all__ = [
 ]
 
 FEEDBACK_VALUES = (0.1, -0.1)
+# How a round ended: at its points limit, cut by a listener (Esc, a closed window, an
+# error), ``stalled`` (no progress, see ``MatchConfig``) or ``capped`` at ``max_frames``.
+ROUND_ENDS = ("complete", "interrupted", "stalled", "capped")
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,11 +44,17 @@ class MatchConfig:
     paced: bool = False  # True: real time at ``fps``; False: as fast as possible
     fps: float = 60.0
     seed: int | None = None
-    max_frames: int | None = None  # stop (interrupted) after this many frames
+    max_frames: int | None = None  # stop (``capped``) after this many frames
+    serve_stall_frames: int | None = 600  # ``stalled``: no ball in play this long after a point (10 s)
+    point_stall_frames: int | None = 10_800  # ``stalled``: no point for this long (3 min)
 
     def __post_init__(self) -> None:
         if not 1 <= self.points <= 21:
             raise ValueError(f"points={self.points}: points to win must be 1..21")
+        for name in ("serve_stall_frames", "point_stall_frames"):
+            value = getattr(self, name)
+            if value is not None and value < 120:
+                raise ValueError(f"{name}={value} must be at least 120 frames (the game's serve limit)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +71,21 @@ class Frame:
     reward_right: float
     score_left: int
     score_right: int
+
+
+@dataclass(frozen=True, slots=True)
+class Serve:
+    """A ball put in play after a point: by whom, how long after the point, and how it was decided.
+
+    ``source`` is the serving player's ``serve_source`` after the serve (for example
+    ``demonstrations`` for a serve delay learned from them, ``rule`` for a fixed rule,
+    ``scripted``, ``human``), or ``player`` when it does not say.
+    """
+
+    frame: int  # the first frame with the ball in play
+    side: str  # "left" (Haru) or "right": the side that won the last point serves
+    delay_frames: int  # frames from the point to the ball in play
+    source: str
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,12 +114,22 @@ class Trajectory:
     feedback: list[FeedbackEvent] = field(default_factory=list)
     left_name: str = ""
     right_name: str = ""
-    interrupted: bool = False
+    status: str = "complete"  # one of ``ROUND_ENDS``
     late_frames: int = 0  # paced mode: frames that started after their slot ended
     right_simulated: bool = True  # False when a person played the right (demonstrating) side
+    serves: list[Serve] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.status not in ROUND_ENDS:
+            raise ValueError(f"round status {self.status!r} unknown; one of {', '.join(ROUND_ENDS)}")
 
     def __len__(self) -> int:
         return len(self.time)
+
+    @property
+    def interrupted(self) -> bool:
+        """True unless the round ended at its points limit (cut, stalled or capped)."""
+        return self.status != "complete"
 
     @property
     def final_score(self) -> tuple[int, int]:
@@ -111,9 +147,13 @@ class Trajectory:
             feedback_value=np.array([e.value for e in fb], dtype=np.float32),
             feedback_state=np.array([e.state for e in fb], dtype=np.float32).reshape(len(fb), STATE_DIM),
             feedback_simulated=np.array([e.simulated for e in fb], dtype=bool),
-            meta=np.array(
-                [self.left_name, self.right_name, str(int(self.interrupted)), str(int(self.right_simulated))]
+            serve_ints=np.array([(v.frame, v.delay_frames) for v in self.serves], dtype=np.int64).reshape(
+                len(self.serves), 2
             ),
+            serve_text=np.array([(v.side, v.source) for v in self.serves], dtype=str).reshape(
+                len(self.serves), 2
+            ),
+            meta=np.array([self.left_name, self.right_name, self.status, str(int(self.right_simulated))]),
         )
 
     @classmethod
@@ -138,13 +178,21 @@ class Trajectory:
                 )
             ]
             meta = [str(x) for x in data["meta"]] + ["1"]  # older files: right side simulated
+            status = {"0": "complete", "1": "interrupted"}.get(meta[2], meta[2])  # older files: a flag
+            serves = []
+            if "serve_ints" in data:
+                serves = [
+                    Serve(int(f), str(side), int(d), str(src))
+                    for (f, d), (side, src) in zip(data["serve_ints"], data["serve_text"], strict=True)
+                ]
             return cls(
                 **{name: data[name] for name in _COLUMNS},
                 feedback=feedback,
                 left_name=meta[0],
                 right_name=meta[1],
-                interrupted=meta[2] == "1",
+                status=status,
                 right_simulated=meta[3] == "1",
+                serves=serves,
             )
 
     def demonstrations(self, side: str = "right") -> tuple[np.ndarray, np.ndarray]:
@@ -239,7 +287,11 @@ def play_match(
     """Play until one side has ``config.points`` points; Haru is ``left``.
 
     A listener with a true ``wants_stop`` attribute (for example a closed window)
-    ends the match early, marked interrupted.
+    ends the match early, marked ``interrupted``. A round that makes no progress
+    (no serve, or no point, for the config's stall limits) ends ``stalled``, and one
+    that reaches ``max_frames`` ends ``capped``; neither is a finished score.
+    Listeners hear ``on_point`` only when the score changes, never for the game's
+    serve-timer penalties (a reward with no point).
     """
     cfg = config or MatchConfig()
     own_game = game is None
@@ -253,8 +305,14 @@ def play_match(
     start = clock()
     deadline = start
     late = 0
-    interrupted = False
+    status = "complete"
     frame = 0
+    serves: list[Serve] = []
+    score = (0, 0)
+    point_frame = 0  # the frame of the last point (or of the start)
+    waiting = False  # a point was scored and the ball is not yet back in play
+    players = {"left": left, "right": right}
+    server = "left"
     # In real time a cyclic-garbage pass could take a frame's slot; the loop makes no cycles.
     paused_gc = cfg.paced and gc.isenabled()
     if paused_gc:
@@ -291,6 +349,15 @@ def play_match(
                 result.score_left,
                 result.score_right,
             )
+            if waiting and sl[6] >= 0.5:  # the ball came back into play: a serve
+                waiting = False
+                source = str(getattr(players[server], "serve_source", None) or "player")
+                serves.append(Serve(frame, server, frame - point_frame, source))
+            new_score = (result.score_left, result.score_right)
+            scored = new_score != score
+            if scored:
+                server = "left" if new_score[0] > score[0] else "right"
+                score, point_frame, waiting = new_score, frame, True
             if listeners:
                 rec = Frame(
                     frame,
@@ -306,21 +373,26 @@ def play_match(
                 )
                 for listener in listeners:
                     listener.on_frame(rec)
-                if result.reward_left or result.reward_right:
-                    scorer = "left" if result.reward_left > 0 else "right"
+                if scored:
                     for listener in listeners:
-                        listener.on_point(scorer, result.score_left, result.score_right)
+                        listener.on_point(server, result.score_left, result.score_right)
             frame += 1
-            if max(result.score_left, result.score_right) >= cfg.points or result.game_over:
+            if max(new_score) >= cfg.points or result.game_over:
+                break
+            since_point = frame - point_frame
+            if (waiting and cfg.serve_stall_frames is not None and since_point >= cfg.serve_stall_frames) or (
+                cfg.point_stall_frames is not None and since_point >= cfg.point_stall_frames
+            ):
+                status = "stalled"
                 break
             if cfg.max_frames is not None and frame >= cfg.max_frames:
-                interrupted = True
+                status = "capped"
                 break
             if any(getattr(listener, "wants_stop", False) for listener in listeners):
-                interrupted = True
+                status = "interrupted"
                 break
     except BaseException:
-        interrupted = True
+        status = "interrupted"
         raise
     finally:
         if paused_gc:
@@ -329,9 +401,10 @@ def play_match(
             feedback=feedback,
             left_name=getattr(left, "name", ""),
             right_name=getattr(right, "name", ""),
-            interrupted=interrupted,
+            status=status,
             late_frames=late,
             right_simulated=bool(getattr(right, "simulated", True)),
+            serves=serves,
         )
         try:
             for listener in listeners:
