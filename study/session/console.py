@@ -2,9 +2,9 @@
 
 A person takes part through ``Console`` (a ``manager.Frontend``): it shows the
 briefings, asks consent and the demographics, opens the game window for each round
-and asks the experimenter whether to replay a cut round. The questionnaire is asked
-by ``questionnaire_prompt.QuestionnairePrompt``, which ``Console`` inherits. Ctrl-C
-asks whether to continue, pause or abandon the session.
+and asks the experimenter whether to replay a cut round (or go on after a stalled
+one). The questionnaire is asked by ``questionnaire_prompt.QuestionnairePrompt``,
+which ``Console`` inherits. Ctrl-C asks whether to continue, pause or abandon the session.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 from typing import Any, TextIO
 
-from study.session.manager import SessionAbandoned, SessionPaused
+from study.session.manager import STALLED, SessionAbandoned, SessionPaused
 from study.session.protocol import Condition, Demographic
 from study.session.questionnaire_prompt import PASTE_CHARS, QuestionnairePrompt
 
@@ -169,12 +169,20 @@ class Console(QuestionnairePrompt):
         return trajectory
 
     def replay_interrupted(self, description: str) -> bool:
-        self.say(f"The {description} was cut before the end (it stays marked interrupted in the data).")
+        stalled = STALLED in description  # then True plays it again and False goes on without it
+        if stalled:
+            self.say(f"The {description} (it stays marked stalled in the data).")
+        else:
+            self.say(f"The {description} was cut before the end (it stays marked interrupted in the data).")
+        keys = ("r", "g", "p") if stalled else ("r", "p")
+        prompt = "[r] play the round again now" + ("  [g] go on without it" if stalled else "")
         while True:
-            choice = self.line("[r] play the round again now  [p] pause the session: ").strip().lower()
-            if choice in ("r", "p"):
+            choice = self.line(prompt + "  [p] pause the session: ").strip().lower()
+            if choice == "p" and stalled:
+                raise SessionPaused("paused by the experimenter")
+            if choice in keys:
                 return choice == "r"
-            self.warn(f"{choice!r}: type r or p and press Enter")
+            self.warn(f"{choice!r}: type {', '.join(keys[:-1])} or {keys[-1]} and press Enter")
 
 
 def _parse_field(field: Demographic, text: str) -> Any:

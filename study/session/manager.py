@@ -6,7 +6,8 @@ asks the demographics and starts a session with an order from the counterbalanci
 ``SessionRunner.run`` does every step not yet stored, so resuming is just running
 again: a questionnaire goes on at its first unanswered item (answers are committed
 one by one), and a round that was cut is played again (the cut one stays
-``interrupted``). Who sits in front of it is a ``Frontend``: the terminal console for
+``interrupted``); one that stalled (no progress) stays ``stalled`` and is played again
+or left behind. Who sits in front of it is a ``Frontend``: the terminal console for
 a person, a simulated participant for ``haru simulate``; both go through this code.
 """
 
@@ -39,7 +40,11 @@ __all__ = [
     "AGENTS_STEP",
     "agents_record",
     "registered_agents",
+    "STALLED",
+    "stall_description",
 ]
+
+STALLED = " stalled: "  # marks the description ``replay_interrupted`` gets for a stalled round
 
 
 class SessionPaused(ValueError):
@@ -148,7 +153,7 @@ class Frontend(TypingProtocol):
         """Play one round against ``haru`` at once; the trajectory, or None if it was cut."""
 
     def replay_interrupted(self, description: str) -> bool:
-        """A round was cut: True to play it again now, False to pause the session."""
+        """A round was cut: True to play it again now, False to pause (a stalled round: to go on)."""
 
     def answer_section(
         self,
@@ -179,6 +184,20 @@ def plan(protocol: Protocol, order: tuple[str, ...] | list[str]) -> list[Step]:
                 )
     steps.append(Step("debriefing", "debriefing"))
     return steps
+
+
+def stall_description(where: str, trajectory: Any, fps: float = 60.0) -> str:
+    """One line on why a round stalled, e.g. 'round 2 of 2 with Haru B stalled: no serve for 10 s'."""
+    import numpy as np
+
+    scores = np.stack([trajectory.score_left, trajectory.score_right])
+    points = np.flatnonzero((np.diff(scores, axis=1) != 0).any(axis=0)) + 1
+    last = int(points[-1]) if len(points) else 0
+    served = any(s.frame > last for s in getattr(trajectory, "serves", ()))
+    what = "serve" if len(points) and not served else "point"
+    seconds = round((len(trajectory) - last) / fps)
+    span = f"{seconds // 60} min" if seconds >= 60 and seconds % 60 == 0 else f"{seconds} s"
+    return f"{where}{STALLED}no {what} for {span}"
 
 
 class SessionRunner:
@@ -322,14 +341,18 @@ class SessionRunner:
                     round_index=step.round_index,
                 )
             finally:
-                self._close_round(round_id, recorder)
+                stored = self._close_round(round_id, recorder)
             if trajectory is not None and not trajectory.interrupted:
                 return
-            if not self.frontend.replay_interrupted(step.describe(self.protocol)):
+            if stored == "stalled" and trajectory is not None:
+                where = stall_description(step.describe(self.protocol), trajectory, config.fps)
+                if not self.frontend.replay_interrupted(where):
+                    return  # go on: the round stays stalled
+            elif not self.frontend.replay_interrupted(step.describe(self.protocol)):
                 raise SessionPaused("the round was cut")
 
-    def _close_round(self, round_id: int, recorder: Any) -> None:
-        """Make sure a round that did not end properly is marked interrupted, never left running."""
+    def _close_round(self, round_id: int, recorder: Any) -> str:
+        """Mark a round that did not end properly interrupted, never left running; its stored status."""
         from study.store import records
 
         row = self.conn.execute(
@@ -346,6 +369,8 @@ class SessionRunner:
                 score_right=row["score_right"] or 0,
                 status="interrupted",
             )
+            return "interrupted"
+        return str(row["status"])
 
     def _model_id(self, agent: Agent) -> int | None:
         """The store's id of the agent's model file (recorded on first use); None for scripted agents."""

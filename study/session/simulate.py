@@ -23,11 +23,13 @@ import numpy as np
 
 from study.game.players import ScriptedConfig
 from study.session.instrument import Instrument, Section
-from study.session.manager import Agent, SessionRunner
+from study.session.manager import STALLED, Agent, SessionRunner
 from study.session.protocol import Condition, Demographic, Protocol
 from study.session.registration import ParticipantExists, register
 
-__all__ = ["SimulatedParticipant", "simulate_study", "next_sim_ids", "session_seed"]
+__all__ = ["SimulatedParticipant", "simulate_study", "next_sim_ids", "session_seed", "STALL_REPLAYS"]
+
+STALL_REPLAYS = 2  # a stalled round is played again at most this often, then left stalled
 
 
 def _rng(*keys: int | str) -> np.random.Generator:
@@ -57,6 +59,7 @@ class SimulatedParticipant:
             serve_frames=int(rng.integers(15, 61)),
         )
         self.offset = float(rng.normal(0.0, protocol.simulation.participant_sd))
+        self.stall_replays: dict[str, int] = {}
 
     def show(self, title: str, text: str) -> None:
         """A simulated participant reads at once."""
@@ -117,7 +120,12 @@ class SimulatedParticipant:
         return (SimulatedEvaluator(EvaluatorConfig(strategy=strategy, rate=0.02, seed=seed)),)
 
     def replay_interrupted(self, description: str) -> bool:
-        return True
+        """Play a cut round again; a stalled one at most ``STALL_REPLAYS`` times, then go on."""
+        if STALLED not in description:
+            return True
+        where = description.split(STALLED)[0]
+        self.stall_replays[where] = self.stall_replays.get(where, 0) + 1
+        return self.stall_replays[where] <= STALL_REPLAYS
 
     def answer(self, instrument: Instrument, condition: str, item: str) -> int:
         """The answer this participant gives to ``item`` after ``condition`` (the same on every call)."""

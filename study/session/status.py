@@ -1,4 +1,8 @@
-"""The state of a study's counterbalancing: sessions per protocol and condition order."""
+"""The state of a study's counterbalancing: sessions per protocol and condition order.
+
+Stalled rounds (ended for lack of progress, never a finished score) are counted per
+order and named beside their participant, e.g. ``P07 (1 stalled round)``.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +14,7 @@ import yaml
 
 from study.session.counterbalance import all_orders
 
-__all__ = ["OrderStatus", "study_status"]
+__all__ = ["OrderStatus", "study_status", "stalled_total"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -23,6 +27,7 @@ class OrderStatus:
     in_progress: int
     abandoned: int
     participants: tuple[str, ...]
+    stalled: int = 0  # stalled rounds in these sessions
 
 
 def _conditions(yaml_text: str) -> tuple[str, ...]:
@@ -42,14 +47,20 @@ def study_status(conn: sqlite3.Connection) -> list[OrderStatus]:
             for order in all_orders(conditions):
                 counts.setdefault((row["name"], order), {"complete": [], "in_progress": [], "abandoned": []})
     rows = conn.execute(
-        "SELECT s.participant, s.condition_order, s.status, COALESCE(p.name, '?') AS name "
+        "SELECT s.participant, s.condition_order, s.status, COALESCE(p.name, '?') AS name, "
+        "(SELECT COUNT(*) FROM rounds r WHERE r.session_id = s.id AND r.status = 'stalled') AS stalled "
         "FROM sessions s LEFT JOIN protocols p ON p.id = s.protocol_id ORDER BY s.id"
     )
+    stalled: dict[tuple[str, tuple[str, ...]], int] = {}
     for row in rows:
         key = (row["name"], tuple(json.loads(row["condition_order"])))
         bucket = counts.setdefault(key, {"complete": [], "in_progress": [], "abandoned": []})
         kind = row["status"] if row["status"] in ("complete", "abandoned") else "in_progress"
-        bucket[kind].append(row["participant"])
+        notes = ["abandoned"] if kind == "abandoned" else []
+        if row["stalled"]:
+            notes.append(f"{row['stalled']} stalled round{'s' if row['stalled'] > 1 else ''}")
+        bucket[kind].append(row["participant"] + (f" ({', '.join(notes)})" if notes else ""))
+        stalled[key] = stalled.get(key, 0) + int(row["stalled"])
     return [
         OrderStatus(
             protocol,
@@ -57,7 +68,13 @@ def study_status(conn: sqlite3.Connection) -> list[OrderStatus]:
             len(b["complete"]),
             len(b["in_progress"]),
             len(b["abandoned"]),
-            tuple(b["complete"] + b["in_progress"] + [f"{p} (abandoned)" for p in b["abandoned"]]),
+            tuple(b["complete"] + b["in_progress"] + b["abandoned"]),
+            stalled.get((protocol, order), 0),
         )
         for (protocol, order), b in sorted(counts.items())
     ]
+
+
+def stalled_total(rows: list[OrderStatus]) -> int:
+    """Stalled rounds over the whole study."""
+    return sum(r.stalled for r in rows)

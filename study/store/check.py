@@ -1,4 +1,4 @@
-"""``haru db check``'s work: integrity, counts, interrupted rounds and unfinished sessions."""
+"""``haru db check``'s work: integrity, counts, rounds that did not finish, unfinished sessions."""
 
 from __future__ import annotations
 
@@ -29,6 +29,8 @@ class CheckReport:
     running_alive: list[int]
     unfinished_sessions: list[tuple[int, str, str]]
     problems: list[str] = field(default_factory=list)
+    stalled: list[int] = field(default_factory=list)  # ended for lack of progress
+    capped: list[int] = field(default_factory=list)  # stopped at their frame limit
 
     def lines(self) -> list[str]:
         """The report as printable lines."""
@@ -40,8 +42,13 @@ class CheckReport:
             "tables: " + ", ".join(f"{k} {v}" for k, v in self.counts.items()),
             "rounds: " + (", ".join(f"{v} {k}" for k, v in sorted(self.rounds_by_status.items())) or "none"),
         ]
-        if self.interrupted:
-            out.append(f"interrupted rounds: {_ids(self.interrupted)}")
+        for status, ids in (
+            ("interrupted", self.interrupted),
+            ("stalled", self.stalled),
+            ("capped", self.capped),
+        ):
+            if ids:
+                out.append(f"{status} rounds: {_ids(ids)}")
         if self.recovered:
             out.append(
                 f"recovered: rounds {_ids(self.recovered)} were left running by a process that is gone; "
@@ -71,8 +78,8 @@ def check_db(
     """Check the database; ``recover`` marks dead writers' rounds interrupted first.
 
     Problems are a failed integrity or foreign-key check and rounds found left
-    running by a dead process; with ``strict`` also any interrupted round or
-    unfinished session. ``other_hosts`` counts rounds running on other hosts as dead.
+    running by a dead process; with ``strict`` also any interrupted, stalled or capped
+    round and any unfinished session. ``other_hosts`` counts rounds running on other hosts as dead.
     """
     integrity = [str(r[0]) for r in conn.execute("PRAGMA integrity_check")]
     fk = len(conn.execute("PRAGMA foreign_key_check").fetchall())
@@ -81,9 +88,13 @@ def check_db(
         dead, elsewhere = sorted(dead + [rid for rid, _ in elsewhere]), []
     recovered = recover_interrupted(conn, other_hosts=other_hosts) if recover and dead else []
     by_status = {r[0]: int(r[1]) for r in conn.execute("SELECT status, COUNT(*) FROM rounds GROUP BY status")}
-    interrupted = [
-        int(r[0]) for r in conn.execute("SELECT id FROM rounds WHERE status = 'interrupted' ORDER BY id")
-    ]
+    ended = {
+        status: [
+            int(r[0]) for r in conn.execute("SELECT id FROM rounds WHERE status = ? ORDER BY id", (status,))
+        ]
+        for status in ("interrupted", "stalled", "capped")
+    }
+    interrupted = ended["interrupted"]
     running = [int(r[0]) for r in conn.execute("SELECT id FROM rounds WHERE status = 'running' ORDER BY id")]
     away = {rid for rid, _ in elsewhere}
     alive = [rid for rid in running if rid not in away and rid not in dead]
@@ -104,8 +115,9 @@ def check_db(
     if dead:
         verb = "were marked interrupted" if recover else "need 'haru db check' without --no-recover"
         problems.append(f"rounds {_ids(dead)} were left running by a process that died and {verb}")
-    if strict and interrupted:
-        problems.append(f"{len(interrupted)} interrupted rounds (--strict)")
+    for status, ids in ended.items():
+        if strict and ids:
+            problems.append(f"{len(ids)} {status} rounds (--strict)")
     if strict and unfinished:
         problems.append(f"{len(unfinished)} unfinished sessions (--strict)")
     return CheckReport(
@@ -122,4 +134,6 @@ def check_db(
         running_alive=alive,
         unfinished_sessions=unfinished,
         problems=problems,
+        stalled=ended["stalled"],
+        capped=ended["capped"],
     )

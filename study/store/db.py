@@ -25,7 +25,7 @@ from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 
-from study.store.schema import MIGRATIONS
+from study.store.schema import MIGRATIONS, REBUILDS
 
 __all__ = [
     "StoreError",
@@ -151,24 +151,51 @@ def migrate(conn: sqlite3.Connection, target: int = SCHEMA_VERSION) -> list[int]
     if schema_version(conn) == target:  # the usual case: no write lock needed
         return applied
     while True:
-        with write(conn, "cannot migrate"):
-            version = schema_version(conn)
-            if version > SCHEMA_VERSION:
-                raise StoreError(
-                    f"{path} has schema version {version} but this haru knows only up to "
-                    f"{SCHEMA_VERSION}; update haru-study (pip install -U) before using this database"
+        # A table rebuild (``schema.REBUILDS``) runs with foreign keys off, which SQLite only
+        # switches outside a transaction: peek at the version now, look again under the lock.
+        rebuild = schema_version(conn) + 1 in REBUILDS
+        if rebuild:
+            _foreign_keys_off(conn, path)
+        try:
+            with write(conn, "cannot migrate"):
+                version = schema_version(conn)
+                if version > SCHEMA_VERSION:
+                    raise StoreError(
+                        f"{path} has schema version {version} but this haru knows only up to "
+                        f"{SCHEMA_VERSION}; update haru-study (pip install -U) before using this database"
+                    )
+                if version >= target:
+                    return applied
+                if (version + 1 in REBUILDS) != rebuild:  # another process migrated meanwhile
+                    continue
+                before = _foreign_key_violations(conn) if rebuild else 0
+                name, statements = MIGRATIONS[version]
+                for statement in statements:
+                    conn.execute(statement)
+                if rebuild and _foreign_key_violations(conn) > before:
+                    raise StoreError(
+                        f"cannot migrate {path} to version {version + 1}: rebuilding a table left rows "
+                        "referring to missing rows; nothing was changed, report this to the haru-study team"
+                    )
+                conn.execute(
+                    "INSERT INTO schema_migrations (version, name, applied_at) VALUES (?, ?, ?)",
+                    (version + 1, name, now()),
                 )
-            if version >= target:
-                return applied
-            name, statements = MIGRATIONS[version]
-            for statement in statements:
-                conn.execute(statement)
-            conn.execute(
-                "INSERT INTO schema_migrations (version, name, applied_at) VALUES (?, ?, ?)",
-                (version + 1, name, now()),
-            )
-            conn.execute(f"PRAGMA user_version = {version + 1}")
+                conn.execute(f"PRAGMA user_version = {version + 1}")
+        finally:
+            if rebuild:
+                conn.execute("PRAGMA foreign_keys = ON")
         applied.append(version + 1)
+
+
+def _foreign_keys_off(conn: sqlite3.Connection, path: str) -> None:
+    conn.execute("PRAGMA foreign_keys = OFF")
+    if conn.execute("PRAGMA foreign_keys").fetchone()[0]:  # a no-op inside a transaction
+        raise StoreError(f"cannot migrate {path} inside an open transaction; commit it first")
+
+
+def _foreign_key_violations(conn: sqlite3.Connection) -> int:
+    return len(conn.execute("PRAGMA foreign_key_check").fetchall())
 
 
 def _connect(path: str, *, readonly: bool, busy_timeout: float, journal: str | None) -> sqlite3.Connection:

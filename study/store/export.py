@@ -78,10 +78,14 @@ CODEBOOK: dict[str, dict[str, str]] = {
         "session_id": "session id",
         "condition": "condition id the round was played in",
         "round": "round index within the condition, from 1 (a replayed round keeps its index)",
-        "score_haru": "Haru's (left paddle's) points; for an interrupted round the last committed score",
+        "score_haru": "Haru's (left paddle's) points; a finished score only when status is complete, "
+        "else the last committed score",
         "score_human": "the human's (right paddle's) points",
         "winner": "haru, human or tie (by score); empty when no score was recorded",
-        "status": "complete, interrupted (cut short: window closed, crash or kill) or running (playing)",
+        "status": "complete (played to its points), interrupted (cut short: Esc, window closed, crash or "
+        "kill), stalled (ended for lack of progress: no serve for 10 s after a point, or no point for "
+        "3 min), capped (stopped at its frame limit) or running (playing); only complete rounds are "
+        "finished scores",
         "round_id": "round id (frames.csv and feedback.csv refer to it)",
         "agent": "what played Haru: a scripted strategy name or a model",
         "model_id": "model that played Haru (models.csv); empty for scripted play",
@@ -89,7 +93,7 @@ CODEBOOK: dict[str, dict[str, str]] = {
         "frames": "frames stored for the round",
         "feedback": "feedback events stored for the round",
         "started_at": f"{_T} the round began",
-        "finished_at": f"{_T} the round ended or was found interrupted",
+        "finished_at": f"{_T} the round ended (however it ended) or was found interrupted",
     },
     "frames": {
         "round_id": "round id (rounds.csv)",
@@ -112,6 +116,16 @@ CODEBOOK: dict[str, dict[str, str]] = {
         "simulated": "True when a simulated evaluator gave it",
         "given_at": f"{_T} the feedback was given",
         **{f"haru_{k}": f"Haru's ego state when it was given: {v}" for k, v in _STATE.items()},
+    },
+    "serves": {
+        "participant": _P,
+        "round_id": "round id (rounds.csv)",
+        "frame": "frame index of the first frame with the ball back in play after a point",
+        "side": "who served: left (Haru) or right (the human); the side that won the point serves",
+        "delay_frames": "frames from the point to the ball in play (60 frames a second)",
+        "source": "how the serve was decided: demonstrations (a delay drawn from them), rule (a fixed "
+        "delay), retry (FIRE pressed again after a planned serve that did not take), scripted, human, "
+        "or player when the player does not say",
     },
     "models": {
         "model_id": "model id",
@@ -168,6 +182,7 @@ EXPORTS: dict[str, Callable] = {
     "rounds": read.rounds,
     "frames": read.frames,
     "feedback": read.feedback_events,
+    "serves": read.serves,
     "models": read.models,
     "training_runs": read.training_runs,
     "curves": read.curves,

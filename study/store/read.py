@@ -31,6 +31,7 @@ __all__ = [
     "feedback",
     "feedback_events",
     "frames",
+    "serves",
     "curves",
     "models",
     "training_runs",
@@ -129,6 +130,7 @@ def rounds(conn: sqlite3.Connection) -> pd.DataFrame:
     Returns columns ``participant, session_id, condition, round, score_haru,
     score_human, winner`` (haru|human|tie, empty before a score), ``status,
     round_id, agent, model_id, model_sha256, frames, feedback, started_at, finished_at``.
+    Every round is listed: only those with status ``complete`` have a finished score.
     """
     return _frame(
         conn,
@@ -257,6 +259,19 @@ def frames(conn: sqlite3.Connection, *, round_ids: list[int] | None = None) -> p
         for j, name in enumerate(STATE_FIELDS):
             df[f"{side}_{name}"] = states[:, j]
     return df
+
+
+def serves(conn: sqlite3.Connection, round_ids: list[int] | None = None) -> pd.DataFrame:
+    """One row per serve: ``participant, round_id, frame`` (first frame with the ball in play),
+    ``side`` (left = Haru, right = the human), ``delay_frames`` (from the point), ``source``."""
+    where, params = _round_filter(None, round_ids, None)
+    return _frame(
+        conn,
+        "SELECT s.participant, v.round_id, v.frame, v.side, v.delay_frames, v.source FROM serves v "
+        f"JOIN rounds r ON r.id = v.round_id JOIN sessions s ON s.id = r.session_id{where} "
+        "ORDER BY v.round_id, v.frame",
+        params,
+    )
 
 
 def feedback_events(conn: sqlite3.Connection) -> pd.DataFrame:

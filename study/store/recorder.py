@@ -4,7 +4,8 @@ Frames are committed in batches (at least every half second of play, and at each
 point) by a writer thread, so the game loop never waits on the disk; each feedback
 event is committed at once. Ego states are stored as 7 float32 (28 bytes).
 A round records the process writing it, so ``recovery.recover_interrupted`` can mark
-one left ``running`` by a dead process ``interrupted``.
+one left ``running`` by a dead process ``interrupted``. A finished round keeps how it
+ended (``schema.ROUND_STATUSES``) and its serves.
 """
 
 from __future__ import annotations
@@ -12,14 +13,18 @@ from __future__ import annotations
 import queue
 import sqlite3
 import threading
+from collections.abc import Iterable
 
 import numpy as np
 
 from study.store.db import StoreError, check_choice, db_path, found, open_db, write
 from study.store.db import now as _now
 from study.store.recovery import process_identity
+from study.store.schema import ROUND_STATUSES
 
-__all__ = ["start_round", "finish_round", "RoundRecorder", "state_blob"]
+ROUND_ENDS = tuple(s for s in ROUND_STATUSES if s != "running")
+
+__all__ = ["start_round", "finish_round", "RoundRecorder", "state_blob", "ROUND_ENDS"]
 
 
 def state_blob(state: np.ndarray) -> bytes:
@@ -67,10 +72,21 @@ def _winner(score_left: int, score_right: int) -> str:
 
 
 def finish_round(
-    conn: sqlite3.Connection, round_id: int, *, score_left: int, score_right: int, status: str
+    conn: sqlite3.Connection,
+    round_id: int,
+    *,
+    score_left: int,
+    score_right: int,
+    status: str,
+    serves: Iterable = (),
 ) -> None:
-    """Close a round with its final scores (left = Haru, right = human) as complete or interrupted."""
-    check_choice(status, ("complete", "interrupted"), "round status")
+    """Close a round with its final scores (left = Haru, right = human), how it ended and its serves.
+
+    ``status`` is one of ``ROUND_ENDS``; ``serves`` are ``match.Serve`` records (``frame,
+    side, delay_frames, source``), written in the same transaction.
+    """
+    check_choice(status, ROUND_ENDS, "round status")
+    rows = [(int(round_id), int(v.frame), str(v.side), int(v.delay_frames), str(v.source)) for v in serves]
     with write(conn):
         cur = conn.execute(
             "UPDATE rounds SET score_left = ?, score_right = ?, winner = ?, status = ?, finished_at = ? "
@@ -85,6 +101,7 @@ def finish_round(
             ),
         )
         found(cur, "round", round_id)
+        conn.executemany("INSERT INTO serves VALUES (?, ?, ?, ?, ?)", rows)
 
 
 class _Inline:
@@ -173,7 +190,7 @@ class RoundRecorder:
     for a database file) a writer thread on its own connection commits them, so the
     60 Hz game loop never waits for the disk. A feedback event is committed before
     ``on_feedback`` returns. A failed write (disk full) is raised as ``StoreError``
-    on the next frame. ``on_end`` finishes the round, ``interrupted`` when cut short.
+    on the next frame. ``on_end`` finishes the round with the trajectory's status and serves.
     """
 
     def __init__(
@@ -268,10 +285,10 @@ class RoundRecorder:
         self.feedback_written += 1
 
     def on_end(self, trajectory) -> None:
-        """Commit what is left and finish the round (``interrupted`` if it was cut short).
+        """Commit what is left and finish the round with the trajectory's status and serves.
 
         If the frames cannot be saved (disk full), the round is still marked
-        ``interrupted`` when that small update fits, so it never looks complete.
+        ``interrupted`` (without its serves) when that small update fits, so it never looks complete.
         """
         failed_before = self.failed
         error: StoreError | None = None
@@ -281,10 +298,18 @@ class RoundRecorder:
             error = exc
         finally:
             self._writer.close()
-        status = "interrupted" if trajectory.interrupted or self.failed else "complete"
+        status = getattr(trajectory, "status", "interrupted" if trajectory.interrupted else "complete")
+        status, serves = ("interrupted", ()) if self.failed else (status, getattr(trajectory, "serves", ()))
         score = trajectory.final_score if len(trajectory) else self._score
         try:
-            finish_round(self.conn, self.round_id, score_left=score[0], score_right=score[1], status=status)
+            finish_round(
+                self.conn,
+                self.round_id,
+                score_left=score[0],
+                score_right=score[1],
+                status=status,
+                serves=serves,
+            )
         except StoreError as exc:
             error = error or exc
         if error is not None and not failed_before:  # after a first failure the match is already stopping

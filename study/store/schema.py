@@ -8,10 +8,13 @@ are pseudonymous ids, and no names are asked for.
 
 from __future__ import annotations
 
-__all__ = ["MIGRATIONS", "SESSION_STATUSES", "ROUND_STATUSES", "MODEL_KINDS"]
+__all__ = ["MIGRATIONS", "REBUILDS", "SESSION_STATUSES", "ROUND_STATUSES", "MODEL_KINDS"]
 
 SESSION_STATUSES = ("registered", "running", "paused", "complete", "abandoned")
-ROUND_STATUSES = ("running", "complete", "interrupted")
+_ROUND_STATUSES_V1 = ("running", "complete", "interrupted")  # as versions 1 and 2 shipped them
+_ROUND_STATUSES_V3 = (*_ROUND_STATUSES_V1, "stalled", "capped")
+# ``running`` while played, then how it ended (``study.game.match.ROUND_ENDS``).
+ROUND_STATUSES = _ROUND_STATUSES_V3
 MODEL_KINDS = ("scripted", "ppo", "gail", "gailhf")
 
 
@@ -80,7 +83,7 @@ _V1 = [
         score_left INTEGER,
         score_right INTEGER,
         winner TEXT CHECK (winner IN ('haru', 'human', 'tie')),
-        status TEXT NOT NULL CHECK (status IN {_in(ROUND_STATUSES)}),
+        status TEXT NOT NULL CHECK (status IN {_in(_ROUND_STATUSES_V1)}),
         started_at TEXT NOT NULL,
         finished_at TEXT
     )""",
@@ -144,7 +147,52 @@ _V2 = [
     "CREATE INDEX rounds_status ON rounds(status)",
 ]
 
+# Version 3: rounds may also end ``stalled`` (no progress) or ``capped`` (frame limit), and
+# each serve of a round is kept. SQLite cannot alter a CHECK, so ``rounds`` is rebuilt the
+# documented way (new table, copy, drop, rename, indexes) with foreign keys off.
+_ROUND_COLUMNS = (
+    "id, session_id, condition, round_index, agent, model_id, model_sha256, score_left, score_right, "
+    "winner, status, started_at, finished_at, writer_pid, writer_host, writer_start"
+)
+_V3 = [
+    f"""CREATE TABLE rounds_v3 (
+        id INTEGER PRIMARY KEY,
+        session_id INTEGER NOT NULL REFERENCES sessions(id),
+        condition TEXT NOT NULL,
+        round_index INTEGER NOT NULL,
+        agent TEXT NOT NULL,
+        model_id INTEGER REFERENCES models(id),
+        model_sha256 TEXT,
+        score_left INTEGER,
+        score_right INTEGER,
+        winner TEXT CHECK (winner IN ('haru', 'human', 'tie')),
+        status TEXT NOT NULL CHECK (status IN {_in(_ROUND_STATUSES_V3)}),
+        started_at TEXT NOT NULL,
+        finished_at TEXT,
+        writer_pid INTEGER,
+        writer_host TEXT,
+        writer_start TEXT
+    )""",
+    f"INSERT INTO rounds_v3 ({_ROUND_COLUMNS}) SELECT {_ROUND_COLUMNS} FROM rounds",
+    "DROP TABLE rounds",
+    "ALTER TABLE rounds_v3 RENAME TO rounds",
+    "CREATE INDEX rounds_session ON rounds(session_id)",
+    "CREATE INDEX rounds_status ON rounds(status)",
+    """CREATE TABLE serves (
+        round_id INTEGER NOT NULL REFERENCES rounds(id),
+        frame INTEGER NOT NULL,
+        side TEXT NOT NULL CHECK (side IN ('left', 'right')),
+        delay_frames INTEGER NOT NULL,
+        source TEXT NOT NULL,
+        PRIMARY KEY (round_id, frame)
+    ) WITHOUT ROWID""",
+]
+
 MIGRATIONS: list[tuple[str, list[str]]] = [
     ("initial schema", _V1),
     ("rounds record their writer process", _V2),
+    ("rounds may end stalled or capped; serves", _V3),
 ]
+# Versions whose migration rebuilds a table: ``db.migrate`` applies them with foreign keys
+# off (they cannot be switched inside a transaction) and refuses new foreign-key violations.
+REBUILDS = frozenset({3})

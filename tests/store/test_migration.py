@@ -36,9 +36,13 @@ def _version_1(path) -> None:
 def test_version_1_database_migrates_and_keeps_its_data(db_path):
     _version_1(db_path)
     conn = open_db(db_path)
-    assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
+    assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
     names = [tuple(r) for r in conn.execute("SELECT version, name FROM schema_migrations ORDER BY version")]
-    assert names == [(1, "initial schema"), (2, "rounds record their writer process")]
+    assert names == [
+        (1, "initial schema"),
+        (2, "rounds record their writer process"),
+        (3, "rounds may end stalled or capped; serves"),
+    ]
     columns = {r[1] for r in conn.execute("PRAGMA table_info(rounds)")}
     assert {"writer_pid", "writer_host", "writer_start"} <= columns
     assert read.responses(conn).values.tolist() == [["P001", "self_learned", "gs1", 4]]
@@ -54,4 +58,4 @@ def test_version_1_database_migrates_and_keeps_its_data(db_path):
     assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     conn.close()
     again = open_db(db_path)  # a second open migrates nothing
-    assert again.execute("SELECT COUNT(*) FROM schema_migrations").fetchone()[0] == 2
+    assert again.execute("SELECT COUNT(*) FROM schema_migrations").fetchone()[0] == SCHEMA_VERSION

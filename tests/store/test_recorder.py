@@ -104,7 +104,7 @@ def test_inline_recorder_never_leaves_more_than_one_batch_uncommitted(conn, db_p
     assert recorder.frames_written == len(trajectory) == read.rounds(conn).loc[0, "frames"]
 
 
-def test_a_round_cut_short_is_interrupted_with_its_frames(conn, session_id):
+def test_a_round_stopped_at_max_frames_is_capped_with_its_frames(conn, session_id):
     round_id = _round(conn, session_id)
     trajectory = play_match(
         make_player("s1", seed=2),
@@ -112,9 +112,9 @@ def test_a_round_cut_short_is_interrupted_with_its_frames(conn, session_id):
         config=MatchConfig(points=21, seed=2, max_frames=500),
         listeners=(RoundRecorder(conn, round_id),),
     )
-    assert trajectory.interrupted
+    assert trajectory.interrupted and trajectory.status == "capped"
     row = read.rounds(conn).iloc[0]
-    assert row["status"] == "interrupted" and row["frames"] == 500
+    assert row["status"] == "capped" and row["frames"] == 500
     assert (row["score_haru"], row["score_human"]) == trajectory.final_score
 
 
