@@ -233,8 +233,11 @@ class PolicyPlayer(PolicyActor):
     """A PPO model file made by ``haru train``, as a player (see ``PolicyActor``).
 
     The model's sidecar ``<model>.json`` (written by ``haru train``) must carry the
-    file's sha256; a file that changed since is refused. The schedules stored in
-    the zip are replaced on load, so no pickled code from the file is run.
+    file's sha256, the integrity check: a file that changed since is refused. Only
+    the weights are read from the zip (``policy_file.load_policy``: ``policy.pth``
+    through torch's weights-only unpickler, which refuses anything but tensors; no
+    other member is unpickled), and the network is rebuilt from the sidecar's
+    ``config.ppo.net_arch``. The sha256 proves the file is unchanged, not that it is safe.
     """
 
     simulated = True
@@ -276,15 +279,11 @@ class PolicyPlayer(PolicyActor):
 
     def _load(self) -> None:
         try:
-            from stable_baselines3 import PPO
+            from study.game.policy_file import load_policy
 
-            self._model = PPO.load(
-                self.path,
-                device="cpu",
-                custom_objects={"lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0},
-            )
-        except Exception as exc:  # reported in the caller's thread by ``model``
-            self._error = exc
+            self._model = load_policy(self.path, self.meta)
+        except Exception as exc:  # reported in the caller's thread by ``model``, after the file's name
+            self._error = ModelFileError(getattr(exc, "why", exc))
 
     @property
     def model(self):

@@ -1,0 +1,83 @@
+"""The one reader of model zips: the policy's weights, and nothing else, from a ``haru train`` file.
+
+A stable-baselines3 zip pickles code (spaces, classes, schedules) into its ``data``
+member; ``PPO.load`` runs it. ``load_policy`` never reads ``data``, the optimizer or
+``pytorch_variables.pth``: it takes the tensors of ``policy.pth`` through
+``torch.load(weights_only=True)`` and rebuilds the network from the JSON sidecar.
+The file's sha256 against the sidecar is its caller's check (``PolicyPlayer``).
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from study.game.players import ModelFileError
+from study.game.pong import OBS_DIM
+
+__all__ = ["load_policy", "PolicyFileError", "OBSERVATION_SPACE", "ACTION_SPACE", "WEIGHTS_MEMBER"]
+
+OBSERVATION_SPACE = gym.spaces.Box(-4.0, 4.0, shape=(OBS_DIM,), dtype=np.float32)  # as PongEnv's
+ACTION_SPACE = gym.spaces.Discrete(4)
+WEIGHTS_MEMBER = "policy.pth"
+FIX = "retrain it with 'haru train' or restore it from its source"
+
+
+class PolicyFileError(ModelFileError):
+    """A ``ModelFileError`` from ``load_policy``; ``why`` is its message without the file's name."""
+
+    def __init__(self, path: str | Path, why: str) -> None:
+        super().__init__(f"{path} could not be loaded as a PPO model: {why}")
+        self.why = why
+
+
+def _one_line(exc: BaseException, limit: int = 200) -> str:
+    """``exc`` in one short line; of torch's long weights-only refusal, only what it refused."""
+    refused = re.search(r"WeightsUnpickler error:\s*(.+?)(?:\.\s|\n|$)", str(exc))
+    text = refused.group(1) if refused else " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text[:limit]}{'...' if len(text) > limit else ''}"
+
+
+def _net_arch(path: Path, meta: dict[str, Any]) -> list[int]:
+    config = meta.get("config") if isinstance(meta, dict) else None
+    ppo = config.get("ppo") if isinstance(config, dict) else None
+    arch = ppo.get("net_arch", [64, 64]) if isinstance(ppo, dict) else [64, 64]
+    if not (isinstance(arch, list) and all(type(n) is int and n > 0 for n in arch)):
+        raise PolicyFileError(path, f"its sidecar's config.ppo.net_arch {arch!r} is not layer sizes; {FIX}")
+    return arch
+
+
+def load_policy(path: str | Path, meta: dict[str, Any]) -> ActorCriticPolicy:
+    """The policy in model zip ``path`` (eval mode, CPU), its architecture from sidecar ``meta``."""
+    path = Path(path)
+    arch = _net_arch(path, meta)
+    try:
+        with zipfile.ZipFile(path) as zf:
+            raw = zf.read(WEIGHTS_MEMBER)
+    except KeyError:
+        raise PolicyFileError(path, f"it has no {WEIGHTS_MEMBER} (the policy's weights); {FIX}") from None
+    except (OSError, zipfile.BadZipFile, ValueError) as exc:
+        raise PolicyFileError(path, f"it is not a readable zip ({_one_line(exc)}); {FIX}") from None
+    try:
+        state = torch.load(io.BytesIO(raw), weights_only=True, map_location="cpu")
+    except Exception as exc:  # weights_only refuses any pickled object but tensors and plain containers
+        raise PolicyFileError(
+            path, f"its {WEIGHTS_MEMBER} is not plain weights, refused unrun ({_one_line(exc)}); {FIX}"
+        ) from None
+    policy = ActorCriticPolicy(OBSERVATION_SPACE, ACTION_SPACE, lambda _: 0.0, net_arch=list(arch))
+    try:
+        policy.load_state_dict(state, strict=True)
+    except Exception as exc:
+        raise PolicyFileError(
+            path, f"its weights do not fit net_arch {arch} from the sidecar ({_one_line(exc)}); {FIX}"
+        ) from None
+    policy.set_training_mode(False)
+    return policy
