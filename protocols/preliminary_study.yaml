@@ -29,6 +29,9 @@ feedback: true
 counterbalance:
   scheme: fixed
   seed: 1
+# Real participants' ids must match this in full: pseudonymous codes such as P07, never
+# names (simulated participants' ids start with SIM).
+participant_id_pattern: "[A-Z]{1,4}[0-9]{1,4}"
 demographics:
   - id: age
     prompt: Age in years

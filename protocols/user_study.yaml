@@ -19,6 +19,9 @@ feedback: false
 counterbalance:
   scheme: permuted_blocks
   seed: 20240501
+# Real participants' ids must match this in full: pseudonymous codes such as P07, never
+# names (simulated participants' ids start with SIM).
+participant_id_pattern: "[A-Z]{1,4}[0-9]{1,4}"
 demographics:
   - id: age
     prompt: Age in years

@@ -4,18 +4,31 @@ An instrument has sections of items; every item is a ``points``-point scale (1..
 with labelled ends. Items may be reverse-scored, and several items may be grouped into
 a scale scored as the mean of its (reverse-corrected) items. Item text may hold
 ``{haru}``, replaced by the neutral label the participant sees ("Haru A").
+
+``whole_number`` is the one rule for numbers typed at any prompt: decimal digits only,
+ASCII or another script's (Arabic-Indic, full-width: Unicode category Nd), nothing else
+(not superscripts like ``²`` nor circled digits like ``①``).
 """
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 from pydantic import Field, field_validator, model_validator
 
 from study.session.schema import Strict, parse_yaml, read_yaml, validate
 
-__all__ = ["Item", "Section", "Scale", "Instrument", "load_instrument", "instrument_from_text"]
+__all__ = [
+    "Item",
+    "Section",
+    "Scale",
+    "Instrument",
+    "load_instrument",
+    "instrument_from_text",
+    "parse_answer",
+    "whole_number",
+    "shown",
+]
 
 ID = r"^[a-z][a-z0-9_]*$"
 
@@ -116,7 +129,26 @@ class Instrument(Strict):
         return parse_answer(text, self.points)
 
 
-_WHOLE = re.compile(r"^\s*([0-9]+)\s*$")
+SHOWN = 20  # at most this many characters of a wrong answer are echoed back
+
+
+def whole_number(text: str) -> int | None:
+    """The whole number typed as ``text`` (spaces around allowed), or None: the digit rule of every prompt.
+
+    Only decimal digits count (``str.isdecimal``: ASCII 0-9 and other scripts' digits such as
+    ``٣`` or full-width ``３``, which ``int`` reads); ``²``, ``①``, signs, ``_`` and ``4.5`` are
+    not whole numbers.
+    """
+    stripped = text.strip()
+    if not stripped.isdecimal() or len(stripped) > 9:
+        return None
+    return int(stripped)
+
+
+def shown(text: str, limit: int = SHOWN) -> str:
+    """``text`` as echoed in a message: stripped, cut to ``limit`` characters with an ellipsis."""
+    stripped = text.strip()
+    return stripped if len(stripped) <= limit else stripped[: limit - 3] + "..."
 
 
 def parse_answer(text: str, points: int = 7) -> int:
@@ -127,10 +159,9 @@ def parse_answer(text: str, points: int = 7) -> int:
     stripped = text.strip()
     if not stripped:
         raise ValueError(f"nothing was typed; {hint}")
-    match = _WHOLE.match(text)
-    if match is None:
-        raise ValueError(f"{stripped!r} is not a whole number; {hint}")
-    value = int(match.group(1))
+    value = whole_number(text)
+    if value is None:
+        raise ValueError(f"{shown(stripped)!r} is not a whole number; {hint}")
     if not 1 <= value <= points:
         raise ValueError(f"{value} is outside the scale; {hint}")
     return value

@@ -3,9 +3,12 @@
 A protocol names its conditions (each with Haru's agent as a player spec: ``s1``,
 ``s2``, ``random`` or a model .zip path relative to the repository root), the rounds
 per condition, the points to win, the counterbalancing, the demographics asked, the
-participant-facing texts and the questionnaire given after each condition. Texts the
-participant reads may use ``{haru}`` (the neutral label, "Haru A"), ``{rounds}`` and
-``{points}``; they are checked never to name a condition, a model or a method.
+participant-facing texts, the questionnaire given after each condition and the
+pattern of its participant ids (``participant_id_pattern``, by default 1 to 4 capital
+letters then 1 to 4 digits, like P07). Texts the participant reads may use ``{haru}``
+(the neutral label, "Haru A"), ``{rounds}`` and ``{points}``; they are checked never to
+name a condition, a model or a method. Demographics are refused on load when they are
+free text or ask for a name or contact detail.
 """
 
 from __future__ import annotations
@@ -32,11 +35,28 @@ __all__ = [
     "check_agents",
     "search_roots",
     "SCRIPTED_AGENTS",
+    "PARTICIPANT_ID_PATTERN",
 ]
 
 ID = r"^[a-z][a-z0-9_]*$"
 SCRIPTED_AGENTS = ("s1", "s2", "random")
+# Prefixes that reveal a method wherever a word starts with them (imitat: imitated, imitation).
 REVEALING = ("gailhf", "gail", "ppo", "imitat", "self-learn", "self learn", "self_learn", "reinforcement")
+PARTICIPANT_ID_PATTERN = r"[A-Z]{1,4}[0-9]{1,4}"
+# What a participant_id_pattern must never accept: names and contact details.
+NAME_LIKE_IDS = (
+    "Jane", "JANE", "JohnSmith", "John_Smith", "Smith-John", "John Smith", "j.smith",
+    "jane.doe@example.org", "01711234567", "+491711234567",
+)  # fmt: skip
+# A demographic whose id or prompt holds one of these words asks for a name or contact detail.
+IDENTIFYING = re.compile(
+    r"(?<![a-z])(names?|first ?name|last ?name|surname|full ?name|nick ?name|user ?name|initials"
+    r"|e[- ]?mail|phone|telephone|mobile (?:number|phone)|address|reach you"
+    r"|contact (?:details?|info\w*|number|data|you)"
+    r"|post ?code|postal code|zip ?code|birthday|date of birth|birth ?date|dob|social security|ssn"
+    r"|passport|signature)(?![a-z])"
+)
+CONTACT = re.compile(r"(?<![a-z])contacts?(?![a-z])")  # in ids only: "contact with robots" is a fair prompt
 
 
 class Demographic(Strict):
@@ -51,7 +71,9 @@ class Demographic(Strict):
     optional: bool = False
 
     @model_validator(mode="after")
-    def _consistent(self) -> Demographic:
+    def _consistent(self, info: ValidationInfo) -> Demographic:
+        if not (info.context or {}).get("stored"):  # a stored protocol's demographics were asked already
+            self._pseudonymous()
         if self.kind == "choice" and len(self.choices) < 2:
             raise ValueError(f"demographic {self.id!r} of kind choice needs at least two 'choices'")
         if self.kind != "choice" and self.choices:
@@ -59,6 +81,22 @@ class Demographic(Strict):
         if self.min is not None and self.max is not None and self.min > self.max:
             raise ValueError(f"demographic {self.id!r}: min {self.min} is above max {self.max}")
         return self
+
+    def _pseudonymous(self) -> None:
+        """Refuse a question that asks for a name or contact detail, or takes free text."""
+        words = self.id.replace("_", " ")
+        found = IDENTIFYING.search(words) or CONTACT.search(words) or IDENTIFYING.search(self.prompt.lower())
+        if found:
+            word = found.group(0)
+            raise ValueError(
+                f"demographic {self.id!r} asks for a name or contact detail ({word!r}); the study stores "
+                "pseudonymous data only: remove it from the protocol's demographics"
+            )
+        if self.kind == "text":
+            raise ValueError(
+                f"demographic {self.id!r} takes free text (kind: text, the default), which can identify "
+                "a participant: make it kind: int (with min and max) or kind: choice (with choices)"
+            )
 
 
 class Condition(Strict):
@@ -110,6 +148,10 @@ class Protocol(Strict):
     debriefing: str = Field(min_length=1)
     instrument: Instrument | None = None
     simulation: ResponseModel = ResponseModel()
+    participant_id_pattern: str = Field(
+        default=PARTICIPANT_ID_PATTERN,
+        description="regular expression every real participant id must match in full (never a name)",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -125,6 +167,23 @@ class Protocol(Strict):
                 )
             data = {**data, "instrument": load_instrument(path)}
         return data
+
+    @field_validator("participant_id_pattern")
+    @classmethod
+    def _id_pattern(cls, pattern: str) -> str:
+        try:
+            compiled = re.compile(pattern)
+        except re.error as exc:
+            raise ValueError(
+                f"{pattern!r} is not a regular expression ({exc}); write one such as {PARTICIPANT_ID_PATTERN}"
+            ) from None
+        accepted = [sample for sample in NAME_LIKE_IDS if compiled.fullmatch(sample)]
+        if accepted:
+            raise ValueError(
+                f"{pattern!r} accepts {accepted[0]!r}, which looks like a name or contact; "
+                f"make ids short codes such as P07 ({PARTICIPANT_ID_PATTERN})"
+            )
+        return pattern
 
     @field_validator("conditions")
     @classmethod
@@ -176,14 +235,30 @@ class Protocol(Strict):
         return texts
 
     def _revealing(self, text: str) -> str | None:
+        """The first word of ``text`` that names a method, a condition id or a model file, or None.
+
+        Method names (``REVEALING``) count as prefixes (imitated, imitation); condition ids and
+        model file names only as whole words, and not when shorter than two characters, a word
+        of every neutral label or a label itself (a model ``haru.zip`` does not forbid "Haru").
+        """
         lower = text.lower()
-        words = set(REVEALING)
+        for word in REVEALING:
+            if re.search(r"(?<![a-z0-9])" + re.escape(word), lower):
+                return word
+        neutral = set.intersection(*(set(re.findall(r"[a-z0-9]+", label.lower())) for label in self.labels))
+        neutral |= {label.lower() for label in self.labels}  # labels go by position, never by condition
+        names: set[str] = set()
         for cond in self.conditions:
-            words |= {cond.id, cond.id.replace("_", " "), cond.id.replace("_", "-")}
+            names.add(cond.id)
             if cond.agent not in SCRIPTED_AGENTS:
-                words.add(Path(cond.agent).stem.lower())
+                names.add(Path(cond.agent).stem.lower())
+        words = {
+            variant for name in names for variant in (name, name.replace("_", " "), name.replace("_", "-"))
+        }
         for word in sorted(words):
-            if re.search(r"(?<![a-z])" + re.escape(word), lower):
+            if len(word) < 2 or word in neutral:
+                continue
+            if re.search(r"(?<![a-z0-9])" + re.escape(word) + r"(?![a-z0-9])", lower):
                 return word
         return None
 
@@ -268,10 +343,17 @@ def check_agents(protocol: Protocol, roots: list[Path], source: str) -> dict[str
     return resolved
 
 
-def protocol_from_text(text: str, source: str, roots: list[Path] | None = None) -> Protocol:
-    """A protocol from YAML text (``source`` names it in errors)."""
+def protocol_from_text(
+    text: str, source: str, roots: list[Path] | None = None, *, stored: bool = False
+) -> Protocol:
+    """A protocol from YAML text (``source`` names it in errors).
+
+    ``stored``: the protocol a session was registered with; its demographics were asked then,
+    so they are not checked again (a session registered before a check was added still resumes).
+    """
     data = parse_yaml(text, source, "protocol")
-    return validate(Protocol, data, source, context={"roots": roots or search_roots(None)})
+    context = {"roots": roots or search_roots(None), "stored": stored}
+    return validate(Protocol, data, source, context=context)
 
 
 def load_protocol(path: str | Path, *, agents: bool = True) -> Protocol:

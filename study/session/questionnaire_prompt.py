@@ -2,11 +2,15 @@
 
 ``QuestionnairePrompt`` is the part of ``console.Console`` that asks a section's items:
 the keys 1-7 and Enter, or the arrow keys and Enter, in a terminal put in cbreak mode
-(when stdin is not a terminal, whole lines are read instead). Whatever else is typed
-(nothing, 0, 8, letters, 4.5, a long paste, Ctrl-D) gives a clear message and the
-question again; ``b`` and Enter goes back to the previous item, and after the last
-item of a section every answer can be changed before the section is submitted. Every
-answer is handed to ``commit`` (stored at once) the moment it is given.
+(when stdin is not a terminal, whole lines are read instead). The arrow keys move from
+the number shown (the one typed, else the answer so far); with none shown, the first
+press picks the middle of the scale (4 of 7). Numbers follow ``instrument.whole_number``
+(decimal digits of any script; not ``²`` or ``①``). Whatever else is typed (nothing, 0,
+8, letters, 4.5, a long paste, Ctrl-D) gives a one-line message, at most 20 characters
+of it echoed, and the question again, as does "continue" after Ctrl-C; ``b`` and Enter
+goes back to the previous item, and after the last item of a section every answer can
+be changed before the section is submitted (typed key by key too, so a long paste is
+never echoed). Every answer is handed to ``commit`` (stored at once) the moment it is given.
 """
 
 from __future__ import annotations
@@ -14,14 +18,16 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Callable, Iterator
-from typing import TextIO
+from typing import TextIO, TypeVar
 
-from study.session.instrument import Instrument, Item, Section, parse_answer
+from study.session.instrument import Instrument, Item, Section, parse_answer, shown, whole_number
 from study.session.manager import SessionPaused
 
-__all__ = ["QuestionnairePrompt", "PASTE_CHARS", "split_keys"]
+__all__ = ["QuestionnairePrompt", "PASTE_CHARS", "split_keys", "middle"]
 
+T = TypeVar("T")
 PASTE_CHARS = 8  # a chunk of more characters than this arriving at once is a paste
+MAX_TYPED = 12  # keys typed before Enter; more is refused as too long
 ARROWS = {"\x1b[A": "up", "\x1b[B": "down", "\x1b[C": "right", "\x1b[D": "left"}
 ARROWS |= {"\x1bOA": "up", "\x1bOB": "down", "\x1bOC": "right", "\x1bOD": "left"}
 
@@ -56,8 +62,9 @@ class QuestionnairePrompt:
         if section.intro:
             self.say(section.intro.replace("{haru}", label))
         self.say(
-            f"Answer with a number from 1 to {instrument.points} and Enter (or the arrow keys and Enter)."
+            f"Answer with a number from 1 to {instrument.points} and Enter, or with the arrow keys and Enter"
         )
+        self.say(f"(the arrows start at {middle(instrument.points)}, the middle, or at the number shown).")
         self.say("Type b and Enter to go back to the previous question.")
         index = next((i for i, item in enumerate(items) if item.id not in given), len(items))
         while True:
@@ -79,75 +86,143 @@ class QuestionnairePrompt:
 
     def _review(self, items: tuple[Item, ...], label: str, given: dict[str, int]) -> int | None:
         """Show the section's answers; None to submit, or the index of the item to change."""
-        self.say()
-        self.say("Your answers in this part:")
-        for n, item in enumerate(items, 1):
-            self.say(f"  {n}. {item.prompt(label)}  ->  {given[item.id]}")
-        while True:
-            text = self.line(
-                f"Press Enter to submit them, or type a question's number (1-{len(items)}) to change it: "
+        prompt = "  your choice: "
+        hint = f"press Enter to submit or type 1-{len(items)}"
+
+        def show() -> None:
+            self.say()
+            self.say("Your answers in this part:")
+            for n, item in enumerate(items, 1):
+                self.say(f"  {n}. {item.prompt(label)}  ->  {given[item.id]}")
+            self.say(
+                f"Press Enter to submit them, or type a question's number (1-{len(items)}) to change it."
             )
+
+        def choose(text: str) -> int | None:
+            number = whole_number(text)
             if not text.strip():
                 return None
-            if text.strip().isdigit() and 1 <= int(text.strip()) <= len(items):
-                return int(text.strip()) - 1
-            self.warn(
-                f"{text.strip()[:20]!r} is not a question number; "
-                f"press Enter to submit or type 1-{len(items)}"
-            )
+            if number is not None and 1 <= number <= len(items):
+                return number - 1
+            raise ValueError(f"{shown(text)!r} is not a question number; {hint}")
+
+        show()
+        if self.tty:
+
+            def draw(buffer: str) -> None:
+                self.out.write(f"\r\x1b[K{prompt}{buffer}")
+                self.out.flush()
+
+            return self._key_entry(draw, show, choose, hint, done="\n")
+        while True:
+            try:
+                return choose(self.line(prompt))
+            except ValueError as exc:
+                self.warn(str(exc))
 
     def _ask_item(
         self, instrument: Instrument, item: Item, label: str, index: int, total: int, current: int | None
     ) -> int | None:
-        """The answer to one item, or None to go back."""
-        self.say()
-        self.say(f"Question {index + 1} of {total}: {item.prompt(label)}")
-        self.say(f"    1 = {item.low}    {instrument.points} = {item.high}")
-        if current is not None:
-            self.say(f"    (your answer so far: {current}; Enter keeps it)")
-        if self.tty:
-            return self._ask_item_keys(instrument.points, current)
-        while True:
-            text = self.line(f"  your answer (1-{instrument.points}): ")
+        """The answer to one item, or None to go back; the question is shown again after each mistake."""
+        points = instrument.points
+
+        def question() -> None:
+            self.say()
+            self.say(f"Question {index + 1} of {total}: {item.prompt(label)}")
+            self.say(f"    1 = {item.low}    {points} = {item.high}")
+            if current is not None:
+                self.say(f"    (your answer so far: {current}; Enter keeps it)")
+
+        def answer(text: str) -> int | None:
             if text.strip().lower() in ("b", "back"):
                 return None
             if not text.strip() and current is not None:
                 return current
+            return parse_answer(text, points)
+
+        question()
+        if self.tty:
+            return self._ask_item_keys(points, current, question, answer)
+        while True:
             try:
-                return parse_answer(text, instrument.points)
+                return answer(self.line(f"  your answer (1-{points}): "))
             except ValueError as exc:
                 self.warn(str(exc))
+                question()
 
-    def _ask_item_keys(self, points: int, current: int | None) -> int | None:
-        """Key by key in cbreak mode: digits and Enter, or arrows and Enter."""
-        selected, buffer = current, ""
+    def _ask_item_keys(
+        self,
+        points: int,
+        current: int | None,
+        question: Callable[[], None],
+        answer: Callable[[str], int | None],
+    ) -> int | None:
+        """Key by key in cbreak mode: digits and Enter, or the arrow keys and Enter.
+
+        The arrows move from the number shown (the one typed, else the answer so far); with
+        none shown, the first press picks the middle of the scale.
+        """
         hint = f"type a number from 1 to {points} and press Enter (or use the arrow keys)"
 
-        def draw() -> None:
-            shown = int(buffer) if buffer.isdigit() and 1 <= int(buffer) <= points else selected
-            scale = " ".join(f"[{n}]" if n == shown else f" {n} " for n in range(1, points + 1))
+        def valid(buffer: str) -> int | None:
+            number = whole_number(buffer)
+            return number if number is not None and 1 <= number <= points else None
+
+        def draw(buffer: str) -> None:
+            selected = valid(buffer) if buffer else current
+            scale = " ".join(f"[{n}]" if n == selected else f" {n} " for n in range(1, points + 1))
             self.out.write(f"\r\x1b[K  {scale}    your answer: {buffer}")
             self.out.flush()
 
+        def move(buffer: str, step: int) -> str:
+            start = valid(buffer) if buffer else current
+            return str(middle(points) if start is None else min(points, max(1, start + step)))
+
+        def enter(buffer: str) -> int | None:
+            value = answer(buffer)
+            self.out.write("\n" if value is None else f"\r\x1b[K  answer: {value}\n")
+            return value
+
+        return self._key_entry(draw, question, enter, hint, move=move)
+
+    def _key_entry(
+        self,
+        draw: Callable[[str], None],
+        show_again: Callable[[], None],
+        enter: Callable[[str], T],
+        hint: str,
+        *,
+        move: Callable[[str, int], str] | None = None,
+        done: str = "",
+    ) -> T:
+        """What ``enter`` makes of the text typed key by key (cbreak mode, at most ``MAX_TYPED`` keys).
+
+        ``draw(buffer)`` redraws the input line; after every mistake (``enter`` raising
+        ``ValueError``, a paste, a too long entry, Ctrl-D) and after Ctrl-C and "continue",
+        the one-line message is followed by ``show_again()`` (the question) and the input line.
+        ``move(buffer, step)`` is the new text for an arrow key (up/right +1, down/left -1).
+        """
+        buffer = ""
+
         def message(text: str) -> None:
             self.out.write(f"\r\x1b[K  ! {text}\n")
+            show_again()
 
         with self._cbreak():
-            draw()
+            draw(buffer)
             for kind, value in self._keys():
                 if kind == "char":
                     buffer += value
-                    if len(buffer) > 12:
+                    if len(buffer) > MAX_TYPED:
                         message(f"that is too long; {hint}")
                         buffer = ""
                 elif kind == "backspace":
                     buffer = buffer[:-1]
                 elif kind in ("up", "right", "down", "left"):
-                    step = 1 if kind in ("up", "right") else -1
-                    start = selected if selected is not None else (points + 1) // 2 - step
-                    selected, buffer = min(points, max(1, start + step)), ""
+                    if move is not None:
+                        buffer = move(buffer, 1 if kind in ("up", "right") else -1)
                 elif kind == "paste":
-                    message(f"that looked like a paste ({len(value)} characters); {hint}")
+                    message(f"that looked like a paste ({len(value.strip())} characters); {hint}")
                     buffer = ""
                 elif kind == "eof":
                     message(f"Ctrl-D does not skip a question; {hint}")
@@ -155,30 +230,25 @@ class QuestionnairePrompt:
                     self.out.write("\n")
                     with self._cooked():
                         self.interrupt_menu()
+                    show_again()
                 elif kind == "enter":
-                    if buffer.strip().lower() in ("b", "back"):
-                        self.out.write("\n")
-                        return None
-                    if buffer or selected is None:
-                        try:
-                            value_given = parse_answer(buffer, points)
-                        except ValueError as exc:
-                            message(str(exc))
-                            buffer = ""
-                            draw()
-                            continue
+                    try:
+                        result = enter(buffer)
+                    except ValueError as exc:
+                        message(str(exc))
+                        buffer = ""
                     else:
-                        value_given = selected
-                    self.out.write(f"\r\x1b[K  answer: {value_given}\n")
-                    self.out.flush()
-                    return value_given
-                draw()
+                        self.out.write(done)
+                        self.out.flush()
+                        return result
+                draw(buffer)
         raise SessionPaused("the terminal closed")
 
     # -- terminal modes and keys -----------------------------------------------------
 
     @contextlib.contextmanager
     def _cbreak(self) -> Iterator[None]:
+        """Keys one by one, unechoed; Ctrl-C arrives as a key (no signal), never between two reads."""
         import termios
         import tty
 
@@ -186,6 +256,9 @@ class QuestionnairePrompt:
         saved = termios.tcgetattr(fd)
         try:
             tty.setcbreak(fd)
+            attrs = termios.tcgetattr(fd)
+            attrs[3] &= ~termios.ISIG
+            termios.tcsetattr(fd, termios.TCSADRAIN, attrs)
             yield
         finally:
             termios.tcsetattr(fd, termios.TCSADRAIN, saved)
@@ -197,7 +270,7 @@ class QuestionnairePrompt:
         fd = self.stdin.fileno()
         current = termios.tcgetattr(fd)
         attrs = termios.tcgetattr(fd)
-        attrs[3] |= termios.ICANON | termios.ECHO
+        attrs[3] |= termios.ICANON | termios.ECHO | termios.ISIG
         try:
             termios.tcsetattr(fd, termios.TCSADRAIN, attrs)
             yield
@@ -245,3 +318,8 @@ def split_keys(chunk: str) -> Iterator[tuple[str, str]]:
             continue
         elif c.isprintable():
             yield "char", c
+
+
+def middle(points: int) -> int:
+    """The middle of a 1..points scale (4 of 7), where the arrow keys start when nothing is shown."""
+    return (points + 1) // 2

@@ -22,7 +22,15 @@ from study.session.manager import (
     agents_record,
     registered_agents,
 )
-from study.session.protocol import SCRIPTED_AGENTS, Protocol, check_agents, protocol_from_text, search_roots
+from study.session.protocol import (
+    PARTICIPANT_ID_PATTERN,
+    SCRIPTED_AGENTS,
+    Protocol,
+    check_agents,
+    protocol_from_text,
+    search_roots,
+)
+from study.store.records import is_simulated_id
 
 __all__ = [
     "ParticipantExists",
@@ -40,20 +48,28 @@ class ParticipantExists(ValueError):
     """The participant id already has a session in this database."""
 
 
-PARTICIPANT_ID = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}$")
+def check_participant_id(participant: str, *, simulated: bool, pattern: str | None = None) -> None:
+    """Refuse ids that are not pseudonymous codes, or that claim the wrong simulated flag.
 
-
-def check_participant_id(participant: str, *, simulated: bool) -> None:
-    """Refuse ids that are not short pseudonymous codes, or that claim the wrong simulated flag."""
-    if not PARTICIPANT_ID.match(participant or ""):
-        raise ValueError(
-            f"participant id {participant!r} is not a pseudonymous code; "
-            "use a letter then up to 31 letters/digits, e.g. P07"
+    A real participant's id must match ``pattern`` (the protocol's ``participant_id_pattern``)
+    in full; without one (before the protocol is loaded) only the simulated rule is checked.
+    Whether an id is a simulated one is ``study.store.records.is_simulated_id``, the rule the
+    store holds every participant to; simulated ids are made by ``haru simulate``.
+    """
+    participant = participant if isinstance(participant, str) else ""
+    if pattern is not None and not simulated and not re.fullmatch(pattern, participant):
+        rule = (
+            "1 to 4 capital letters then 1 to 4 digits, e.g. P07"
+            if pattern == PARTICIPANT_ID_PATTERN
+            else f"an id matching the protocol's participant_id_pattern {pattern}"
         )
-    if participant.upper().startswith("SIM") != simulated:
+        raise ValueError(
+            f"participant id {participant[:40]!r} is not a pseudonymous code; use {rule} (never a name)"
+        )
+    if is_simulated_id(participant) != simulated:
         which = "start with SIM" if simulated else "must not start with SIM (kept for simulated participants)"
         raise ValueError(
-            f"participant id {participant!r}: ids of {'simulated' if simulated else 'real'} "
+            f"participant id {participant[:40]!r}: ids of {'simulated' if simulated else 'real'} "
             f"participants {which}"
         )
 
@@ -93,7 +109,7 @@ def register(
     from study.store.db import now, write
 
     simulated = bool(frontend.simulated)
-    check_participant_id(participant, simulated=simulated)
+    check_participant_id(participant, simulated=simulated, pattern=protocol.participant_id_pattern)
     existing = read.session_for(conn, participant)
     if existing is not None:
         raise ParticipantExists(existing_message(participant, existing["status"]))
@@ -177,7 +193,7 @@ def open_session(conn: sqlite3.Connection, participant: str) -> tuple[Session, P
     ).fetchone()
     if text is None:
         raise ValueError(f"{participant}'s session has no stored protocol; it cannot be resumed")
-    protocol = protocol_from_text(text["yaml_text"], f"stored protocol {text['name']!r}")
+    protocol = protocol_from_text(text["yaml_text"], f"stored protocol {text['name']!r}", stored=True)
     session = Session(
         int(row["id"]),
         participant,

@@ -35,6 +35,7 @@ __all__ = [
     "add_training_run",
     "add_curve_points",
     "IDENTIFYING_KEYS",
+    "is_simulated_id",
     "state_blob",
     "recover_interrupted",
 ]
@@ -42,6 +43,11 @@ __all__ = [
 IDENTIFYING_KEYS = frozenset(
     {"name", "first_name", "last_name", "surname", "full_name", "email", "phone", "address", "birthday"}
 )
+
+
+def is_simulated_id(participant: str) -> bool:
+    """The one rule for simulated participants' ids: they start with SIM, in any case (SIM01, sim01)."""
+    return participant[:3].upper() == "SIM"
 
 
 def _json(value: dict, what: str) -> str:
@@ -83,7 +89,7 @@ def add_participant(
     """Register a pseudonymous participant; adding one again merges the new answers in."""
     if not isinstance(participant, str) or not participant.strip():
         raise StoreError(f"participant id {participant!r} must be a non-empty text id such as P001")
-    if bool(simulated) != participant.startswith("SIM"):
+    if bool(simulated) != is_simulated_id(participant):
         raise StoreError(
             f"participant {participant!r} with simulated={bool(simulated)}: simulated participants' "
             "ids start with SIM and only theirs do"
