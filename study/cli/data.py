@@ -39,7 +39,9 @@ def export(
 
 def check(
     db: Path = typer.Option(Path("study.db"), "--db", help="The study's SQLite database."),
-    strict: bool = typer.Option(False, help="Also fail on interrupted rounds and unfinished sessions."),
+    strict: bool = typer.Option(
+        False, help="Also fail on interrupted, stalled or capped rounds and on unfinished sessions."
+    ),
     recover: bool = typer.Option(
         True, "--recover/--no-recover", help="Mark rounds left running by a dead process as interrupted."
     ),

@@ -78,10 +78,17 @@ def train_cmd(
         None, "--feedback", help="s1/s2: simulated evaluator during training (gailhf; default: --simulate's)"
     ),
     opponent: list[str] = typer.Option(
-        None, "--opponent", help="training opponent(s): s1, s2, random, MODEL"
+        None,
+        "--opponent",
+        help="training opponent(s), one drawn per episode: s1, s2, s1-human, s2-human, random, MODEL",
     ),
     n_envs: int = typer.Option(2, "--n-envs"),
-    frame_skip: int = typer.Option(4, "--frame-skip"),
+    frame_skip: int = typer.Option(
+        None,
+        "--frame-skip",
+        help="emulator frames per policy decision (default: 1 for gail/gailhf, which copy a person "
+        "who acts every frame; 4 for ppo)",
+    ),
     points: int = typer.Option(5, "--points", help="points that end a training episode"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
@@ -101,6 +108,8 @@ def train_cmd(
         raise ValueError(f"{method} needs demonstrations: give --demos FILE, --db DB or --simulate s1|s2")
     strategy = feedback or simulate
     opponents = tuple(opponent) if opponent else (("s1",) if method == "ppo" else ("s1", "s2"))
+    if frame_skip is None:  # a demonstrator's skill needs its frame-by-frame control (models/README.md)
+        frame_skip = 4 if method == "ppo" else 1
     config = TrainConfig(
         method=method,
         steps=steps,
@@ -148,10 +157,12 @@ def _imitation_ppo():
 
 def evaluate_cmd(
     model: Path = typer.Argument(..., help="a model .zip made by haru train"),
-    opponent: str = typer.Option("s1", "--opponent", help="s1, s2, random or another MODEL"),
-    rounds: int = typer.Option(10, "--rounds"),
+    opponent: str = typer.Option(
+        "s1", "--opponent", help="s1, s2, s1-human, s2-human, random or another MODEL"
+    ),
+    rounds: int = typer.Option(10, "--rounds", help="test rounds to play"),
     points: int = typer.Option(
-        5, "--points", help="points that end a round (rounds are also capped at 6000 frames)"
+        5, "--points", help="points that end a round (rounds are also capped at 18000 frames)"
     ),
     seed: int = typer.Option(0, "--seed"),
     as_json: bool = typer.Option(False, "--json", help="end with one JSON line"),
@@ -163,12 +174,24 @@ def evaluate_cmd(
     config = EvalConfig(rounds=rounds, points=points, seed=seed)
     haru = PolicyPlayer(model)
     result = evaluate(haru, opponent, config)
-    for i, (score, (own, other), label) in enumerate(
-        zip(result.scores, result.points, result.labels, strict=True)
+    for i, (status, (own, other), label) in enumerate(
+        zip(result.statuses, result.points, result.labels, strict=True)
     ):
-        typer.echo(f"round {i + 1}: {own}-{other} score {score:+d} ({label})")
+        outcome = f"score {own - other:+d}" if status == "complete" else f"{status.upper()}, no score"
+        typer.echo(f"round {i + 1}: {own}-{other} {outcome} ({label})")
     fr = ", ".join(f"{k} {v:.2f}" for k, v in result.strategy_fractions().items())
-    typer.echo(f"mean {result.mean_score:+.2f} sd {result.sd:.2f} over {rounds} rounds; strategies: {fr}")
+    k = result.skill()
+    left_out = len(result.statuses) - len(result.scores)
+    typer.echo(
+        f"mean {result.mean_score:+.2f} sd {result.sd:.2f} over {len(result.scores)} complete rounds"
+        + (f" ({left_out} capped or stalled, left out)" if left_out else "")
+        + f"; strategies: {fr}"
+    )
+    typer.echo(
+        f"skill: {k['points_won']:.2f} won / {k['points_lost']:.2f} lost per round, "
+        f"{k['returned_share']:.0%} of balls returned, {k['serves']} serves "
+        f"(mean {k['serve_delay_s']:.2f} s, {k['serves_within_2s']:.0%} within 2 s)"
+    )
     if as_json:
         typer.echo(json.dumps({"model": str(model), "opponent": opponent, **result.summary()}))
 

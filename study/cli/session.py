@@ -121,11 +121,11 @@ def abandon(
 
 @study_app.command("status")
 def status(db: str = typer.Option("study.db", help=DB_HELP)) -> None:
-    """Participants per condition order: completed, in progress, abandoned."""
+    """Participants per condition order: completed, in progress, abandoned, and stalled rounds."""
     from rich.console import Console as RichConsole
     from rich.table import Table
 
-    from study.session.status import study_status
+    from study.session.status import stalled_total, study_status
     from study.store.db import open_db
 
     conn = open_db(db, create=False)
@@ -134,7 +134,8 @@ def status(db: str = typer.Option("study.db", help=DB_HELP)) -> None:
         print(f"{db}: no sessions yet")
         return
     table = Table(title=f"Study status ({db})")
-    for column in ("protocol", "order", "complete", "in progress", "abandoned", "participants"):
+    columns = ("protocol", "order", "complete", "in progress", "abandoned", "stalled rounds", "participants")
+    for column in columns:
         table.add_column(column)
     for row in rows:
         table.add_row(
@@ -143,9 +144,16 @@ def status(db: str = typer.Option("study.db", help=DB_HELP)) -> None:
             str(row.complete),
             str(row.in_progress),
             str(row.abandoned),
+            str(row.stalled),
             ", ".join(row.participants),
         )
     RichConsole().print(table)
+    stalled = stalled_total(rows)
+    print(
+        f"stalled rounds: {stalled} (no score; 'haru db check --db {db}' lists them)"
+        if stalled
+        else "stalled rounds: none"
+    )
 
 
 def simulate(

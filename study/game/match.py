@@ -310,7 +310,7 @@ def play_match(
     serves: list[Serve] = []
     score = (0, 0)
     point_frame = 0  # the frame of the last point (or of the start)
-    waiting = False  # a point was scored and the ball is not yet back in play
+    waiting = gone = False  # a point was scored and the ball is not yet back in play / has left
     players = {"left": left, "right": right}
     server = "left"
     # In real time a cyclic-garbage pass could take a frame's slot; the loop makes no cycles.
@@ -349,15 +349,18 @@ def play_match(
                 result.score_left,
                 result.score_right,
             )
-            if waiting and sl[6] >= 0.5:  # the ball came back into play: a serve
-                waiting = False
-                source = str(getattr(players[server], "serve_source", None) or "player")
-                serves.append(Serve(frame, server, frame - point_frame, source))
+            if waiting:  # after a point the ball leaves play (a frame later), then a serve brings it back
+                if sl[6] < 0.5:
+                    gone = True
+                elif gone:
+                    waiting = False
+                    source = str(getattr(players[server], "serve_source", None) or "player")
+                    serves.append(Serve(frame, server, frame - point_frame, source))
             new_score = (result.score_left, result.score_right)
             scored = new_score != score
             if scored:
                 server = "left" if new_score[0] > score[0] else "right"
-                score, point_frame, waiting = new_score, frame, True
+                score, point_frame, waiting, gone = new_score, frame, True, False
             if listeners:
                 rec = Frame(
                     frame,

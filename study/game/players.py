@@ -12,7 +12,7 @@ import collections
 import hashlib
 import json
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -26,6 +26,8 @@ __all__ = [
     "Strategy1",
     "Strategy2",
     "RandomPlayer",
+    "ServeTiming",
+    "Serving",
     "PolicyActor",
     "PolicyPlayer",
     "ModelFileError",
@@ -33,6 +35,7 @@ __all__ = [
     "predict_intercept",
     "file_sha256",
     "SCRIPTED",
+    "HUMANLIKE",
 ]
 
 SERVE_LIMIT_FRAMES = 120
@@ -91,6 +94,7 @@ class _Scripted:
 
     name = "scripted"
     simulated = True
+    serve_source = "scripted"
 
     def __init__(self, config: ScriptedConfig | None = None) -> None:
         self.config = config or ScriptedConfig()
@@ -177,6 +181,7 @@ class RandomPlayer:
 
     name = "random"
     simulated = True
+    serve_source = "random"
 
     def __init__(self, seed: int | None = None) -> None:
         self.seed = seed
@@ -187,6 +192,77 @@ class RandomPlayer:
 
     def act(self, state: np.ndarray) -> int:
         return int(self.rng.integers(0, 4))
+
+
+SERVE_OPENS_FRAMES = 62  # after a point the game ignores FIRE for about this many frames
+
+
+@dataclass(frozen=True, slots=True)
+class ServeTiming:
+    """When a learned player serves: its own decision, apart from the policy network.
+
+    A serve is one FIRE frame in some 60 frames of an empty field, with nothing in the
+    state to time it by, so a policy cloned from it (deterministic or sampled) serves
+    rarely or never. Instead each serve waits a delay (frames since the ball left play)
+    drawn from ``delays``: for an imitated Haru the demonstrator's own serve delays
+    (``source="demonstrations"``, see ``study.learning.data.serve_timing``); for a
+    self-learned one a fixed human-like range (``source="rule"``). If that press is
+    ignored (too early, or the opponent's serve), FIRE is pressed again every
+    ``retry_frames``, and a serve made so has source ``retry``: ``Trajectory.serves``
+    records the source of every serve.
+    """
+
+    delays: tuple[int, ...] = tuple(range(64, 91, 2))
+    source: str = "rule"
+    retry_frames: int = 10
+
+    def __post_init__(self) -> None:
+        if not self.delays or not all(0 <= d < SERVE_LIMIT_FRAMES for d in self.delays):
+            raise ValueError(f"serve delays {self.delays} must be frames in 0..{SERVE_LIMIT_FRAMES - 1}")
+        if self.retry_frames < 1:
+            raise ValueError(f"retry_frames={self.retry_frames} must be at least 1")
+
+    def to_json(self) -> dict:
+        return {"delays": list(self.delays), "source": self.source, "retry_frames": self.retry_frames}
+
+    @classmethod
+    def from_json(cls, data: dict | None) -> ServeTiming:
+        """From a sidecar's ``serve`` entry; a model without one serves by the rule."""
+        if not data:
+            return cls()
+        delays = tuple(int(d) for d in data["delays"])
+        return cls(delays, str(data["source"]), int(data.get("retry_frames", 10)))
+
+
+class Serving:
+    """One player's serve clock: ``fire(in_play)`` once per frame says whether to press FIRE now."""
+
+    def __init__(self, timing: ServeTiming, seed: int | None = None) -> None:
+        self.timing, self.seed = timing, seed
+        self.reset()
+
+    def reset(self) -> None:
+        self.rng = np.random.default_rng(self.seed)
+        self.waited, self.delay = 0, self._draw()
+        self.serve_source: str | None = None
+
+    def _draw(self) -> int:
+        return int(self.timing.delays[int(self.rng.integers(len(self.timing.delays)))])
+
+    def fire(self, in_play: bool) -> bool:
+        if in_play:
+            if self.waited:
+                self.waited, self.delay = 0, self._draw()
+            return False
+        self.waited += 1
+        late = self.waited - self.delay
+        if late == 0:
+            self.serve_source = self.timing.source
+            return True
+        if late > 0 and late % self.timing.retry_frames == 0:
+            self.serve_source = "retry"
+            return True
+        return False
 
 
 class ModelFileError(ValueError):
@@ -203,29 +279,57 @@ def file_sha256(path: str | Path) -> str:
 
 
 class PolicyActor:
-    """A stable-baselines3 policy as a player: acts on ``pong.observation`` every ``frame_skip`` frames."""
+    """A policy as a player: steers on ``pong.observation`` every ``frame_skip`` frames.
+
+    While no ball is in play the policy still moves the paddle, but never FIREs:
+    ``serve`` (a ``ServeTiming``) decides the frame of each serve.
+    """
 
     simulated = True
 
-    def __init__(self, model, frame_skip: int, *, name: str = "haru", deterministic: bool = True) -> None:
+    def __init__(
+        self,
+        model,
+        frame_skip: int,
+        *,
+        name: str = "haru",
+        deterministic: bool = True,
+        serve: ServeTiming | None = None,
+        seed: int | None = None,
+    ) -> None:
         self._model = model
         self.frame_skip, self.name, self.deterministic = int(frame_skip), name, deterministic
+        self.serving = Serving(serve or ServeTiming(), seed)
         self.count, self.action = 0, int(Action.NOOP)
+        self.prev = self.prev2 = None
 
     @property
     def model(self):
-        """The stable-baselines3 model that chooses the actions."""
+        """The model that chooses the actions (anything with SB3's ``predict``)."""
         return self._model
+
+    @property
+    def serve_source(self) -> str | None:
+        """How the last serve was decided (``ServeTiming``)."""
+        return self.serving.serve_source
 
     def reset(self) -> None:
         _ = self.model
         self.count, self.action = 0, int(Action.NOOP)
+        self.prev = self.prev2 = None
+        self.serving.reset()
 
     def act(self, state: np.ndarray) -> int:
         if self.count % self.frame_skip == 0:
-            action, _ = self.model.predict(observation(state), deterministic=self.deterministic)
+            obs = observation(state, self.prev, self.prev2)
+            action, _ = self.model.predict(obs, deterministic=self.deterministic)
             self.action = int(action)
         self.count += 1
+        self.prev2, self.prev = self.prev, state
+        if self.serving.fire(bool(state[6] >= 0.5)):
+            return int(Action.FIRE)
+        if self.action == Action.FIRE:  # only the serve clock serves
+            return int(Action.NOOP)
         return self.action
 
 
@@ -242,7 +346,9 @@ class PolicyPlayer(PolicyActor):
 
     simulated = True
 
-    def __init__(self, path: str | Path, *, deterministic: bool = True, background: bool = True) -> None:
+    def __init__(
+        self, path: str | Path, *, deterministic: bool = True, background: bool = True, seed: int | None = 0
+    ) -> None:
         self.path = Path(path)
         if not self.path.is_file():
             raise ModelFileError(f"model file {self.path} not found; train one with 'haru train'")
@@ -266,9 +372,14 @@ class PolicyPlayer(PolicyActor):
         self.frame_skip = int(self.meta.get("frame_skip", 4))
         self.deterministic = deterministic
         self.name = str(self.meta.get("name", self.path.stem))
+        try:
+            self.serving = Serving(ServeTiming.from_json(self.meta.get("serve")), seed)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelFileError(f"{sidecar} has a bad 'serve' entry ({exc}); retrain the model") from None
         self._model = None
         self._error: BaseException | None = None
         self.count, self.action = 0, int(Action.NOOP)
+        self.prev = self.prev2 = None
         # torch and stable-baselines3 take seconds to import: load in the background, so a
         # session's first screens appear at once; the first round waits for it in reset().
         self._loader = threading.Thread(target=self._load, name=f"load {self.path.name}", daemon=True)
@@ -296,13 +407,19 @@ class PolicyPlayer(PolicyActor):
 
 
 SCRIPTED = {"s1": Strategy1, "s2": Strategy2}
+# A human-like (slower, noisier) scripted player: spec ``s1-human`` or ``s2-human``.
+HUMANLIKE = ScriptedConfig(reaction_frames=15, noise=0.2, aim_sd=4.0, serve_frames=40)
 
 
 def make_player(spec: str, *, seed: int | None = None, config: ScriptedConfig | None = None):
-    """A player from its command-line name: ``s1``, ``s2``, ``random`` or a model path.
+    """A player from its command-line name: ``s1``, ``s2``, ``s1-human``, ``s2-human``, ``random``
+    or a model path.
 
+    ``-human`` plays the strategy with ``HUMANLIKE`` skill (about 250 ms reaction, 20% noise).
     (``human`` needs a window; ``study.game.window`` makes that one.)
     """
+    if spec.endswith("-human") and spec.removesuffix("-human") in SCRIPTED:
+        return SCRIPTED[spec.removesuffix("-human")](replace(HUMANLIKE, seed=seed))
     if spec in SCRIPTED:
         cfg = config or ScriptedConfig(seed=seed)
         return SCRIPTED[spec](cfg)
@@ -310,4 +427,6 @@ def make_player(spec: str, *, seed: int | None = None, config: ScriptedConfig | 
         return RandomPlayer(seed)
     if spec.endswith(".zip") or Path(spec).exists():
         return PolicyPlayer(spec)
-    raise ValueError(f"unknown player {spec!r}; use s1, s2, random, human or a model .zip path")
+    raise ValueError(
+        f"unknown player {spec!r}; use s1, s2, s1-human, s2-human, random, human or a model .zip path"
+    )

@@ -97,7 +97,7 @@ RAM_PADDLE = {"left": 50, "right": 51}
 PADDLE_OFFSET = {"left": 14, "right": 13}
 RAM_SCORE = {"left": 13, "right": 14}
 
-OBS_DIM = 9
+OBS_DIM = 11
 
 
 def rom_folder() -> str:
@@ -146,13 +146,21 @@ def mirror_state(state: np.ndarray) -> np.ndarray:
     return out
 
 
-def observation(state: np.ndarray) -> np.ndarray:
-    """Normalised policy features of an ego state, with relative (ball minus paddle) terms.
+def observation(
+    state: np.ndarray, prev: np.ndarray | None = None, prev2: np.ndarray | None = None
+) -> np.ndarray:
+    """Normalised policy features of an ego state, with relative terms and the own paddle's motion.
 
     ``[ball_x, ball_y, ball_dx, ball_dy, own_y, opp_y, in_play, ball_y - own_y,
-    ball_y - opp_y]``, each scaled to about [-1, 1]. One definition for every learner.
+    ball_y - opp_y, own_dy, own_dy_before]``, each scaled to about [-1, 1]. The last two
+    are the own paddle's moves over the last frame and the frame before (``prev`` and
+    ``prev2`` are the ego states one and two frames earlier; zero when not given): the
+    paddle coasts after a key is let go, so steering needs its motion, which no single
+    frame shows. One definition for every learner.
     """
     s = np.asarray(state, dtype=np.float32)
+    p1 = s if prev is None else np.asarray(prev, dtype=np.float32)
+    p2 = p1 if prev2 is None else np.asarray(prev2, dtype=np.float32)
     h = PLAY_HEIGHT / 2
     return np.stack(
         [
@@ -165,6 +173,8 @@ def observation(state: np.ndarray) -> np.ndarray:
             s[..., 6],
             (s[..., 1] - s[..., 4]) / h,
             (s[..., 1] - s[..., 5]) / h,
+            (s[..., 4] - p1[..., 4]) / 4.0,
+            (p1[..., 4] - p2[..., 4]) / 4.0,
         ],
         axis=-1,
     ).astype(np.float32)
@@ -239,6 +249,11 @@ class PongGame:
         if self._left is None:
             self._left = ego_state(self.ram, self.prev_ram, "left")
         return self._left.copy() if side == "left" else mirror_state(self._left)
+
+    @property
+    def in_play(self) -> bool:
+        """Whether a ball is on the field (False while a serve is awaited)."""
+        return int(self.ram[RAM_BALL_Y]) != 0
 
     @property
     def scores(self) -> tuple[int, int]:

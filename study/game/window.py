@@ -100,6 +100,9 @@ class GameWindow:
         self.ack: tuple[float, int] | None = None
         self.wants_stop = False
         self.scores = (0, 0)
+        self.your_serve = False  # the person won the last point and no ball is in play
+        self.last_scorer: str | None = None
+        self.notice: str | None = None  # a line over the field (e.g. why a round stopped)
         self._texts: dict[tuple, pygame.Surface] = {}
 
     # keyboard -----------------------------------------------------------------
@@ -124,6 +127,7 @@ class GameWindow:
     # listener -----------------------------------------------------------------
     def on_frame(self, frame: Frame) -> None:
         self.scores = (frame.score_left, frame.score_right)
+        self.your_serve = self.last_scorer == "right" and frame.state_right[6] < 0.5
         if self.ack is not None and frame.index - self.ack[1] > ACK_FRAMES:
             self.ack = None
         if self.draw_enabled:
@@ -131,12 +135,14 @@ class GameWindow:
         self.pump()
 
     def on_point(self, scorer: str, score_left: int, score_right: int) -> None:
-        pass
+        self.last_scorer = scorer
 
     def on_feedback(self, event: FeedbackEvent) -> None:
         self.ack = (event.value, event.frame)
 
     def on_end(self, trajectory: Trajectory) -> None:
+        if trajectory.status == "stalled":
+            self.notice = "Round stopped: no progress. The experimenter will go on."
         if self.draw_enabled:
             self.draw()
 
@@ -159,8 +165,13 @@ class GameWindow:
             label = f"feedback {value:+.1f} noted"
             colour = GREEN if value > 0 else (230, 90, 80)
             screen.blit(self._text(label, colour), (panel.left, panel.bottom + 56))
-        hint = self._text("P +0.1   N -0.1   Esc ends", (160, 160, 170), small=True)
-        screen.blit(hint, (panel.left, 210 * SCALE + TOP_BAR - 30))
+        notice = self.notice or ("Your serve: press Space" if self.your_serve else None)
+        if notice:
+            text = self._text(notice, WHITE)
+            screen.blit(text, ((160 * SCALE - text.get_width()) // 2, TOP_BAR + 105 * SCALE))
+        grey = (160, 160, 170)
+        for n, line in enumerate(("Up/Down or W/S move   Space serves", "P +0.1   N -0.1   Esc ends")):
+            screen.blit(self._text(line, grey, small=True), (panel.left, 210 * SCALE + TOP_BAR - 56 + 26 * n))
         pygame.display.flip()
 
     def _text(self, text: str, colour: tuple[int, int, int], *, small: bool = False) -> pygame.Surface:
@@ -181,6 +192,7 @@ class KeyboardPlayer:
 
     name = "human"
     simulated = False
+    serve_source = "human"
 
     def __init__(self, window: GameWindow) -> None:
         self.window = window

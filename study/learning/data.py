@@ -6,6 +6,9 @@ round into the same windows: the state at a window's first frame and the action 
 demonstrator held most in that window (a FIRE anywhere in the window counts as the
 window's action, since a serve is one frame long and would otherwise be lost).
 Presses in opposite directions cancel (``window_action``).
+
+Serving is learned apart from steering (``serve_timing``): the delays, after each point,
+of the demonstrator's FIREs that put the ball in play (see ``players.ServeTiming``).
 """
 
 from __future__ import annotations
@@ -18,13 +21,16 @@ from pathlib import Path
 import numpy as np
 
 from study.game.match import Trajectory
-from study.game.pong import STATE_DIM, Action
+from study.game.players import SERVE_LIMIT_FRAMES, ServeTiming
+from study.game.pong import STATE_DIM, Action, observation
 
 __all__ = [
     "Demonstrations",
     "Feedback",
     "decision_pairs",
+    "decision_observations",
     "window_action",
+    "serve_timing",
     "from_trajectories",
     "feedback_from_trajectories",
     "load_npz",
@@ -77,19 +83,59 @@ def window_action(window: np.ndarray) -> int:
     return int(Action.NOOP)
 
 
-def decision_pairs(demos: Demonstrations, frame_skip: int) -> tuple[np.ndarray, np.ndarray]:
-    """(states, actions) at the generator's decision frames: one pair per ``frame_skip`` window."""
-    states, actions = [], []
+def _decisions(demos: Demonstrations, frame_skip: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frame index of each decision window, its action, and its round's first frame."""
+    index, actions, firsts = [], [], []
     bounds = list(demos.round_starts) + [len(demos.states)]
     for start, end in zip(bounds[:-1], bounds[1:], strict=True):
         for i in range(int(start), int(end) - frame_skip + 1, frame_skip):
-            window = demos.actions[i : i + frame_skip].astype(int)
-            action = window_action(window)
-            states.append(demos.states[i])
-            actions.append(action)
-    if not states:
+            index.append(i)
+            actions.append(window_action(demos.actions[i : i + frame_skip].astype(int)))
+            firsts.append(int(start))
+    if not index:
         raise ValueError(f"demonstrations shorter than one frame_skip window ({frame_skip} frames)")
-    return np.asarray(states, dtype=np.float32), np.asarray(actions, dtype=np.int64)
+    return np.asarray(index), np.asarray(actions, dtype=np.int64), np.asarray(firsts)
+
+
+def decision_pairs(demos: Demonstrations, frame_skip: int) -> tuple[np.ndarray, np.ndarray]:
+    """(states, actions) at the generator's decision frames: one pair per ``frame_skip`` window."""
+    index, actions, _ = _decisions(demos, frame_skip)
+    return demos.states[index].astype(np.float32), actions
+
+
+def decision_observations(demos: Demonstrations, frame_skip: int) -> tuple[np.ndarray, np.ndarray]:
+    """Policy observations (with the two frames before) and actions at the decision frames."""
+    index, actions, firsts = _decisions(demos, frame_skip)
+    prev, prev2 = np.maximum(index - 1, firsts), np.maximum(index - 2, firsts)
+    return observation(demos.states[index], demos.states[prev], demos.states[prev2]), actions
+
+
+def serve_timing(demos: Demonstrations) -> ServeTiming:
+    """The demonstrator's serve delays: frames from the ball leaving play to the FIRE that served.
+
+    Only waits after a point count (the game serves the first ball itself), and only
+    those the demonstrator ended by its own FIRE (the frame or two before the ball
+    appears). With no such serve in the data, the rule timing (``source="rule"``).
+    """
+    delays = []
+    bounds = list(demos.round_starts) + [len(demos.states)]
+    for start, end in zip(bounds[:-1], bounds[1:], strict=True):
+        in_play = demos.states[int(start) : int(end), 6] >= 0.5
+        fire = demos.actions[int(start) : int(end)] == Action.FIRE
+        gone = np.flatnonzero(in_play[:-1] & ~in_play[1:]) + 1  # first frames without a ball
+        back = np.flatnonzero(~in_play[:-1] & in_play[1:]) + 1  # first frames with the ball again
+        for out in gone:
+            later = back[back > out]
+            if not len(later):
+                continue
+            presses = np.flatnonzero(fire[max(out, later[0] - 2) : later[0]])
+            if len(presses):
+                delay = int(max(out, later[0] - 2) + presses[-1] - out + 1)
+                if delay < SERVE_LIMIT_FRAMES:
+                    delays.append(delay)
+    if not delays:
+        return ServeTiming()
+    return ServeTiming(tuple(sorted(delays)), source="demonstrations")
 
 
 def from_trajectories(

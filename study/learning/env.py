@@ -5,6 +5,9 @@ every learner and ``PolicyPlayer`` use). Actions: ``Discrete(4)`` = NOOP, FIRE, 
 DOWN. One env step holds Haru's action for ``frame_skip`` emulator frames while the
 opponent acts every frame, as in a live match.
 
+Serving: Haru's FIRE is decided by ``config.serve`` (a ``ServeTiming``), as in
+``PolicyActor``: the policy steers, and a FIRE it chooses is a NOOP.
+
 Reward: the game's, ``+1`` for a point Haru wins and ``-1`` for a point it loses,
 read from the score counters (PettingZoo's extra serve-timer penalties are not
 points and are left out). ``info`` carries ``game_reward`` and ``state``, the raw ego
@@ -16,13 +19,13 @@ when a side reaches ``points`` or is truncated after ``max_frames`` frames.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
 
-from study.game.players import Player, ScriptedConfig, make_player
-from study.game.pong import OBS_DIM, PongGame, observation
+from study.game.players import Player, ScriptedConfig, ServeTiming, Serving, make_player
+from study.game.pong import OBS_DIM, Action, PongGame, observation
 
 __all__ = ["EnvConfig", "PongEnv", "make_vec_env", "opponent_factory"]
 
@@ -37,6 +40,7 @@ class EnvConfig:
     max_frames: int = 6000  # ... or is truncated after this many frames
     reaction_frames: int = 4  # skill of scripted opponents
     noise: float = 0.05
+    serve: ServeTiming = field(default_factory=ServeTiming)  # when Haru serves
 
     def __post_init__(self) -> None:
         if not 1 <= self.frame_skip <= 16:
@@ -67,6 +71,7 @@ class PongEnv(gym.Env):
         self.rng = np.random.default_rng(seed)
         self.opponents = [opponent_factory(s, self.config, seed) for s in self.config.opponents]
         self.opponent = self.opponents[0]
+        self.serving = Serving(self.config.serve, seed)
         self.episode = 0
         self.frames = 0
 
@@ -80,18 +85,25 @@ class PongEnv(gym.Env):
         self.episode += 1
         self.opponent = self.opponents[int(self.rng.integers(len(self.opponents)))]
         self.opponent.reset()
+        self.serving.reset()
         self.frames = 0
         self.score = (0, 0)
-        state = self.game.state("left")
+        state = self._state = self.game.state("left")
+        self.prev = self.prev2 = state
         return observation(state), {"state": state}
 
     def step(self, action):
         a = int(action)
-        decided_on = self.game.state("left")
+        decided_on = self._state
         reward = 0.0
         terminated = False
+        steer = int(Action.NOOP) if a == Action.FIRE else a
         for _ in range(self.config.frame_skip):
-            result = self.game.step(a, self.opponent.act(self.game.state("right")))
+            right = self.opponent.act(self.game.state("right"))  # (mirrors the left state)
+            fire = self.serving.fire(self.game.in_play)
+            result = self.game.step(int(Action.FIRE) if fire else steer, right)
+            self.prev2, self.prev = self.prev, self._state
+            self._state = self.game.state("left")
             self.frames += 1
             score = (result.score_left, result.score_right)
             reward += (score[0] - self.score[0]) - (score[1] - self.score[1])
@@ -100,9 +112,9 @@ class PongEnv(gym.Env):
                 terminated = True
                 break
         truncated = not terminated and self.frames >= self.config.max_frames
-        state = self.game.state("left")
+        state = self._state
         info = {"game_reward": reward, "state": decided_on, "next_state": state, "score": self.score}
-        return observation(state), reward, terminated, truncated, info
+        return observation(state, self.prev, self.prev2), reward, terminated, truncated, info
 
     def close(self) -> None:
         self.game.close()

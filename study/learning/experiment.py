@@ -157,7 +157,7 @@ def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[
                 for step, r in result.curve:
                     curve_rows.append(f"{method},{name},{seed},{step},{r:g}")
                 res = evaluate(
-                    PolicyActor(result.model, tc.env.frame_skip),
+                    PolicyActor(result.model, tc.env.frame_skip, serve=result.config.env.serve),
                     "s1",
                     EvalConfig(rounds=config.test_rounds, seed=1000 + seed, **ev_cfg),
                 )

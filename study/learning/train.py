@@ -10,6 +10,7 @@ config, data, metrics, command) that ``PolicyPlayer`` requires.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
@@ -23,10 +24,9 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from study.game.match import MatchConfig, play_match
 from study.game.players import PolicyActor, file_sha256
-from study.game.pong import observation
 from study.learning.adversarial import AdversarialCallback, LearnedRewardVecEnv, bc_step
 from study.learning.config import TrainConfig, to_dict
-from study.learning.data import Demonstrations, Feedback, decision_pairs
+from study.learning.data import Demonstrations, Feedback, decision_observations, serve_timing
 from study.learning.discriminator import DiscriminatorTrainer
 from study.learning.env import make_vec_env, opponent_factory
 from study.learning.human_reward import HumanReward
@@ -107,13 +107,14 @@ def quick_eval(model: PPO, config: TrainConfig) -> dict:
     for r in range(config.eval_rounds):
         opp = opponent_factory(config.env.opponents[0], config.env, seed=10_000 + r)
         traj = play_match(
-            PolicyActor(model, config.env.frame_skip),
+            PolicyActor(model, config.env.frame_skip, serve=config.env.serve, seed=r),
             opp,
             config=MatchConfig(points=config.env.points, seed=10_000 + r, max_frames=config.env.max_frames),
         )
-        left, right = traj.final_score
-        scores.append(left - right)
-    return {"mean_score": float(np.mean(scores)), "rounds": len(scores)}
+        if traj.status == "complete":  # a capped or stalled round is no score
+            left, right = traj.final_score
+            scores.append(left - right)
+    return {"mean_score": float(np.mean(scores)) if scores else None, "rounds": len(scores)}
 
 
 def train(
@@ -134,8 +135,9 @@ def train(
     demo_pairs = None
     if config.method != "ppo":
         assert demos is not None
-        d_states, d_actions = decision_pairs(demos, config.env.frame_skip)
-        demo_pairs = (observation(d_states), d_actions)
+        demo_pairs = decision_observations(demos, config.env.frame_skip)
+        # Serving is learned apart from steering: the demonstrator's own serve delays.
+        config = dataclasses.replace(config, env=dataclasses.replace(config.env, serve=serve_timing(demos)))
     venv = make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, subproc=config.subproc)
     try:  # the env's worker processes end however training ends
         return _train_on(venv, config, demo_pairs, feedback, progress, list(callbacks or []))
@@ -266,6 +268,7 @@ def save_model(
         "kind": result.config.method,
         "sha256": file_sha256(path),
         "frame_skip": result.config.env.frame_skip,
+        "serve": result.config.env.serve.to_json(),
         "config": to_dict(result.config),
         "data": data,
         "metrics": {

@@ -58,7 +58,8 @@ def test_save_and_load_give_the_same_actions_and_a_changed_file_is_refused(tmp_p
     side = json.loads(path.with_suffix(".json").read_text())
     assert side["sha256"] == meta["sha256"] and side["frame_skip"] == 4 and side["kind"] == "gail"
     loaded = PolicyPlayer(path)
-    live = PolicyActor(result.model, 4)
+    assert side["serve"]["source"] == "demonstrations" and min(side["serve"]["delays"]) > 0
+    live = PolicyActor(result.model, 4, serve=result.config.env.serve, seed=0)
     states = s1_demos.states[::7][:200]
     for s in states:
         assert loaded.act(s) == live.act(s)
@@ -101,7 +102,12 @@ def test_fidelity_classifier_tells_the_scripted_strategies_apart():
 def test_observation_is_the_one_definition():
     state = np.array([40.0, 100.0, -1.0, 2.0, 70.0, 90.0, 1.0], np.float32)
     obs = observation(state)
-    assert obs.shape == (9,) and abs(obs[7] - (100 - 70) / 80) < 1e-6
+    assert obs.shape == (11,) and abs(obs[7] - (100 - 70) / 80) < 1e-6
+    assert obs[9] == obs[10] == 0.0  # no frames before: the paddle is still
+    before = state.copy()
+    before[4] = 66.0
+    moving = observation(state, before, before)
+    assert moving[9] == 1.0 and moving[10] == 0.0  # 4 px down in the last frame
 
 
 def _haru(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:

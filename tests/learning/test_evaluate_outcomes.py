@@ -1,0 +1,28 @@
+"""Evaluation keeps capped and stalled rounds apart from scores, and measures skill the same for all."""
+
+from __future__ import annotations
+
+import json
+
+from study.game.match import MatchConfig, play_match
+from study.game.players import make_player
+from study.learning.evaluate import EvalConfig, evaluate, round_skill
+
+
+def test_a_capped_round_is_reported_capped_not_scored():
+    res = evaluate(make_player("s1", seed=1), "s1", EvalConfig(rounds=2, points=5, max_frames=900, seed=3))
+    assert res.statuses == ["capped", "capped"]
+    assert res.scores == [] and res.points  # the points are kept, but they are no score
+    summary = res.summary()
+    assert summary["capped"] == 2 and summary["complete"] == 0 and summary["mean_score"] is None
+    json.dumps(summary, allow_nan=False)  # valid JSON: nothing measured is null, not NaN
+
+
+def test_skill_counts_returns_points_and_serves_for_either_side():
+    t = play_match(make_player("s1", seed=2), make_player("s2", seed=3), config=MatchConfig(points=3, seed=5))
+    left, right = round_skill(t, "left"), round_skill(t, "right")
+    assert (left["won"], left["lost"]) == t.final_score == (right["lost"], right["won"])
+    assert left["returns"] > 0 and right["returns"] > 0
+    served = [v for v in t.serves if v.side == "left"]
+    assert left["serve_delays"] == [v.delay_frames for v in served]
+    assert all(0 < d < 120 for d in left["serve_delays"] + right["serve_delays"])
