@@ -39,7 +39,8 @@ class BCConfig:
     epochs: int = 30
     batch_size: int = 256
     lr: float = 1e-3
-    anchor_steps: int = 10  # BC mini-batch steps before each early PPO rollout (0: warm start only)
+    anchor_steps: int = 40  # BC mini-batch steps before each PPO rollout (0: warm start only; 10 let
+    # GAILHF drift from its demonstrator: -3.5 vs s2 at 40k steps, 40: -2.2 at 20k)
     anchor_lr: float = 3e-4
     anchor_until: float | None = None  # fade the anchor to 0 by this fraction of training (None: never;
     # fading by 0.5 let S1's GAIL drift to fidelity 0.00 on D's weak reward)
