@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import typer
 
 __all__ = ["register"]
@@ -27,14 +30,27 @@ def play(
 ) -> None:
     """Play Pong against Haru (left, orange). The human is right (green).
 
-    Keys: Up/Down or W/S move, Space serves, P gives +0.1 and N gives -0.1 feedback
-    on Haru's play, Esc ends the round.
+    The window waits for Space before the match begins (Esc there cancels). Keys: Up/Down
+    or W/S move, Space serves, P gives +0.1 and N gives -0.1 feedback on Haru's play, Esc
+    ends the round.
+
+    The window needs a screen; without one haru play stops at once with one line. The rule:
+    SDL_VIDEODRIVER set on purpose (e.g. dummy, as the tests do) is always taken; otherwise,
+    on Linux, DISPLAY or WAYLAND_DISPLAY must be set, and the display must open with a driver
+    that shows a window (not SDL's dummy or offscreen fallback). --headless needs no screen.
+    --save is checked before playing: an existing, writable folder and a .npz name.
     """
     from study.game.match import MatchConfig, play_match
     from study.game.players import make_player
 
     if headless and right == "human":
         raise ValueError("--headless has no keyboard; give --right s1, s2, random or a model")
+    if save:
+        _check_save(save)
+    if not headless:
+        from study.game.window import check_display
+
+        check_display()
     config = MatchConfig(points=points, paced=not headless, seed=seed)
     haru = make_player(left, seed=seed)
     if headless:
@@ -52,8 +68,16 @@ def play(
         if robot:
             backends.append(load_backend(robot))
         trajectory = play_in_window(
-            haru, right, config=config, fullscreen=fullscreen, robot_backends=tuple(backends)
+            haru,
+            right,
+            config=config,
+            fullscreen=fullscreen,
+            robot_backends=tuple(backends),
+            start_prompt=True,
         )
+        if not len(trajectory):
+            print("round cancelled before it started (Esc or window closed); nothing was played or saved")
+            return
         if trajectory.interrupted:
             print("round ended early (Esc or window closed)")
     if save:
@@ -63,6 +87,22 @@ def play(
     print(f"left {score_left} - {score_right} right")
     if trajectory.feedback:
         print(f"feedback given: {len(trajectory.feedback)}")
+
+
+def _check_save(save: str) -> None:
+    """Refuse a --save path that could not be written, before anything is played (one line)."""
+    path = Path(save)
+    if path.suffix != ".npz":
+        raise ValueError(f"--save {save}: give a file name ending in .npz, e.g. me.npz")
+    folder = path.parent
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"--save {save}: {folder} is not a folder; save elsewhere")
+    if not folder.is_dir():
+        raise ValueError(f"--save {save}: the folder {folder} does not exist; create it or save elsewhere")
+    if path.is_dir():
+        raise ValueError(f"--save {save} is a folder; give a file name ending in .npz")
+    if not os.access(folder, os.W_OK | os.X_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ValueError(f"--save {save}: cannot write there (no permission); save elsewhere")
 
 
 def register(app: typer.Typer) -> None:

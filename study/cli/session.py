@@ -45,16 +45,18 @@ def run(
     from study.store import read
     from study.store.db import open_db
 
-    check_participant_id(participant, simulated=False)
     spec = load_protocol(protocol)
     if points is not None:
         spec = spec.model_copy(update={"points": points})
+    # The id by the protocol's own pattern, then every model loaded in full: both refused in one
+    # line before the database is opened or consent is asked.
+    check_participant_id(participant, simulated=False, pattern=spec.participant_id_pattern)
     agents = load_agents(spec, search_roots(protocol), protocol)
     conn = open_db(db)
     existing = read.session_for(conn, participant)
     if existing is not None:
         raise ValueError(existing_message(participant, existing["status"]))
-    console = Console(fullscreen=fullscreen)
+    console = Console(fullscreen=fullscreen, feedback=spec.feedback)
     console.say(f"haru session: protocol {spec.name}, participant {participant}, database {db}")
     try:
         from study.session.registration import register as register_session
@@ -90,7 +92,7 @@ def resume(
 
         frontend = SimulatedParticipant(spec, session.seed)
     else:
-        frontend = Console(fullscreen=fullscreen)
+        frontend = Console(fullscreen=fullscreen, feedback=spec.feedback)
     runner = SessionRunner(conn, session, spec, frontend, agents)
     remaining = runner.remaining()
     if not session.simulated:

@@ -3,22 +3,36 @@
 ``GameWindow`` is at once a match listener (it draws each frame and acknowledges
 feedback), a feedback source (P gives +0.1, N gives -0.1 on Haru's play; each press is
 delivered on the first frame after it is seen) and the keyboard of ``KeyboardPlayer``.
-Esc or closing the window ends the round (marked interrupted).
+With ``feedback=False`` (a protocol with ``feedback: false``) the window neither shows the
+feedback keys nor takes or acknowledges them. Esc or closing the window ends the round
+(marked interrupted). With ``start_prompt`` (``play_in_window``; the session and ``haru
+play`` turn it on) the window shows "Press Space to start" and the round's caption, and
+the match begins only when Space is pressed; Esc there cancels the round (interrupted, no
+frames). ``check_display`` refuses, in one line, to open a window nobody can see.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 
 import numpy as np
 
-from study.game.match import FeedbackEvent, Frame, MatchConfig, Trajectory, play_match
+from study.game.match import FeedbackEvent, Frame, MatchConfig, Trajectory, _Columns, play_match
 from study.game.players import Player, make_player
 from study.game.pong import Action, PongGame
 from study.robot.backends import FaceState
 from study.robot.robot import Emotion, Robot
 
-__all__ = ["GameWindow", "KeyboardPlayer", "draw_face", "play_in_window", "FEEDBACK_KEYS"]
+__all__ = [
+    "GameWindow",
+    "KeyboardPlayer",
+    "draw_face",
+    "play_in_window",
+    "check_display",
+    "FEEDBACK_KEYS",
+    "NO_DISPLAY",
+]
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame  # noqa: E402
@@ -31,6 +45,31 @@ UP_KEYS = (pygame.K_UP, pygame.K_w)
 DOWN_KEYS = (pygame.K_DOWN, pygame.K_s)
 ORANGE, GREEN, WHITE, INK = (213, 130, 74), (92, 186, 92), (236, 236, 236), (30, 30, 40)
 ACK_FRAMES = 45
+START_PROMPT = "Press Space to start"
+NO_DISPLAY = "no display: haru play needs a screen (set DISPLAY, or use --headless)"
+HIDDEN_DRIVERS = ("dummy", "offscreen")  # SDL video drivers that show nothing on a screen
+
+
+def check_display() -> None:
+    """Refuse, in one line (``ValueError``), to open a game window nobody can see.
+
+    The rule: SDL's video driver named on purpose in ``SDL_VIDEODRIVER`` (``dummy`` in the
+    tests) is always taken. Without it, on Linux one of ``DISPLAY`` or ``WAYLAND_DISPLAY``
+    must be set; and anywhere, the display must open (``pygame.display.init``) with a
+    driver that shows a window (SDL falling back to ``dummy`` or ``offscreen`` does not).
+    """
+    chosen = os.environ.get("SDL_VIDEODRIVER", "").strip().lower()
+    if not chosen and sys.platform.startswith("linux"):
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise ValueError(NO_DISPLAY)
+    try:
+        pygame.display.init()
+    except pygame.error as exc:
+        raise ValueError(f"{NO_DISPLAY}; SDL: {' '.join(str(exc).split())[:120]}") from None
+    driver = str(pygame.display.get_driver()).lower()
+    if driver in HIDDEN_DRIVERS and driver != chosen:
+        pygame.display.quit()
+        raise ValueError(f"{NO_DISPLAY}; SDL found only its {driver} driver, which shows no window")
 
 
 def draw_face(surface: pygame.Surface, rect: pygame.Rect, emotion: Emotion) -> None:
@@ -83,12 +122,15 @@ class GameWindow:
         caption: str = "Pong with Haru",
         fullscreen: bool = False,
         draw: bool = True,
+        feedback: bool = True,
     ) -> None:
         pygame.display.init()
         pygame.font.init()
         self.game = game
         self.face = face or FaceState()
         self.draw_enabled = draw
+        self.feedback = feedback  # P/N keys give feedback (shown, taken and acknowledged)
+        self.caption = caption
         size = (160 * SCALE + PANEL_W, 210 * SCALE + TOP_BAR)
         flags = pygame.FULLSCREEN | pygame.SCALED if fullscreen else 0
         self.screen = pygame.display.set_mode(size, flags)
@@ -103,6 +145,7 @@ class GameWindow:
         self.your_serve = False  # the person won the last point and no ball is in play
         self.last_scorer: str | None = None
         self.notice: str | None = None  # a line over the field (e.g. why a round stopped)
+        self.heading: str | None = None  # a line above the notice (the round's caption at the start)
         self._texts: dict[tuple, pygame.Surface] = {}
 
     # keyboard -----------------------------------------------------------------
@@ -115,7 +158,7 @@ class GameWindow:
                 self.pressed.add(event.key)
                 if event.key == pygame.K_ESCAPE:
                     self.wants_stop = True
-                elif event.key in FEEDBACK_KEYS:
+                elif event.key in FEEDBACK_KEYS and self.feedback:
                     self.pending.append(FEEDBACK_KEYS[event.key])
             elif event.type == pygame.KEYUP:
                 self.pressed.discard(event.key)
@@ -138,7 +181,37 @@ class GameWindow:
         self.last_scorer = scorer
 
     def on_feedback(self, event: FeedbackEvent) -> None:
-        self.ack = (event.value, event.frame)
+        if self.feedback:
+            self.ack = (event.value, event.frame)
+
+    def wait_for_start(self, fps: float = 30.0) -> bool:
+        """Show the start prompt until Space is pressed (True) or Esc / closing the window (False).
+
+        Keys pressed before the start give no feedback; arrow keys still held are kept.
+        """
+        self.heading, self.notice = self.caption, START_PROMPT
+        clock = pygame.time.Clock()
+        try:
+            while True:
+                if self.draw_enabled:
+                    self.draw()
+                for event in pygame.event.get():
+                    if event.type == pygame.QUIT:
+                        self.wants_stop = True
+                    elif event.type == pygame.KEYDOWN:
+                        if event.key == pygame.K_ESCAPE:
+                            self.wants_stop = True
+                        elif event.key == pygame.K_SPACE:
+                            return True
+                        elif event.key not in FEEDBACK_KEYS:
+                            self.pressed.add(event.key)
+                    elif event.type == pygame.KEYUP:
+                        self.pressed.discard(event.key)
+                if self.wants_stop:
+                    return False
+                clock.tick(fps)
+        finally:
+            self.heading = self.notice = None
 
     def on_end(self, trajectory: Trajectory) -> None:
         if trajectory.status == "stalled":
@@ -169,9 +242,13 @@ class GameWindow:
         if notice:
             text = self._text(notice, WHITE)
             screen.blit(text, ((160 * SCALE - text.get_width()) // 2, TOP_BAR + 105 * SCALE))
+        if self.heading:
+            text = self._text(self.heading, WHITE)
+            screen.blit(text, ((160 * SCALE - text.get_width()) // 2, TOP_BAR + 105 * SCALE - 44))
         grey = (160, 160, 170)
-        for n, line in enumerate(("Up/Down or W/S move   Space serves", "P +0.1   N -0.1   Esc ends")):
-            screen.blit(self._text(line, grey, small=True), (panel.left, 210 * SCALE + TOP_BAR - 56 + 26 * n))
+        keys = "P +0.1   N -0.1   Esc ends" if self.feedback else "Esc ends"
+        for n, line in enumerate(("Up/Down or W/S: move", "Space: serve", keys)):
+            screen.blit(self._text(line, grey, small=True), (panel.left, 210 * SCALE + TOP_BAR - 82 + 26 * n))
         pygame.display.flip()
 
     def _text(self, text: str, colour: tuple[int, int, int], *, small: bool = False) -> pygame.Surface:
@@ -221,18 +298,37 @@ def play_in_window(
     caption: str = "Pong with Haru",
     fullscreen: bool = False,
     robot_backends: tuple = (),
+    feedback: bool = True,
+    start_prompt: bool = False,
 ) -> Trajectory:
-    """Play one round in a real window, paced at 60 Hz; the window's keys give feedback."""
+    """Play one round in a real window, paced at 60 Hz; the window's keys give feedback.
+
+    ``feedback=False``: no feedback at all (no key hint, no window feedback, no
+    ``feedback_sources``). ``start_prompt``: wait for Space before the match begins; Esc
+    there returns an interrupted round of no frames (the listeners hear only ``on_end``).
+    """
     cfg = config or MatchConfig(paced=True)
     game = PongGame(seed=cfg.seed, render=True)
     window = None
     try:
         face = FaceState()
-        window = GameWindow(game, face=face, caption=caption, fullscreen=fullscreen)
+        window = GameWindow(game, face=face, caption=caption, fullscreen=fullscreen, feedback=feedback)
         robot = Robot((face, *robot_backends))
         human = KeyboardPlayer(window) if right == "human" else right
         if isinstance(human, str):
             human = make_player(human)
+        if start_prompt:
+            game.reset(cfg.seed)  # the field as the match begins, under the prompt
+            if not window.wait_for_start():
+                cancelled = _Columns(1).trajectory(
+                    status="interrupted",
+                    left_name=getattr(haru, "name", ""),
+                    right_name=getattr(human, "name", ""),
+                    right_simulated=bool(getattr(human, "simulated", True)),
+                )
+                for listener in listeners:
+                    listener.on_end(cancelled)
+                return cancelled
         robot.react("round_start")
         return play_match(
             haru,
@@ -240,7 +336,7 @@ def play_in_window(
             config=cfg,
             game=game,
             listeners=(window, robot, *listeners),
-            feedback_sources=(window, *feedback_sources),
+            feedback_sources=(window, *feedback_sources) if feedback else (),
         )
     finally:
         if window is not None:

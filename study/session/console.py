@@ -12,6 +12,7 @@ from __future__ import annotations
 import sys
 from typing import Any, TextIO
 
+from study.session.instrument import shown, whole_number
 from study.session.manager import STALLED, SessionAbandoned, SessionPaused
 from study.session.protocol import Condition, Demographic
 from study.session.questionnaire_prompt import PASTE_CHARS, QuestionnairePrompt
@@ -25,11 +26,17 @@ class Console(QuestionnairePrompt):
     simulated = False
 
     def __init__(
-        self, stdin: TextIO | None = None, stdout: TextIO | None = None, *, fullscreen: bool = False
+        self,
+        stdin: TextIO | None = None,
+        stdout: TextIO | None = None,
+        *,
+        fullscreen: bool = False,
+        feedback: bool = False,
     ):
         self.stdin = stdin or sys.stdin
         self.out = stdout or sys.stdout
         self.fullscreen = fullscreen
+        self.feedback = feedback  # the protocol's feedback: P/N in the game window (off: no hint, no rows)
         try:
             self.tty = self.stdin.isatty() and self.out.isatty()
         except (AttributeError, ValueError):
@@ -117,7 +124,7 @@ class Console(QuestionnairePrompt):
                 return True
             if answer in ("n", "no"):
                 return False
-            self.warn(f"{answer!r}: type y (consent given) or n (no consent) and press Enter")
+            self.warn(f"{shown(answer)!r}: type y (consent given) or n (no consent) and press Enter")
 
     def demographics(self, fields: tuple[Demographic, ...]) -> dict[str, Any]:
         self.say()
@@ -159,7 +166,14 @@ class Console(QuestionnairePrompt):
             ) from exc
         try:
             trajectory = play_in_window(
-                haru, "human", config=config, listeners=listeners, caption=caption, fullscreen=self.fullscreen
+                haru,
+                "human",
+                config=config,
+                listeners=listeners,
+                caption=caption,
+                fullscreen=self.fullscreen,
+                feedback=self.feedback,
+                start_prompt=True,
             )
         except KeyboardInterrupt:
             return None
@@ -182,7 +196,7 @@ class Console(QuestionnairePrompt):
                 raise SessionPaused("paused by the experimenter")
             if choice in keys:
                 return choice == "r"
-            self.warn(f"{choice!r}: type {', '.join(keys[:-1])} or {keys[-1]} and press Enter")
+            self.warn(f"{shown(choice)!r}: type {', '.join(keys[:-1])} or {keys[-1]} and press Enter")
 
 
 def _parse_field(field: Demographic, text: str) -> Any:
@@ -190,15 +204,17 @@ def _parse_field(field: Demographic, text: str) -> Any:
     if field.kind == "int":
         lo = field.min if field.min is not None else 0
         hi = field.max if field.max is not None else 10**6
-        if not text.isdigit() or not lo <= int(text) <= hi:
-            raise ValueError(f"{text[:20]!r}: type a whole number from {lo} to {hi}")
-        return int(text)
+        value = whole_number(text)
+        if value is None or not lo <= value <= hi:
+            raise ValueError(f"{shown(text)!r}: type a whole number from {lo} to {hi}")
+        return value
     if field.kind == "choice":
-        if text.isdigit() and 1 <= int(text) <= len(field.choices):
-            return field.choices[int(text) - 1]
+        number = whole_number(text)
+        if number is not None and 1 <= number <= len(field.choices):
+            return field.choices[number - 1]
         if text.lower() in (c.lower() for c in field.choices):
             return next(c for c in field.choices if c.lower() == text.lower())
-        raise ValueError(f"{text[:20]!r}: type the number of one of the choices (1-{len(field.choices)})")
+        raise ValueError(f"{shown(text)!r}: type the number of one of the choices (1-{len(field.choices)})")
     if not text:
         raise ValueError("please type an answer")
     if len(text) > 80:

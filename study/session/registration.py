@@ -214,11 +214,15 @@ def load_agents(
 ) -> dict[str, Agent]:
     """Each condition's Haru, loaded now (so a missing or changed model stops us before anyone sits down).
 
+    Every model is checked in full before this returns: the file, its sidecar, its sha256 and
+    its weights (loaded, as the first round would), so a broken one is one line naming its
+    condition before consent is asked, never an error mid-session.
+
     ``registered`` (``registered_agents`` of a session being resumed) gives the model paths
     and sha256 stored at registration: those files are loaded, and one whose sha256 differs
     is refused.
     """
-    from study.game.players import file_sha256, make_player
+    from study.game.players import ModelFileError, PolicyPlayer, file_sha256, make_player
 
     where = source or protocol.name
     registered = registered or {}
@@ -247,4 +251,10 @@ def load_agents(
         except ValueError as exc:
             raise ValueError(f"{where}: condition '{cond.id}' agent: {exc}") from None
         agents[cond.id] = Agent(player, cond.agent, getattr(player, "sha256", None), spec)
+    for cid, agent in agents.items():  # the models load in the background together: wait for each
+        if isinstance(agent.player, PolicyPlayer):
+            try:
+                _ = agent.player.model
+            except ModelFileError as exc:
+                raise ValueError(f"{where}: condition '{cid}' agent: {exc}") from None
     return agents

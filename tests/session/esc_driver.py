@@ -3,7 +3,8 @@
     python esc_driver.py session run --protocol ... --participant ... --db ...
 Runs the real CLI; the first round played in the real pygame window (SDL's dummy video
 driver) gets a KEYDOWN Esc event posted to the window's event queue at frame 20, as if
-the experimenter had pressed Esc. Later rounds play untouched.
+the experimenter had pressed Esc. Later rounds play untouched. Every window's start prompt
+gets a Space press as it opens (``window_driver.press_space_at_start``).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import sys
 
 import pygame
+from window_driver import press_space_at_start
 
 import study.game.window as window
 from study.cli import main
@@ -41,6 +43,7 @@ def play_with_esc(haru, right="human", *, listeners=(), **kwargs):
 
 
 window.play_in_window = play_with_esc
+press_space_at_start()
 
 if __name__ == "__main__":
     sys.argv[0] = "haru"

@@ -1,30 +1,40 @@
 """``haru session run`` and ``resume`` driven through a real pseudo-terminal, bad input along the way.
 
 The rounds are played in the real game window (SDL's dummy video driver, nobody at
-the keys); the questionnaire is answered key by key as a participant would.
+the keys but a Space press at each start prompt); the questionnaire is answered key by
+key as a participant would.
 """
 
 from __future__ import annotations
 
 import io
 import re
+import sys
 from pathlib import Path
 
 import pexpect
 import pytest
-from session_helpers import HARU, ROOT
+from session_helpers import ROOT
 
 from study.store import read
 from study.store.db import open_db
 
+DRIVER = Path(__file__).resolve().with_name("window_driver.py")
 ITEMS_1 = ["q1_humanlike", "q2_overall", "q3_continue"]
 ITEMS_2 = ["expression", "intelligence", "anthropomorphism", "amity"]
 ITEMS_3 = ["wonderfulness", "pleasantness", "like", "satisfaction"]
 
 
 def spawn(args: list[str], env: dict, log: io.StringIO) -> pexpect.spawn:
+    """``haru`` (through ``window_driver.py``: Space at each window's start prompt) in a pseudo-terminal."""
     child = pexpect.spawn(
-        HARU, args, env=env, cwd=str(ROOT), encoding="utf-8", timeout=40, dimensions=(40, 120)
+        sys.executable,
+        [str(DRIVER), *args],
+        env=env,
+        cwd=str(ROOT),
+        encoding="utf-8",
+        timeout=40,
+        dimensions=(40, 120),
     )
     child.logfile_read = log
     return child
