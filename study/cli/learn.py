@@ -55,7 +55,7 @@ def _load_data(
 def train_cmd(
     method: str = typer.Argument(..., help="gail, gailhf or ppo"),
     steps: int = typer.Option(30_000, "--steps", help="environment steps (policy decisions)"),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", help="seed of the env, the networks and the simulated data"),
     out: Path = typer.Option(
         ..., "--out", help="model file to write (.zip; a .json sidecar and .csv curve go beside)"
     ),
@@ -82,7 +82,7 @@ def train_cmd(
         "--opponent",
         help="training opponent(s), one drawn per episode: s1, s2, s1-human, s2-human, random, MODEL",
     ),
-    n_envs: int = typer.Option(2, "--n-envs"),
+    n_envs: int = typer.Option(2, "--n-envs", help="training envs, one process each"),
     frame_skip: int = typer.Option(
         None,
         "--frame-skip",
@@ -90,7 +90,7 @@ def train_cmd(
         "who acts every frame; 4 for ppo)",
     ),
     points: int = typer.Option(5, "--points", help="points that end a training episode"),
-    progress: bool = typer.Option(True, "--progress/--no-progress"),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
 ) -> None:
     """Train Haru by GAIL, GAILHF or self-learned PPO and save the model with its sidecar."""
     from study.learning.config import METHODS, TrainConfig
@@ -164,7 +164,7 @@ def evaluate_cmd(
     points: int = typer.Option(
         5, "--points", help="points that end a round (rounds are also capped at 18000 frames)"
     ),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", help="seed of the test rounds (round r uses seed*100003 + r)"),
     as_json: bool = typer.Option(False, "--json", help="end with one JSON line"),
 ) -> None:
     """Play test rounds and print per-round scores (Haru minus opponent), mean and sd."""
@@ -201,7 +201,7 @@ def preliminary_cmd(
     out: Path = typer.Option(..., "--out", help="folder for scores.csv, curves.csv and models"),
     quick: bool = typer.Option(False, "--quick", help="a tiny budget (for tests)"),
     steps: int | None = typer.Option(None, "--steps", help="env steps per training run"),
-    seeds: int | None = typer.Option(None, "--seeds"),
+    seeds: int | None = typer.Option(None, "--seeds", help="training seeds per player and method (3)"),
     rounds: int | None = typer.Option(None, "--rounds", help="test rounds per model"),
     players: str | None = typer.Option(None, "--players", help="comma-separated subset, e.g. S1,S2,P1"),
 ) -> None:
