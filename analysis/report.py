@@ -33,6 +33,7 @@ from analysis.load import (
     simulated_participants,
 )
 from analysis.stats import TESTS, exclusions, reliability, within_subjects
+from study.store.files import private_dir, private_open
 
 __all__ = ["Block", "design_summary", "write_report", "report_from_db", "report_from_files"]
 
@@ -252,7 +253,8 @@ def _render(blocks: list[Block], out: Path, simulated: bool) -> Path:
             body.append(
                 f'<img alt="{b.text}" src="data:image/png;base64,{data}"><br><a href="{b.text}.svg">svg</a>'
             )
-    (out / "report.md").write_text("\n".join(md), encoding="utf-8")
+    with private_open(out / "report.md", "w", encoding="utf-8") as fh:
+        fh.write("\n".join(md))
     style = (
         "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
         ".banner{background:#B00020;color:white;font-weight:bold;padding:.8em;font-size:1.2em;text-align:center}"
@@ -265,7 +267,8 @@ def _render(blocks: list[Block], out: Path, simulated: bool) -> Path:
         f"<style>{style}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n"
     )
     path = out / "report.html"
-    path.write_text(page, encoding="utf-8")
+    with private_open(path, "w", encoding="utf-8") as fh:
+        fh.write(page)
     return path
 
 
@@ -315,7 +318,7 @@ def write_report(
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file; give a folder for the report")
-    out.mkdir(parents=True, exist_ok=True)
+    private_dir(out)
     blocks = [Block("h1", "haru-study report")]
     if source:
         blocks.append(Block("p", f"Data: {source}"))

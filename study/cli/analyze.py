@@ -1,11 +1,13 @@
 """`haru analyze` and `haru power`: the study's statistics, tables, figures and report.
 
 Thin: parse, call ``analysis``, print. pandas, pingouin and matplotlib are imported inside
-the commands so that ``haru --help`` answers at once.
+the commands so that ``haru --help`` answers at once. The report folder (when created) is
+``0700`` and every file written ``0600`` (``study.store.files``).
 """
 
 from __future__ import annotations
 
+import sqlite3
 import time
 from pathlib import Path
 
@@ -48,37 +50,54 @@ def analyze(
         )
     from analysis.load import load_scales, read_curves_csv, read_scores_csv
     from analysis.report import report_from_db, report_from_files
+    from study.store.db import explain
+    from study.store.files import private_files
 
     start = time.perf_counter()
     scales = load_scales(instrument)
-    if db is not None:
-        scores_df = read_scores_csv(scores) if scores is not None else None
-        curves_df = read_curves_csv(curves) if curves is not None else None
-        path = report_from_db(
-            db,
-            out,
-            test=test,
-            holm=holm,
-            scales=scales,
-            scores_df=scores_df,
-            curves_df=curves_df,
-            include_incomplete=include_incomplete,
-        )
-    else:
-        path = report_from_files(
-            out,
-            responses=responses,
-            scores=scores,
-            curves=curves,
-            test=test,
-            holm=holm,
-            scales=scales,
-            include_incomplete=include_incomplete,
-        )
+    # pandas and matplotlib write the tables and figures: the umask makes new files 0600, and the
+    # outputs an earlier run left behind are made 0600 before they are written again.
+    with private_files():
+        _private_outputs(out)
+        try:
+            if db is not None:
+                path = report_from_db(
+                    db,
+                    out,
+                    test=test,
+                    holm=holm,
+                    scales=scales,
+                    scores_df=read_scores_csv(scores) if scores is not None else None,
+                    curves_df=read_curves_csv(curves) if curves is not None else None,
+                    include_incomplete=include_incomplete,
+                )
+            else:
+                path = report_from_files(
+                    out,
+                    responses=responses,
+                    scores=scores,
+                    curves=curves,
+                    test=test,
+                    holm=holm,
+                    scales=scales,
+                    include_incomplete=include_incomplete,
+                )
+        except sqlite3.Error as exc:  # one line, never a traceback (a damaged file is refused on open)
+            raise explain(exc, str(db), "cannot read") from exc
     banner = "SIMULATED DATA" in path.read_text(encoding="utf-8")
     typer.echo(f"wrote {path} ({time.perf_counter() - start:.1f} s){'  [SIMULATED DATA]' if banner else ''}")
     for name in sorted(p.name for p in path.parent.iterdir() if p.stem in _OUTPUTS):
         typer.echo(f"  {path.parent / name}")
+
+
+def _private_outputs(out: Path) -> None:
+    """Make the outputs an earlier run left in ``out`` 0600 before they are written again."""
+    from study.store.files import make_private
+
+    if out.is_dir():
+        for p in out.iterdir():
+            if p.stem in _OUTPUTS and p.is_file() and not p.is_symlink():
+                make_private(p)
 
 
 _OUTPUTS = {"table1", "table1_tests", "table2", "fig6", "fig7", "fig8", "report"}

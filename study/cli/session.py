@@ -6,6 +6,7 @@ Exit status: 0 done, 2 a user error (one line on stderr), 3 the session was paus
 
 from __future__ import annotations
 
+import shlex
 import sys
 import time
 
@@ -27,6 +28,14 @@ def _stopped(exc: Exception) -> None:
     raise typer.Exit(code)
 
 
+def _existing(participant: str, status: str, db: str) -> str:
+    """``registration.existing_message`` with the ``--db`` its resume hint needs."""
+    from study.session.registration import existing_message
+
+    text = existing_message(participant, status)
+    return f"{text} --db {shlex.quote(db)}" if text.endswith(f"session resume {participant}") else text
+
+
 @session_app.command("run")
 def run(
     protocol: str = typer.Option(..., help="The protocol file, e.g. protocols/user_study.yaml."),
@@ -41,7 +50,7 @@ def run(
     from study.session.console import Console
     from study.session.manager import SessionAbandoned, SessionPaused, SessionRunner
     from study.session.protocol import load_protocol, search_roots
-    from study.session.registration import check_participant_id, existing_message, load_agents
+    from study.session.registration import ParticipantExists, check_participant_id, load_agents
     from study.store import read
     from study.store.db import open_db
 
@@ -55,13 +64,25 @@ def run(
     conn = open_db(db)
     existing = read.session_for(conn, participant)
     if existing is not None:
-        raise ValueError(existing_message(participant, existing["status"]))
+        raise ValueError(_existing(participant, existing["status"], db))
     console = Console(fullscreen=fullscreen, feedback=spec.feedback)
     console.say(f"haru session: protocol {spec.name}, participant {participant}, database {db}")
     try:
         from study.session.registration import register as register_session
 
-        session = register_session(conn, spec, console, participant, agents=agents)
+        try:
+            session = register_session(conn, spec, console, participant, agents=agents)
+        except ParticipantExists:  # registered from another station meanwhile
+            status = read.session_for(conn, participant)["status"]
+            raise ValueError(_existing(participant, status, db)) from None
+        except SessionPaused as exc:  # consent and demographics are stored only once all are given
+            print(
+                f"haru: paused before registration was complete ({exc}): nothing was stored; "
+                f"register {participant} again with: haru session run --protocol {shlex.quote(protocol)} "
+                f"--participant {participant} --db {shlex.quote(db)}",
+                file=sys.stderr,
+            )
+            raise typer.Exit(3) from None
         SessionRunner(conn, session, spec, console, agents).run()
     except (SessionPaused, SessionAbandoned) as exc:
         _stopped(exc)

@@ -13,7 +13,9 @@ a person, a simulated participant for ``haru simulate``; both go through this co
 
 from __future__ import annotations
 
+import contextlib
 import json
+import shlex
 import sqlite3
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -256,11 +258,13 @@ class SessionRunner:
     def run(self) -> None:
         """Do every remaining step; the session ends ``complete``, ``paused`` or ``abandoned``."""
         from study.store import records
-        from study.store.db import db_path
+        from study.store.db import StoreError, db_path
 
-        records.set_session_status(self.conn, self.session.id, "running")
         step: Step | None = None
+        who = self.session.participant
+        resume = f"haru session resume {who} --db {shlex.quote(db_path(self.conn))}"
         try:
+            records.set_session_status(self.conn, self.session.id, "running")
             for step in self.remaining():
                 self._do(step)
             records.set_session_status(self.conn, self.session.id, "complete")
@@ -272,10 +276,20 @@ class SessionRunner:
             where = step.describe(self.protocol) if step is not None else "the start"
             why = str(exc) if isinstance(exc, SessionPaused) and str(exc) else "paused"
             raise SessionPaused(
-                f"{why}: {self.session.participant}'s session stopped at {where}; "
-                "everything so far is saved. "
-                f"Continue with: haru session resume {self.session.participant} --db {db_path(self.conn)}"
+                f"{why}: {who}'s session stopped at {where}; everything so far is saved. "
+                f"Continue with: {resume}"
             ) from None
+        except StoreError as exc:  # the store refused a write (locked, disk full, read-only)
+            waited = self.conn.execute("PRAGMA busy_timeout").fetchone()[0]
+            self.conn.execute("PRAGMA busy_timeout = 1000")  # a lock was waited for once already
+            with contextlib.suppress(StoreError):  # that write may be refused too; resume needs no mark
+                records.set_session_status(self.conn, self.session.id, "paused")
+            self.conn.execute(f"PRAGMA busy_timeout = {int(waited)}")
+            where = step.describe(self.protocol) if step is not None else "the start"
+            raise SessionPaused(
+                f"{exc}; {who}'s session is paused at {where}; nothing acknowledged was lost; "
+                f"continue it with: {resume}"
+            ) from exc
         except BaseException:
             try:
                 records.set_session_status(self.conn, self.session.id, "paused")

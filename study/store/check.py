@@ -1,11 +1,15 @@
-"""``haru db check``'s work: integrity, counts, rounds that did not finish, unfinished sessions."""
+"""``haru db check``'s work: integrity, counts, rounds that did not finish, unfinished sessions.
+
+A file too damaged to read (``open_db`` refuses most on open, after ``PRAGMA quick_check``)
+raises ``StoreError`` saying how to get the data back, never a raw SQLite error.
+"""
 
 from __future__ import annotations
 
 import sqlite3
 from dataclasses import dataclass, field
 
-from study.store.db import db_path, schema_version
+from study.store.db import db_path, explain, schema_version
 from study.store.read import table_counts
 from study.store.recovery import recover_interrupted, stale_rounds
 
@@ -81,6 +85,13 @@ def check_db(
     running by a dead process; with ``strict`` also any interrupted, stalled or capped
     round and any unfinished session. ``other_hosts`` counts rounds running on other hosts as dead.
     """
+    try:
+        return _check(conn, recover=recover, strict=strict, other_hosts=other_hosts)
+    except sqlite3.DatabaseError as exc:
+        raise explain(exc, db_path(conn), "cannot check") from exc
+
+
+def _check(conn: sqlite3.Connection, *, recover: bool, strict: bool, other_hosts: bool) -> CheckReport:
     integrity = [str(r[0]) for r in conn.execute("PRAGMA integrity_check")]
     fk = len(conn.execute("PRAGMA foreign_key_check").fetchall())
     dead, elsewhere = stale_rounds(conn)

@@ -14,17 +14,27 @@ file locks); the mode is kept in the file and later opens leave it as it is.
 
 Writes go through ``write(conn)``, a ``BEGIN IMMEDIATE`` transaction that turns
 SQLite's failures (locked, read-only, disk full) into one-line ``StoreError`` messages.
+
+A new database file is created ``0600`` (``files.create_private``; SQLite gives its -wal,
+-shm and -journal the same mode). An existing file is checked with ``PRAGMA quick_check``
+on a read-only connection before it is used (0.3-0.5 s for 40 MB), so a damaged file is
+refused in one line and never written into; a file this process already holds open (a
+round's writer beside its session) is not checked again.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shlex
 import sqlite3
+import threading
+import weakref
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 
+from study.store.files import create_private
 from study.store.schema import MIGRATIONS, REBUILDS
 
 __all__ = [
@@ -39,6 +49,7 @@ __all__ = [
     "write",
     "now",
     "explain",
+    "damaged",
     "check_choice",
     "found",
 ]
@@ -92,7 +103,9 @@ def explain(exc: sqlite3.Error, path: str, doing: str, timeout: float = BUSY_TIM
         return StoreError(
             f"{doing} {path}: cannot open the file; check that its folder exists and is writable"
         )
-    if "not a database" in text or "malformed" in text:
+    if _is_damage(exc):
+        return damaged(path, str(exc))
+    if "not a database" in text:
         return StoreError(
             f"{doing} {path}: this is not a healthy SQLite database ({exc}); restore it from a backup "
             "or give --db the study's .db file"
@@ -100,6 +113,17 @@ def explain(exc: sqlite3.Error, path: str, doing: str, timeout: float = BUSY_TIM
     if isinstance(exc, sqlite3.IntegrityError):
         return StoreError(f"{doing} {path}: {exc}; check the ids given")
     return StoreError(f"{doing} {path}: {exc}")
+
+
+def damaged(path: str, detail: str) -> StoreError:
+    """The one-line refusal of a damaged database file: what is wrong and how to get the data back."""
+    detail = " ".join(detail.replace("*** in database main ***", "").split()) or "integrity check failed"
+    file = Path(path)
+    rescue = shlex.quote(str(file.with_name(f"{file.stem}-recovered{file.suffix or '.db'}")))
+    return StoreError(
+        f"{path} is damaged ({detail}); restore it from a backup, or copy "
+        f"what is readable with: sqlite3 {shlex.quote(path)} .recover | sqlite3 {rescue}"
+    )
 
 
 def _explain(exc: sqlite3.Error, conn: sqlite3.Connection, doing: str) -> StoreError:
@@ -160,10 +184,7 @@ def migrate(conn: sqlite3.Connection, target: int = SCHEMA_VERSION) -> list[int]
             with write(conn, "cannot migrate"):
                 version = schema_version(conn)
                 if version > SCHEMA_VERSION:
-                    raise StoreError(
-                        f"{path} has schema version {version} but this haru knows only up to "
-                        f"{SCHEMA_VERSION}; update haru-study (pip install -U) before using this database"
-                    )
+                    raise _newer(path, version)
                 if version >= target:
                     return applied
                 if (version + 1 in REBUILDS) != rebuild:  # another process migrated meanwhile
@@ -188,6 +209,13 @@ def migrate(conn: sqlite3.Connection, target: int = SCHEMA_VERSION) -> list[int]
         applied.append(version + 1)
 
 
+def _newer(path: str, version: int) -> StoreError:
+    return StoreError(
+        f"{path} was made by a newer haru (schema version {version} > {SCHEMA_VERSION}); update "
+        "haru-study (pip install -U haru-study) to use it; an older haru cannot migrate it"
+    )
+
+
 def _foreign_keys_off(conn: sqlite3.Connection, path: str) -> None:
     conn.execute("PRAGMA foreign_keys = OFF")
     if conn.execute("PRAGMA foreign_keys").fetchone()[0]:  # a no-op inside a transaction
@@ -203,7 +231,14 @@ def _connect(path: str, *, readonly: bool, busy_timeout: float, journal: str | N
         uri = "file::memory:"
     else:
         uri = Path(path).resolve().as_uri() + ("?mode=ro" if readonly else "?mode=rwc")
-    conn = sqlite3.connect(uri, uri=True, timeout=busy_timeout, isolation_level=None, check_same_thread=False)
+    conn = sqlite3.connect(
+        uri,
+        uri=True,
+        timeout=busy_timeout,
+        isolation_level=None,
+        check_same_thread=False,
+        factory=_Connection,
+    )
     conn.row_factory = sqlite3.Row
     conn.execute(f"PRAGMA busy_timeout = {int(busy_timeout * 1000)}")
     conn.execute("PRAGMA foreign_keys = ON")
@@ -216,6 +251,70 @@ def _connect(path: str, *, readonly: bool, busy_timeout: float, journal: str | N
                 raise sqlite3.OperationalError(f"cannot switch the journal to {want} (got {mode})")
     conn.execute("PRAGMA synchronous = FULL")
     return conn
+
+
+class _Connection(sqlite3.Connection):
+    """A connection that remembers which file it holds open (``open_db`` checks a file once while held)."""
+
+    file_id: tuple[int, int] | None = None
+
+    def close(self) -> None:
+        with _HELD_LOCK:
+            _HELD.discard(self)
+        super().close()
+
+
+_HELD: weakref.WeakSet[_Connection] = weakref.WeakSet()
+_HELD_LOCK = threading.Lock()
+
+
+def _file_id(file: Path) -> tuple[int, int]:
+    stat = file.stat()
+    return stat.st_dev, stat.st_ino
+
+
+def _held(file_id: tuple[int, int]) -> bool:
+    with _HELD_LOCK:
+        return any(c.file_id == file_id for c in _HELD)
+
+
+def _hold(conn: sqlite3.Connection, file_id: tuple[int, int]) -> None:
+    if isinstance(conn, _Connection):
+        conn.file_id = file_id
+        with _HELD_LOCK:
+            _HELD.add(conn)
+
+
+def _quick_check(conn: sqlite3.Connection) -> str | None:
+    """The first problem ``PRAGMA quick_check`` finds (b-tree pages, records), or None when healthy."""
+    rows = [str(r[0]) for r in conn.execute("PRAGMA quick_check(1)")]
+    return None if rows == ["ok"] else "PRAGMA quick_check: " + "; ".join(rows)
+
+
+def _is_damage(exc: sqlite3.Error) -> bool:
+    text = str(exc).lower()
+    return "malformed" in text or "corrupt" in text
+
+
+def _refuse_damaged(path: str, busy_timeout: float) -> bool:
+    """Raise ``StoreError`` when the file is damaged, looking through a read-only connection.
+
+    A read-only look writes nothing, not even the WAL checkpoint a writer's close can make.
+    False when no read-only look was possible (a hot journal to roll back): check on the writer.
+    """
+    try:
+        probe = _connect(path, readonly=True, busy_timeout=busy_timeout, journal=None)
+        try:
+            problem = _quick_check(probe)
+        finally:
+            probe.close()
+    except sqlite3.Error as exc:
+        if _is_damage(exc):
+            raise damaged(path, str(exc)) from exc
+        return False
+    if problem is not None:
+        raise damaged(path, problem)
+    return True
 
 
 def _check_writable(file: Path) -> None:
@@ -245,10 +344,14 @@ def open_db(
     ``create=False`` refuses a missing file; ``readonly=True`` opens without writing and
     refuses a database whose schema is not this code's ``SCHEMA_VERSION``. ``journal``
     (``wal`` or ``delete``) sets the journal mode; None keeps the file's (WAL when new).
+    A new file is created ``0600``; a damaged one (``PRAGMA quick_check``) is refused with
+    ``StoreError`` before anything is written into it.
     """
     if journal not in (None, "wal", "delete"):
         raise StoreError(f"journal={journal!r}: use 'wal' (one machine) or 'delete' (a network folder)")
     text = str(path)
+    checked = text == ":memory:"
+    file_id = None
     if text != ":memory:":
         file = Path(text)
         if file.is_dir():
@@ -261,13 +364,21 @@ def open_db(
             )
         if file.exists() and not readonly:
             _check_writable(file)
+        checked = create_private(file) if not file.exists() and not readonly else False
+        file_id = _file_id(file)
+        checked = checked or _held(file_id) or _refuse_damaged(text, busy_timeout)
     try:
         conn = _connect(text, readonly=readonly, busy_timeout=busy_timeout, journal=journal)
     except sqlite3.Error as exc:
         raise explain(exc, text, "cannot open") from exc
     try:
+        problem = None if checked else _quick_check(conn)
+        if problem is not None:
+            raise damaged(text, problem)
         if readonly:
             version = schema_version(conn)
+            if version > SCHEMA_VERSION:
+                raise _newer(text, version)
             if version != SCHEMA_VERSION:
                 raise StoreError(
                     f"{text} has schema version {version}, this haru uses {SCHEMA_VERSION}; "
@@ -281,6 +392,8 @@ def open_db(
     except BaseException:
         conn.close()
         raise
+    if file_id is not None:
+        _hold(conn, file_id)
     return conn
 
 

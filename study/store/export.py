@@ -1,8 +1,11 @@
 """Tidy exports of a study database: one CSV per table, a codebook, Parquet when pyarrow is there.
 
 ``responses.csv`` has exactly ``participant,condition,item,score``: the file R, JASP
-or pandas reads for the questionnaire analysis. Identifying fields never leave the
-store: there are no names in it, and writer hostnames and process ids are not exported.
+or pandas reads for the questionnaire analysis. The store holds no names. The host name,
+process id and start time of the process writing each round (``rounds.writer_host``,
+``writer_pid``, ``writer_start``) are kept for crash recovery only: they stay in the
+database file and are never exported. The export folder (when created) is ``0700`` and
+every file written ``0600`` (``study.store.files``).
 """
 
 from __future__ import annotations
@@ -13,9 +16,10 @@ from pathlib import Path
 
 from study.state import STATE_FIELDS
 from study.store import read
-from study.store.db import StoreError
+from study.store.db import StoreError, db_path, explain
+from study.store.files import private_dir, private_open
 
-__all__ = ["export", "CODEBOOK", "EXPORTS", "describe", "codebook_text"]
+__all__ = ["export", "CODEBOOK", "EXPORTS", "RECOVERY_ONLY", "describe", "codebook_text"]
 
 _STATE = {f: d for f, d in zip(STATE_FIELDS, (
     "ball centre x in play-area pixels, seen from this side (own paddle on the left)",
@@ -26,6 +30,9 @@ _STATE = {f: d for f, d in zip(STATE_FIELDS, (
     "opponent paddle centre y in play-area pixels",
     "1 while a ball is on the field, 0 while waiting for a serve",
 ), strict=True)}  # fmt: skip
+
+# The rounds' crash-recovery columns: they stay in the database file, never exported.
+RECOVERY_ONLY = ("writer_pid", "writer_host", "writer_start")
 
 _P = "pseudonymous participant id (SIM... for simulated participants); never a name"
 _T = "ISO 8601 UTC time"
@@ -209,9 +216,11 @@ def codebook_text(columns: dict[str, list[str]], *, parquet: bool) -> str:
         "One CSV per table of the study database"
         + (", each also as Parquet (same columns)." if parquet else "."),
         "Empty cells are missing values. True/False are booleans. Left paddle = Haru, right = the human.",
-        "No names, contact details, host names or process ids are stored or exported: participants are",
-        "pseudonymous ids; consent times and the demographics the protocol asks for are the only",
-        "personal data.",
+        "No names or contact details are stored or exported: participants are pseudonymous ids;",
+        "consent times and the demographics the protocol asks for are the only personal data.",
+        "The database file also keeps, for crash recovery only, the host name, process id and start",
+        "time of the process that wrote each round (rounds.writer_host, writer_pid, writer_start);",
+        "they stay in the database file and are not in these files. Keep the database file private.",
         "",
     ]
     for table, cols in columns.items():
@@ -259,10 +268,13 @@ def export(
                 "Parquet needs pyarrow: pip install pyarrow, or export without --parquet"
             ) from exc
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        tables = _snapshot(conn)
+    except sqlite3.Error as exc:
+        raise explain(exc, db_path(conn), "cannot read") from exc
+    try:
+        private_dir(folder)
     except OSError as exc:
         raise StoreError(f"cannot create the export folder {folder}: {exc.strerror}") from exc
-    tables = _snapshot(conn)
     if not simulated:
         sim = set(tables["participants"].loc[tables["participants"]["simulated"], "participant"])
         rounds_sim = set(tables["rounds"].loc[tables["rounds"]["participant"].isin(sim), "round_id"])
@@ -275,17 +287,21 @@ def export(
     columns: dict[str, list[str]] = {}
     try:
         for name, df in tables.items():
+            df = df.drop(columns=[c for c in RECOVERY_ONLY if c in df.columns])
             missing = [c for c in df.columns if describe(name, c) is None]
             assert not missing, f"codebook lacks {name}.{missing}"
             path = folder / f"{name}.csv"
-            df.to_csv(path, index=False)
+            with private_open(path, "w", encoding="utf-8", newline="") as fh:
+                df.to_csv(fh, index=False)
             written.append(path)
             if parquet:
-                df.to_parquet(folder / f"{name}.parquet", index=False)
+                with private_open(folder / f"{name}.parquet", "wb") as fh:
+                    df.to_parquet(fh, index=False)
                 written.append(folder / f"{name}.parquet")
             columns[name] = list(df.columns)
         path = folder / "codebook.md"
-        path.write_text(codebook_text(columns, parquet=bool(parquet)), encoding="utf-8")
+        with private_open(path, "w", encoding="utf-8") as fh:
+            fh.write(codebook_text(columns, parquet=bool(parquet)))
         written.append(path)
     except OSError as exc:
         raise StoreError(
