@@ -29,16 +29,22 @@ class Never:
 
 
 class NoServe(Strategy1):
-    """Strategy 1 that never presses FIRE: it can win a point but never serves."""
+    """Strategy 1 that stops pressing FIRE after its first serve: it wins points but serves once."""
 
     name = "noserve"
+    serve_source = "scripted"
+
+    def reset(self) -> None:
+        super().reset()
+        self.frames = 0
 
     def act(self, state) -> int:
+        self.frames += 1
         action = super().act(state)
-        return 0 if action == 1 else action
+        return 0 if action == 1 and self.frames > 400 else action
 
 
-# Haru wins a point at frame 253 and then never serves: the round makes no more progress.
+# Haru wins a point at frame 253, serves once (frame ~320), wins again and then never serves.
 STALL = MatchConfig(points=3, seed=0, serve_stall_frames=120, point_stall_frames=600)
 
 
@@ -63,7 +69,7 @@ def stalled():
 def test_a_stalled_match_is_stored_stalled_with_its_serves(conn, session_id):
     round_id = _round(conn, session_id)
     trajectory = play_match(NoServe(), Never(), config=STALL, listeners=(RoundRecorder(conn, round_id),))
-    assert trajectory.status == "stalled" and trajectory.serves and trajectory.final_score == (1, 0)
+    assert trajectory.status == "stalled" and len(trajectory.serves) == 1 and trajectory.final_score == (2, 0)
     row = read.rounds(conn).iloc[0]
     assert row["status"] == "stalled" and row["frames"] == len(trajectory)
     assert (row["score_haru"], row["score_human"]) == trajectory.final_score
