@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from study.game.match import Trajectory
-from study.game.players import SERVE_LIMIT_FRAMES, ServeTiming
 from study.game.pong import STATE_DIM, Action, observation
+from study.game.serve import SERVE_LIMIT_FRAMES, ServeTiming
 
 __all__ = [
     "Demonstrations",

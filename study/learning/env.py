@@ -24,8 +24,9 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
-from study.game.players import Player, ScriptedConfig, ServeTiming, Serving, make_player
+from study.game.players import Player, ScriptedConfig, make_player
 from study.game.pong import OBS_DIM, Action, PongGame, observation
+from study.game.serve import ServeTiming, Serving
 
 __all__ = ["EnvConfig", "PongEnv", "make_vec_env", "opponent_factory"]
 

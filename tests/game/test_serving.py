@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from study.game.match import MatchConfig, play_match
-from study.game.players import PolicyActor, ServeTiming, Serving, Strategy1, make_player
+from study.game.players import PolicyActor, ScriptedConfig, Strategy1, make_player
 from study.game.pong import Action
+from study.game.serve import ServeTiming, Serving
 from study.robot.robot import Robot
 
 
@@ -65,7 +66,7 @@ def test_a_policy_that_never_fires_still_serves_every_point():
 
 
 def test_a_round_without_a_serve_ends_stalled_within_its_limit():
-    server = _NoFire(Strategy1())
+    server = _NoFire(Strategy1(ScriptedConfig(seed=1)))
     t = play_match(server, _Still(), config=MatchConfig(points=5, seed=0, serve_stall_frames=200))
     assert t.status == "stalled" and t.interrupted
     assert t.final_score == (1, 0)
@@ -90,7 +91,12 @@ def test_stall_limits_below_the_serve_timer_are_refused():
 def test_the_robot_ignores_serve_timer_penalties():
     """A server that never serves draws a -1 every 2 s with no point: Haru must not react."""
     robot = Robot(backends=(), seed=0)
-    t = play_match(_NoFire(Strategy1()), _Still(), config=MatchConfig(points=5, seed=0), listeners=(robot,))
+    t = play_match(
+        _NoFire(Strategy1(ScriptedConfig(seed=1))),
+        _Still(),
+        config=MatchConfig(points=5, seed=0),
+        listeners=(robot,),
+    )
     assert t.status == "stalled"
     penalties = int(np.sum((t.reward_left < 0) & (np.diff(t.score_right, prepend=0) == 0)))
     assert penalties >= 3  # the game gave serve-timer penalties ...
