@@ -15,6 +15,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from scipy import stats as st
 
+from analysis.formats import stars
 from analysis.load import CONDITION_LABELS, CONDITIONS, SCALES, SECTION1, aggregate_replicates, paired_wide
 from analysis.tables import MEASURE_LABELS, SHORT_LABELS
 
@@ -23,13 +24,7 @@ __all__ = ["COLORS", "stars", "fig6", "fig7", "fig8", "save_figure"]
 COLORS = {"imitated": "#E07B39", "self_learned": "#4C72B0", "gail": "#4C72B0", "gailhf": "#E07B39"}
 BANNER_TEXT = "SIMULATED DATA"
 METHOD_LABELS = {"gail": "GAIL", "gailhf": "GAILHF", "demonstrations": "Demonstrations"}
-
-
-def stars(p: float) -> str:
-    """The significance mark of ``p``: ``***`` < .001, ``**`` < .01, ``*`` < .05, else ``n.s.``."""
-    if p is None or not np.isfinite(p):
-        return "n/a"
-    return "***" if p < 0.001 else "**" if p < 0.01 else "*" if p < 0.05 else "n.s."
+SCALE_MIN, SCALE_MAX = 1, 7  # the questionnaire's 7-point scale: the axes of Fig 7 and Fig 8
 
 
 def _banner(fig: Figure, simulated: bool) -> None:
@@ -92,8 +87,8 @@ def fig7(
             ax.scatter(xs[:, j], data[j], s=14, color=COLORS[cond], edgecolor="black", lw=0.4, zorder=3)
         _bracket(ax, 1, 2, 7.25, stars(_p_of(results, item, p_column)))
         ax.set_xticks([1, 2], [CONDITION_LABELS[c].replace(" Haru", "") for c in CONDITIONS])
-        ax.set_ylim(0.5, 8.0)
-        ax.set_yticks(range(1, 8))
+        ax.set_ylim(SCALE_MIN - 0.5, SCALE_MAX + 1.0)
+        ax.set_yticks(range(SCALE_MIN, SCALE_MAX + 1))
         ax.set_ylabel("Score (1-7)")
         ax.set_title(f"({chr(97 + k)}) {MEASURE_LABELS.get(item, item)}")
     _banner(fig, simulated)
@@ -118,8 +113,9 @@ def fig8(
 ) -> Figure:
     """Fig 8: a panel per scale (a: game performance, b: game experience), condition means per item.
 
-    Bars are the condition means over complete pairs with t-based 95% CI error bars; the
-    test's mark (from ``results[p_column]``) stands above each item.
+    Bars rise from the scale's floor (1) to the condition means over complete pairs, with
+    t-based 95% CI error bars; the axis runs over the 7-point scale (1-7, room above for the
+    marks). The test's mark (from ``results[p_column]``) stands above each item.
     """
     scales = SCALES if scales is None else scales
     clean = aggregate_replicates(responses, ["participant", "condition", "item"], "score").data
@@ -140,8 +136,9 @@ def fig8(
             offset = (j - 0.5) * width
             ax.bar(
                 x + offset,
-                means,
+                means - SCALE_MIN,
                 width,
+                bottom=SCALE_MIN,
                 yerr=halves,
                 capsize=3,
                 color=COLORS[cond],
@@ -153,8 +150,8 @@ def fig8(
         for i, item in enumerate(items):
             _bracket(ax, i - width / 2, i + width / 2, tops[i] + 0.2, stars(_p_of(results, item, p_column)))
         ax.set_xticks(x, [SHORT_LABELS.get(i, i) for i in items])
-        ax.set_ylim(0, 8.2)
-        ax.set_yticks(range(0, 8))
+        ax.set_ylim(SCALE_MIN, max(SCALE_MAX + 1.2, float(tops.max()) + 0.8))
+        ax.set_yticks(range(SCALE_MIN, SCALE_MAX + 1))
         ax.set_ylabel("Mean score (95% CI)")
         ax.set_title(f"({chr(97 + k)}) {MEASURE_LABELS.get(name, name).replace(' (scale)', '')}")
     handles, labels = axes[0].get_legend_handles_labels()

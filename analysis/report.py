@@ -10,15 +10,18 @@ from __future__ import annotations
 
 import base64
 import html
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 
 from analysis import figures, tables
+from analysis.formats import NOT_SIGNIFICANT, star_legend
 from analysis.learning_study import curve_summary, table1, table1_tests
 from analysis.load import (
     CONDITIONS,
+    SECTION1,
     aggregate_replicates,
     check_responses,
     check_sessions,
@@ -35,12 +38,20 @@ from analysis.load import (
 from analysis.stats import TESTS, exclusions, reliability, within_subjects
 from study.store.files import private_dir, private_open
 
-__all__ = ["Block", "design_summary", "write_report", "report_from_db", "report_from_files"]
+__all__ = [
+    "Block",
+    "correction_note",
+    "design_summary",
+    "html_table",
+    "write_report",
+    "report_from_db",
+    "report_from_files",
+]
 
 
 @dataclass(frozen=True)
 class Block:
-    """One piece of the report: ``kind`` is h1, h2, p, table (``df``) or img (``text`` = stem)."""
+    """One piece of the report: ``kind`` is h1, h2, h3, p, table (``df``) or img (``text`` = stem)."""
 
     kind: str
     text: str = ""
@@ -111,6 +122,31 @@ def design_summary(
     return pd.DataFrame(rows, columns=["what", "value"])
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
+def correction_note(results: pd.DataFrame, *, holm: bool) -> str:
+    """What the p values of ``results`` (``within_subjects``'s table) are corrected for.
+
+    Without ``holm`` the note says the tests are uncorrected and how to get Holm-corrected p
+    values (``haru analyze --holm``); with it, that ``p (Holm)`` and the marks are corrected.
+    """
+    kinds = results["kind"].value_counts()
+    items, scales = _count(int(kinds.get("item", 0)), "item"), _count(int(kinds.get("scale", 0)), "scale")
+    family = f"within the {items} and within the {scales}"
+    if holm:
+        return (
+            f"p (Holm) is Holm-corrected for the {_count(len(results), 'test')}, {family}, and the "
+            "figures' marks use it; the p column is uncorrected."
+        )
+    return (
+        f"The {_count(len(results), 'test')} ({items}, {scales}) are not corrected for multiple "
+        f"comparisons: p and the marks are uncorrected. For Holm-corrected p values ({family}), run "
+        "haru analyze with --holm."
+    )
+
+
 def _user_study(
     responses: pd.DataFrame,
     sessions: pd.DataFrame | None,
@@ -148,20 +184,19 @@ def _user_study(
             "p",
             "Table II: differences are imitated - self-learned; t, dof and p from the "
             + tables.TEST_NAMES[test]
-            + (", p (Holm) adjusted within items and within scales" if holm else "")
-            + "; d_z = mean difference / sd of differences, "
-            "d_av = mean difference / sqrt((sd1^2 + sd2^2)/2).",
+            + ", Wilcoxon W and p from the Wilcoxon signed-rank test. "
+            + correction_note(results, holm=holm),
         )
     )
     blocks.append(Block("table", df=tables.table2_display(results)))
     if len(alpha):
-        shown = alpha.assign(alpha=alpha["alpha"].round(3), ci_low=alpha["ci_low"].round(3))
-        shown = shown.assign(ci_high=alpha["ci_high"].round(3))
         blocks += [
             Block("p", "Cronbach's alpha of the scales, per condition (95% CI):"),
-            Block("table", df=shown),
+            Block("table", df=tables.alpha_display(alpha)),
         ]
-    marks = "Holm-adjusted p" if holm else "p"
+    p_name = "p (Holm)" if holm else "p"
+    marks = f"Marks: {star_legend(p_name)}; {p_name} of the {tables.TEST_NAMES[test]}."
+    drawn: list[str] = []
     for stem, make, caption in (
         (
             "fig7",
@@ -171,7 +206,8 @@ def _user_study(
         (
             "fig8",
             figures.fig8,
-            "Fig 8: (a) game performance and (b) game experience items, means with 95% CI.",
+            "Fig 8: (a) game performance and (b) game experience items, means with 95% CI, "
+            "on the 7-point scale (1-7).",
         ),
     ):
         try:
@@ -180,10 +216,8 @@ def _user_study(
             blocks.append(Block("p", f"{stem} not drawn: {exc}"))
             continue
         figures.save_figure(fig, out, stem)
-        blocks += [
-            Block("img", stem),
-            Block("p", f"{caption} Marks: {marks} of the {tables.TEST_NAMES[test]}."),
-        ]
+        drawn += [t.get_text() for ax in fig.axes for t in ax.get_xticklabels()]
+        blocks += [Block("img", stem), Block("p", f"{caption} {marks}")]
     if (
         rounds is not None
         and len(rounds)
@@ -191,11 +225,18 @@ def _user_study(
     ):
         if "status" in rounds.columns:
             rounds = rounds[rounds["status"].astype(str) == "complete"]
-        game = rounds.groupby("condition")[["score_haru", "score_human"]].agg(["mean", "std", "count"])
-        game.columns = [f"{a}_{b}" for a, b in game.columns]
-        if len(game):
+        if len(rounds):
             text = "Game scores per condition (completed rounds; points of Haru and of the participant):"
-            blocks += [Block("p", text), Block("table", df=game.round(2).reset_index())]
+            blocks += [Block("p", text), Block("table", df=tables.game_scores_display(rounds))]
+    used = [a for a in drawn if a in tables.ABBREVIATIONS]
+    if set(SECTION1) & set(results["measure"]):
+        used.append("Q1, Q2, Q3")
+    used += ["n", "M", "SD", "Diff", "95% CI", "t", "dof", "p"]
+    used += ["p (Holm)"] if holm else []
+    used += ["d_z", "d_av", "Wilcoxon W", "Wilcoxon p"]
+    used += ["α"] if len(alpha) else []
+    used += ["*, **, ***", NOT_SIGNIFICANT] if drawn else []
+    blocks += [Block("h3", "Key to the abbreviations"), Block("table", df=tables.key_display(used))]
     return blocks, simulated
 
 
@@ -228,7 +269,33 @@ def _learning_study(
             Block("img", "fig6"),
             Block("p", f"Fig 6: mean episode reward over {seeds} seed(s), 95% CI band."),
         ]
+    used = ["GAIL", "GAILHF", "S1, S2"]
+    used += ["sd", "t", "dof", "p"] if scores is not None else ["95% CI"]
+    blocks += [Block("h3", "Key to the abbreviations"), Block("table", df=tables.key_display(used))]
     return blocks, simulated
+
+
+# A cell of numbers (a statistic, an interval, M (SD), mean±sd, <.001, n/a) is kept on one line.
+_NUMBERS = re.compile(r"(?:[-+<]?\.?\d[\d.]*|n/a|[\s,\[\]()±])+")
+
+
+def html_table(df: pd.DataFrame) -> str:
+    """``df`` as an HTML table of class ``t``; the cells of a column of numbers get class ``num``.
+
+    A column is of numbers when every cell is a statistic, an interval ``[low, high]``,
+    ``M (SD)``, ``mean±sd``, a p value or ``n/a``: those cells never wrap and are set right;
+    text wraps.
+    """
+    text = [["n/a" if pd.isna(v) else str(v) for v in row] for row in df.itertuples(index=False)]
+    numeric = [bool(text) and all(_NUMBERS.fullmatch(row[k]) for row in text) for k in range(len(df.columns))]
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in df.columns)
+    classes = [' class="num"' if number else "" for number in numeric]
+    rows = []
+    for row in text:
+        cells = (f"<td{cls}>{html.escape(cell)}</td>" for cls, cell in zip(classes, row, strict=True))
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    body = "\n".join(rows)
+    return f'<table class="t">\n<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody>\n</table>'
 
 
 def _render(blocks: list[Block], out: Path, simulated: bool) -> Path:
@@ -237,7 +304,7 @@ def _render(blocks: list[Block], out: Path, simulated: bool) -> Path:
         md.append(f"> **{tables.BANNER}**\n")
         body.append(f'<div class="banner">{html.escape(tables.BANNER)}</div>')
     for b in blocks:
-        if b.kind in ("h1", "h2"):
+        if b.kind in ("h1", "h2", "h3"):
             level = b.kind[1]
             md.append(f"{'#' * int(level)} {b.text}\n")
             body.append(f"<{b.kind}>{html.escape(b.text)}</{b.kind}>")
@@ -246,7 +313,7 @@ def _render(blocks: list[Block], out: Path, simulated: bool) -> Path:
             body.append(f"<p>{html.escape(b.text)}</p>")
         elif b.kind == "table" and b.df is not None:
             md.append(tables.markdown_table(b.df))
-            body.append(b.df.to_html(index=False, border=0, classes="t", na_rep="n/a"))
+            body.append(html_table(b.df))
         elif b.kind == "img":
             md.append(f"![{b.text}]({b.text}.png)\n\n[{b.text}.svg]({b.text}.svg)\n")
             data = base64.b64encode((out / f"{b.text}.png").read_bytes()).decode("ascii")
@@ -259,7 +326,8 @@ def _render(blocks: list[Block], out: Path, simulated: bool) -> Path:
         "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
         ".banner{background:#B00020;color:white;font-weight:bold;padding:.8em;font-size:1.2em;text-align:center}"
         "table.t{border-collapse:collapse;margin:1em 0}"
-        "table.t td,table.t th{padding:2px 8px;border-bottom:1px solid #ddd}"
+        "table.t td,table.t th{padding:2px 8px;border-bottom:1px solid #ddd;text-align:left}"
+        "table.t td.num{white-space:nowrap;text-align:right}"
         "img{max-width:100%}"
     )
     page = (

@@ -7,20 +7,36 @@ LaTeX (booktabs). Tables of data with a simulated participant or player say so: 
 
 from __future__ import annotations
 
-import math
+from collections.abc import Iterable
 from pathlib import Path
 
 import pandas as pd
+
+from analysis.formats import (
+    NOT_SIGNIFICANT,
+    format_ci,
+    format_count,
+    format_dof,
+    format_m_sd,
+    format_p,
+    format_stat,
+    star_legend,
+)
+from analysis.load import CONDITION_LABELS
 
 __all__ = [
     "BANNER",
     "MEASURE_LABELS",
     "SHORT_LABELS",
+    "ABBREVIATIONS",
     "format_p",
     "markdown_table",
     "latex_table",
     "table2_display",
     "write_table2",
+    "alpha_display",
+    "game_scores_display",
+    "key_display",
     "table1_display",
     "table1_tests_display",
     "write_table1",
@@ -56,17 +72,31 @@ SHORT_LABELS = {
     "satisfaction": "Sat",
 }
 TEST_NAMES = {"paired": "paired t-test", "student": "Student's t-test (independent, equal variances)"}
-
-
-def format_p(p: float) -> str:
-    """``p`` with three decimals, or ``<0.001``; ``n/a`` when missing."""
-    if p is None or (isinstance(p, float) and math.isnan(p)):
-        return "n/a"
-    return "<0.001" if p < 0.001 else f"{p:.3f}"
-
-
-def _num(x: float, digits: int = 2) -> str:
-    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+# Every abbreviation that a table header, a figure's axis or a mark uses, spelled out for the key.
+ABBREVIATIONS = {
+    **{short: MEASURE_LABELS[m] for m, short in SHORT_LABELS.items() if not short.startswith("Q")},
+    "Q1, Q2, Q3": "the questionnaire's section 1 questions (human-like, overall, continue)",
+    "n": "participants with a score in both conditions (complete pairs)",
+    "M": "mean",
+    "SD": "standard deviation",
+    "Diff": "mean difference, imitated minus self-learned",
+    "95% CI": "95% confidence interval (t-based)",
+    "t": "t statistic of the test named in the note",
+    "dof": "degrees of freedom",
+    "p": "two-sided p value, uncorrected",
+    "p (Holm)": "p value Holm-corrected within the items and within the scales",
+    "d_z": "Cohen's d_z: mean difference / SD of the differences",
+    "d_av": "Cohen's d_av: mean difference / sqrt((SD1² + SD2²) / 2)",
+    "Wilcoxon W": "Wilcoxon signed-rank statistic",
+    "Wilcoxon p": "two-sided p value of the Wilcoxon signed-rank test",
+    "α": "Cronbach's alpha (internal consistency of a scale)",
+    "*, **, ***": star_legend(),
+    NOT_SIGNIFICANT: "not significant",
+    "GAIL": "generative adversarial imitation learning",
+    "GAILHF": "GAIL with human feedback",
+    "S1, S2": "demonstrated strategy 1 and strategy 2",
+    "sd": "standard deviation over rounds",
+}
 
 
 def markdown_table(df: pd.DataFrame) -> str:
@@ -116,20 +146,20 @@ def table2_display(results: pd.DataFrame) -> pd.DataFrame:
         row = {
             "Measure": MEASURE_LABELS.get(r.measure, r.measure),
             "n": int(r.n),
-            "Imitated M (SD)": f"{_num(r.mean_imitated)} ({_num(r.sd_imitated)})",
-            "Self-learned M (SD)": f"{_num(r.mean_self_learned)} ({_num(r.sd_self_learned)})",
-            "Diff [95% CI]": f"{_num(r.mean_diff)} [{_num(r.ci_low)}, {_num(r.ci_high)}]",
-            "t": _num(r.t),
-            "dof": _num(r.dof, 0),
+            "Imitated M (SD)": format_m_sd(r.mean_imitated, r.sd_imitated),
+            "Self-learned M (SD)": format_m_sd(r.mean_self_learned, r.sd_self_learned),
+            "Diff [95% CI]": f"{format_stat(r.mean_diff)} {format_ci(r.ci_low, r.ci_high)}",
+            "t": format_stat(r.t),
+            "dof": format_dof(r.dof),
             "p": format_p(r.p),
         }
         if "p_holm" in results.columns:
             row["p (Holm)"] = format_p(r.p_holm)
         row.update(
             {
-                "d_z": _num(r.cohen_dz),
-                "d_av": _num(r.cohen_dav),
-                "Wilcoxon W": _num(r.wilcoxon_W, 1),
+                "d_z": format_stat(r.cohen_dz),
+                "d_av": format_stat(r.cohen_dav),
+                "Wilcoxon W": format_stat(r.wilcoxon_W),
                 "Wilcoxon p": format_p(r.wilcoxon_p),
             }
         )
@@ -158,6 +188,67 @@ def write_table2(results: pd.DataFrame, out_dir: str | Path, *, simulated: bool)
     return [csv, md, tex]
 
 
+def alpha_display(alpha: pd.DataFrame) -> pd.DataFrame:
+    """Cronbach's alpha for reading (``analysis.stats.reliability``'s table).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``Scale, Condition, n, Items, α [95% CI]``.
+    """
+    return pd.DataFrame(
+        {
+            "Scale": [MEASURE_LABELS.get(s, s).replace(" (scale)", "") for s in alpha["scale"]],
+            "Condition": [CONDITION_LABELS.get(c, c) for c in alpha["condition"]],
+            "n": [format_count(v) for v in alpha["n"]],
+            "Items": [format_count(v) for v in alpha["n_items"]],
+            "α [95% CI]": [
+                f"{format_stat(a)} {format_ci(lo, hi)}"
+                for a, lo, hi in zip(alpha["alpha"], alpha["ci_low"], alpha["ci_high"], strict=True)
+            ],
+        }
+    )
+
+
+def game_scores_display(rounds: pd.DataFrame) -> pd.DataFrame:
+    """The game scores per condition, for reading (``rounds``: ``condition, score_haru, score_human``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``Condition, Rounds, Haru's points M (SD), Participant's points M (SD)``, one
+        row per condition in the rounds.
+    """
+    rows = []
+    for cond, sub in rounds.groupby("condition", sort=True):
+        rows.append(
+            {
+                "Condition": CONDITION_LABELS.get(cond, cond),
+                "Rounds": format_count(len(sub)),
+                "Haru's points M (SD)": format_m_sd(sub["score_haru"].mean(), sub["score_haru"].std()),
+                "Participant's points M (SD)": format_m_sd(
+                    sub["score_human"].mean(), sub["score_human"].std()
+                ),
+            }
+        )
+    columns = ["Condition", "Rounds", "Haru's points M (SD)", "Participant's points M (SD)"]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def key_display(abbreviations: Iterable[str]) -> pd.DataFrame:
+    """The key of the given abbreviations (each one of ``ABBREVIATIONS``), in the order given.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``Abbreviation, Meaning``.
+    """
+    names = list(dict.fromkeys(abbreviations))
+    unknown = [a for a in names if a not in ABBREVIATIONS]
+    assert not unknown, f"abbreviations without a meaning in tables.ABBREVIATIONS: {unknown}"
+    return pd.DataFrame({"Abbreviation": names, "Meaning": [ABBREVIATIONS[a] for a in names]})
+
+
 def table1_display(table: pd.DataFrame) -> pd.DataFrame:
     """Table I for reading.
 
@@ -169,7 +260,7 @@ def table1_display(table: pd.DataFrame) -> pd.DataFrame:
     cells = {"Player": table["player"]}
     for key, name in (("demonstrations", "Demonstrations"), ("gail", "GAIL"), ("gailhf", "GAILHF")):
         pairs = zip(table[f"{key}_mean"], table[f"{key}_sd"], strict=True)
-        cells[name] = [f"{_num(m)}±{_num(s)}" for m, s in pairs]
+        cells[name] = [f"{format_stat(m)}±{format_stat(s)}" for m, s in pairs]
     return pd.DataFrame(cells)
 
 
@@ -188,9 +279,9 @@ def table1_tests_display(tests: pd.DataFrame) -> pd.DataFrame:
             ],
             "Test": tests["test"].map({"student": "Student's t (paper)", "paired": "paired t"}),
             "Players": tests["n_players"],
-            "Mean diff": [_num(v) for v in tests["mean_diff"]],
-            "t": [_num(v) for v in tests["t"]],
-            "dof": [_num(v, 0) for v in tests["dof"]],
+            "Mean diff": [format_stat(v) for v in tests["mean_diff"]],
+            "t": [format_stat(v) for v in tests["t"]],
+            "dof": [format_dof(v) for v in tests["dof"]],
             "p": [format_p(v) for v in tests["p"]],
         }
     )

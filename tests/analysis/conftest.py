@@ -82,9 +82,9 @@ def sessions(responses: pd.DataFrame) -> pd.DataFrame:
     return make_sessions(responses)
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def synth() -> SimpleNamespace:
-    """The synthetic-data makers of this file, for tests that need other sizes or seeds."""
+    """The synthetic-data makers of this file, for tests that need other sizes or seeds (pure functions)."""
     return SimpleNamespace(
         responses=make_responses, sessions=make_sessions, scores=make_scores, curves=make_curves
     )

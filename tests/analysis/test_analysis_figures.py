@@ -37,9 +37,23 @@ def test_fig8_two_panels_of_four_items_with_means(responses):
     bars = [p for p in a.patches if isinstance(p, Rectangle)]
     assert len(bars) == 8
     wide, _ = paired_wide(responses, "expression")
-    assert bars[0].get_height() == pytest.approx(wide["imitated"].mean())  # first bar: imitated, Exp
-    assert bars[4].get_height() == pytest.approx(wide["self_learned"].mean())
+    top = [bar.get_y() + bar.get_height() for bar in bars]
+    assert top[0] == pytest.approx(wide["imitated"].mean())  # first bar: imitated, Exp
+    assert top[4] == pytest.approx(wide["self_learned"].mean())
     assert fig.get_suptitle() == "SIMULATED DATA"
+
+
+def test_fig8_axis_runs_over_the_7_point_scale(responses):
+    # Issue 12 item 12: the axis ran from 0, below the scale's floor of 1.
+    fig = fig8(responses, within_subjects(responses))
+    for ax in fig.axes:
+        low, high = ax.get_ylim()
+        assert low == 1 and high >= 7.5  # room above 7 for the marks
+        assert list(ax.get_yticks()) == [1, 2, 3, 4, 5, 6, 7]
+        bars = [p for p in ax.patches if isinstance(p, Rectangle)]
+        assert {bar.get_y() for bar in bars} == {1}  # every bar rises from the floor
+        marks = [t for t in ax.texts if t.get_text() in {"*", "**", "***", "n.s."}]
+        assert len(marks) == 4 and all(t.get_position()[1] < high for t in marks)
 
 
 def test_fig6_strategies_methods_and_bands(synth, tmp_path):
@@ -63,3 +77,5 @@ def test_fig7_needs_its_items(responses):
 
 def test_stars():
     assert [stars(p) for p in (0.0005, 0.005, 0.03, 0.2)] == ["***", "**", "*", "n.s."]
+    assert [stars(p) for p in (0.001, 0.01, 0.05)] == ["**", "*", "n.s."]  # a threshold is not below itself
+    assert stars(float("nan")) == "n/a"
