@@ -13,10 +13,12 @@ import sys
 import typer
 
 from study.cli import analyze, data, demo, learn, play, session
+from study.cli._help import HaruGroup
 
 __all__ = ["app", "main"]
 
 app = typer.Typer(
+    cls=HaruGroup,
     name="haru",
     help="haru-study: Haru learns Pong from your demonstrations and feedback; run and analyse the study.",
     no_args_is_help=True,

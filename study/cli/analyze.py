@@ -13,6 +13,8 @@ from pathlib import Path
 
 import typer
 
+from study.cli._help import HaruCommand
+
 __all__ = ["register"]
 
 
@@ -134,5 +136,5 @@ def power(
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to ``app``."""
-    app.command("analyze")(analyze)
-    app.command("power")(power)
+    app.command("analyze", cls=HaruCommand)(analyze)
+    app.command("power", cls=HaruCommand)(power)

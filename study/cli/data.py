@@ -6,9 +6,11 @@ from pathlib import Path
 
 import typer
 
+from study.cli._help import HaruCommand, HaruGroup
+
 __all__ = ["register", "export", "check"]
 
-db_app = typer.Typer(help="The study database: check its health.", no_args_is_help=True)
+db_app = typer.Typer(cls=HaruGroup, help="The study database: check its health.", no_args_is_help=True)
 
 
 def export(
@@ -68,6 +70,6 @@ def check(
 
 def register(app: typer.Typer) -> None:
     """Add ``export`` and the ``db`` group (``db check``)."""
-    app.command()(export)
-    db_app.command("check")(check)
+    app.command(cls=HaruCommand)(export)
+    db_app.command("check", cls=HaruCommand)(check)
     app.add_typer(db_app, name="db")

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import typer
 
+from study.cli._help import HaruCommand
+
 __all__ = ["register"]
 
 
@@ -57,4 +59,4 @@ def demo(
 
 def register(app: typer.Typer) -> None:
     """Add ``demo``."""
-    app.command()(demo)
+    app.command(cls=HaruCommand)(demo)

@@ -9,9 +9,13 @@ from pathlib import Path
 
 import typer
 
+from study.cli._help import HaruCommand, HaruGroup
+
 __all__ = ["register"]
 
-experiment_app = typer.Typer(help="Run the paper's experiments with simulated players.", no_args_is_help=True)
+experiment_app = typer.Typer(
+    cls=HaruGroup, help="Run the paper's experiments with simulated players.", no_args_is_help=True
+)
 
 
 def _load_data(
@@ -196,7 +200,7 @@ def evaluate_cmd(
         typer.echo(json.dumps({"model": str(model), "opponent": opponent, **result.summary()}))
 
 
-@experiment_app.command("preliminary")
+@experiment_app.command("preliminary", cls=HaruCommand)
 def preliminary_cmd(
     out: Path = typer.Option(..., "--out", help="folder for scores.csv, curves.csv and models"),
     quick: bool = typer.Option(False, "--quick", help="a tiny budget (for tests)"),
@@ -219,6 +223,6 @@ def preliminary_cmd(
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to ``app``."""
-    app.command("train")(train_cmd)
-    app.command("evaluate")(evaluate_cmd)
+    app.command("train", cls=HaruCommand)(train_cmd)
+    app.command("evaluate", cls=HaruCommand)(evaluate_cmd)
     app.add_typer(experiment_app, name="experiment")

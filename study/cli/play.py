@@ -7,6 +7,8 @@ from pathlib import Path
 
 import typer
 
+from study.cli._help import HaruCommand
+
 __all__ = ["register"]
 
 
@@ -107,4 +109,4 @@ def _check_save(save: str) -> None:
 
 def register(app: typer.Typer) -> None:
     """Add ``play``."""
-    app.command()(play)
+    app.command(cls=HaruCommand)(play)

@@ -12,10 +12,16 @@ import time
 
 import typer
 
+from study.cli._help import HaruCommand, HaruGroup
+
 __all__ = ["register"]
 
-session_app = typer.Typer(help="Run a study session with a participant, or resume one.", no_args_is_help=True)
-study_app = typer.Typer(help="The state of a study: participants per condition order.", no_args_is_help=True)
+session_app = typer.Typer(
+    cls=HaruGroup, help="Run a study session with a participant, or resume one.", no_args_is_help=True
+)
+study_app = typer.Typer(
+    cls=HaruGroup, help="The state of a study: participants per condition order.", no_args_is_help=True
+)
 
 DB_HELP = "The study database (SQLite file)."
 
@@ -36,7 +42,7 @@ def _existing(participant: str, status: str, db: str) -> str:
     return f"{text} --db {shlex.quote(db)}" if text.endswith(f"session resume {participant}") else text
 
 
-@session_app.command("run")
+@session_app.command("run", cls=HaruCommand)
 def run(
     protocol: str = typer.Option(..., help="The protocol file, e.g. protocols/user_study.yaml."),
     participant: str = typer.Option(..., help="The participant's pseudonymous id, e.g. P07 (never a name)."),
@@ -89,7 +95,7 @@ def run(
     console.say(f"Session of {participant} complete and saved in {db}.")
 
 
-@session_app.command("resume")
+@session_app.command("resume", cls=HaruCommand)
 def resume(
     participant: str = typer.Argument(..., help="The participant whose session stopped, e.g. P07."),
     db: str = typer.Option("study.db", help=DB_HELP),
@@ -126,7 +132,7 @@ def resume(
     print(f"Session of {participant} complete and saved in {db}.")
 
 
-@session_app.command("abandon")
+@session_app.command("abandon", cls=HaruCommand)
 def abandon(
     participant: str = typer.Argument(..., help="The participant who withdrew."),
     db: str = typer.Option("study.db", help=DB_HELP),
@@ -142,7 +148,7 @@ def abandon(
     print(f"{participant}'s session is abandoned (its data is kept, marked abandoned).")
 
 
-@study_app.command("status")
+@study_app.command("status", cls=HaruCommand)
 def status(db: str = typer.Option("study.db", help=DB_HELP)) -> None:
     """Participants per condition order: completed, in progress, abandoned, and stalled rounds."""
     from rich.console import Console as RichConsole
@@ -210,4 +216,4 @@ def register(app: typer.Typer) -> None:
     """Add ``session``, ``study`` and ``simulate``."""
     app.add_typer(session_app, name="session")
     app.add_typer(study_app, name="study")
-    app.command("simulate")(simulate)
+    app.command("simulate", cls=HaruCommand)(simulate)

@@ -1,0 +1,44 @@
+"""Every ``haru`` command's ``--help``, walked from the top: no ``<bool>``, every option explained."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from typer.core import TyperArgument, TyperOption
+from typer.main import get_command
+from typer.testing import CliRunner
+
+from study.cli import app
+
+
+def _commands(command, path: tuple[str, ...] = ()):
+    yield path, command
+    for name, sub in sorted(getattr(command, "commands", {}).items()):
+        yield from _commands(sub, (*path, name))
+
+
+COMMANDS = list(_commands(get_command(app)))
+
+
+def test_the_walk_reaches_every_command():
+    names = {" ".join(path) for path, _ in COMMANDS}
+    assert {"", "session run", "session resume", "db check", "experiment preliminary", "analyze"} <= names
+    assert len(names) >= 18
+
+
+@pytest.mark.parametrize("path", [p for p, _ in COMMANDS], ids=lambda p: " ".join(p) or "haru")
+def test_help_shows_no_bool_and_explains_every_option(path):
+    result = CliRunner().invoke(app, [*path, "--help"], env={"COLUMNS": "250"})
+    assert result.exit_code == 0, result.output
+    assert "<bool>" not in result.output  # a flag takes no value; Typer printed its type
+    command = dict(COMMANDS)[path]
+    for param in command.params:
+        if isinstance(param, TyperOption | TyperArgument):
+            assert (param.help or "").strip(), f"haru {' '.join(path)} {param.opts[0]} has no help text"
+    text = " ".join(result.output.split())
+    for param in command.params:
+        if isinstance(param, TyperOption):  # each option's first words are shown beside it
+            first = " ".join(param.help.split()[:2])
+            assert re.search(re.escape(first), text), (param.opts, first)
+    assert "Show this message and exit." in text
