@@ -9,10 +9,14 @@ from __future__ import annotations
 import shlex
 import sys
 import time
+from typing import TYPE_CHECKING
 
 import typer
 
 from study.cli._help import HaruCommand, HaruGroup
+
+if TYPE_CHECKING:
+    from study.session.protocol import Protocol
 
 __all__ = ["register"]
 
@@ -32,6 +36,28 @@ def _stopped(exc: Exception) -> None:
     code = 3 if isinstance(exc, SessionPaused) else 1
     print(f"haru: {'paused' if code == 3 else 'stopped'}: {exc}", file=sys.stderr)
     raise typer.Exit(code)
+
+
+def _check_display(spec: Protocol, *, unchanged: str = "nothing was stored") -> None:
+    """Refuse in one line (``ValueError``, exit 2) a session whose rounds need a window nobody sees.
+
+    ``study.game.window.check_display``'s rule; checked before the consent screen (and before a
+    person's session resumes), so a station without a screen stores nothing.
+    """
+    from study.session.manager import plan
+
+    if not any(step.kind == "round" for step in plan(spec, spec.condition_ids)):
+        return
+    from study.game.window import NO_DISPLAY, check_display
+
+    try:
+        check_display()
+    except ValueError as exc:
+        detail = str(exc).removeprefix(NO_DISPLAY)
+        raise ValueError(
+            "no display: the session opens the game window for every round; run it at the station's "
+            f"screen (DISPLAY or WAYLAND_DISPLAY set){detail}; {unchanged}"
+        ) from None
 
 
 def _existing(participant: str, status: str, db: str) -> str:
@@ -63,9 +89,10 @@ def run(
     spec = load_protocol(protocol)
     if points is not None:
         spec = spec.model_copy(update={"points": points})
-    # The id by the protocol's own pattern, then every model loaded in full: both refused in one
-    # line before the database is opened or consent is asked.
+    # The id by the protocol's own pattern, a display for the game window, then every model loaded
+    # in full: each refused in one line before the database is opened or consent is asked.
     check_participant_id(participant, simulated=False, pattern=spec.participant_id_pattern)
+    _check_display(spec)
     agents = load_agents(spec, search_roots(protocol), protocol)
     conn = open_db(db)
     existing = read.session_for(conn, participant)
@@ -114,6 +141,8 @@ def resume(
     agents = load_agents(
         spec, source=f"{participant}'s session", registered=registered_agents(conn, session.id)
     )
+    if not session.simulated:
+        _check_display(spec, unchanged="the session is unchanged")
     if session.simulated:
         from study.session.simulate import SimulatedParticipant
 
