@@ -1,5 +1,6 @@
 """``haru demo`` end to end on a small budget: simulate, export, report."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -9,27 +10,32 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_demo_simulates_a_study_and_writes_its_report(tmp_path):
     out = tmp_path / "demo"
+    protocol = ROOT / "protocols" / "user_study.yaml"
     run = subprocess.run(
         [
             sys.executable,
-            "-m",
-            "study.cli",
+            "-c",
+            "from study.cli import main; main()",
             "demo",
             "--participants",
             "2",
             "--points",
             "1",
+            "--protocol",
+            str(protocol),
             "--out",
-            str(out),
+            "demo",  # relative: the report is still printed as an absolute file:// link
         ],
         capture_output=True,
         text=True,
         timeout=300,
-        cwd=ROOT,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     assert run.returncode == 0, run.stderr
     report = out / "report" / "report.html"
-    assert run.stdout.strip().splitlines()[-1].endswith(str(report))
+    last = run.stdout.strip().splitlines()[-1]
+    assert last == f"report (SIMULATED DATA): {report.resolve().as_uri()}" and last.count("file:///") == 1
     assert "SIMULATED DATA" in report.read_text()
     sessions = (out / "export" / "sessions.csv").read_text().splitlines()
     assert len(sessions) == 3 and all(",complete," in line or "status" in line for line in sessions)

@@ -54,7 +54,7 @@ def demo(
         f"exported {len(files)} files to {out / 'export'}"
     )
     report = report_from_db(db, out / "report")
-    print(f"report (SIMULATED DATA): {report}")
+    print(f"report (SIMULATED DATA): {report.resolve().as_uri()}")
 
 
 def register(app: typer.Typer) -> None:
