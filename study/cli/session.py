@@ -9,6 +9,7 @@ from __future__ import annotations
 import shlex
 import sys
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import typer
@@ -136,10 +137,14 @@ def resume(
 
     conn = open_db(db, create=False)
     session, spec = open_session(conn, participant)
-    # The model files stored at registration (sessions registered before that was kept: looked up
-    # from the working folder and the package root).
+    # The model files stored at registration, their paths relative to the protocol's project folder
+    # (older sessions: absolute), looked up from the database's folder, the working folder and the
+    # package root; the sha256 stored beside each must still match.
+    from study.session.protocol import search_roots
+
+    roots = [Path(db).resolve().parent, *search_roots(None)]
     agents = load_agents(
-        spec, source=f"{participant}'s session", registered=registered_agents(conn, session.id)
+        spec, roots, f"{participant}'s session", registered=registered_agents(conn, session.id)
     )
     if not session.simulated:
         _check_display(spec, unchanged="the session is unchanged")

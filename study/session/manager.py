@@ -97,7 +97,8 @@ class Agent:
     """Haru's player for one condition, with what identifies it in the data.
 
     ``spec`` is the protocol's agent as written (kept in the rounds' data); ``path`` is what
-    was loaded: the model file's absolute path, or the scripted player's name.
+    was loaded, as stored with the session: the model file's path relative to the folder the
+    protocol names its models from (``protocol.portable_agent``), or the scripted player's name.
     """
 
     player: Any
@@ -402,7 +403,7 @@ class SessionRunner:
         return records.add_model(
             self.conn,
             kind=kind,
-            path=agent.spec,
+            path=agent.path or agent.spec,  # relative, as stored with the session
             sha256=agent.sha256,
             config=meta.get("config", {}),
             data=meta.get("data", {}),

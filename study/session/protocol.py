@@ -35,6 +35,7 @@ __all__ = [
     "check_agents",
     "search_roots",
     "SCRIPTED_AGENTS",
+    "portable_agent",
     "PARTICIPANT_ID_PATTERN",
 ]
 
@@ -330,6 +331,25 @@ def resolve_agent(spec: str, roots: list[Path]) -> str:
             f"model {path} has no sidecar {path.with_suffix('.json').name}; only models from haru train load"
         )
     return str(path)
+
+
+def portable_agent(spec: str, resolved: str, roots: list[Path]) -> str:
+    """The model path to store with a session: relative, so that it names no home folder.
+
+    ``resolved`` (``resolve_agent``'s absolute path) is made relative to the first of ``roots``
+    that holds it: for a protocol in ``protocols/`` that is the project folder above it, the
+    folder its ``models/...`` paths are written from. A file under none of them is stored as
+    the protocol names it (the protocol's own text is stored with the session anyway); a
+    scripted player keeps its name. ``resolve_agent`` finds the stored path again from the
+    same roots (``haru session resume``: the working folder, then the package's root).
+    """
+    if spec in SCRIPTED_AGENTS:
+        return spec
+    path = Path(resolved)
+    for root in roots:
+        if path.is_relative_to(root):
+            return path.relative_to(root).as_posix()
+    return spec
 
 
 def check_agents(protocol: Protocol, roots: list[Path], source: str) -> dict[str, str]:

@@ -27,6 +27,7 @@ from study.session.protocol import (
     SCRIPTED_AGENTS,
     Protocol,
     check_agents,
+    portable_agent,
     protocol_from_text,
     search_roots,
 )
@@ -97,9 +98,10 @@ def register(
 ) -> Session:
     """Consent, demographics, then a new session with its counterbalanced order (all stored).
 
-    With ``agents`` (from ``load_agents``), each condition's loaded model path and sha256 are
-    stored with the session, so ``haru session resume`` loads those very files (from any
-    working folder) and refuses one that changed.
+    With ``agents`` (from ``load_agents``), each condition's model path (relative to the
+    protocol's project folder, never naming a home folder) and sha256 are stored with the
+    session, so ``haru session resume`` loads those very files (found from the database's
+    folder, the working folder or the package's root) and refuses one that changed.
 
     Taking the order and storing the session are one ``BEGIN IMMEDIATE`` transaction:
     registrations on one database from several processes at once are serialised, so
@@ -220,7 +222,8 @@ def load_agents(
 
     ``registered`` (``registered_agents`` of a session being resumed) gives the model paths
     and sha256 stored at registration: those files are loaded, and one whose sha256 differs
-    is refused.
+    is refused. Each agent's ``path`` is relative (``protocol.portable_agent``): what is stored
+    names no home folder; ``roots`` find it again.
     """
     from study.game.players import ModelFileError, PolicyPlayer, file_sha256, make_player
 
@@ -233,10 +236,12 @@ def load_agents(
             for c in protocol.conditions
         )
         lookup = protocol.model_copy(update={"conditions": conditions})
-    resolved = check_agents(lookup, roots or search_roots(None), where)
+    roots = roots or search_roots(None)
+    resolved = check_agents(lookup, roots, where)
     agents: dict[str, Agent] = {}
     for cond in protocol.conditions:
         spec = resolved[cond.id]
+        stored_path = portable_agent(lookup.condition(cond.id).agent, spec, roots)
         stored = registered.get(cond.id, {}).get("sha256")
         if stored is not None and spec not in SCRIPTED_AGENTS:
             now = file_sha256(spec)
@@ -250,7 +255,7 @@ def load_agents(
             player = make_player(spec, seed=0)
         except ValueError as exc:
             raise ValueError(f"{where}: condition '{cond.id}' agent: {exc}") from None
-        agents[cond.id] = Agent(player, cond.agent, getattr(player, "sha256", None), spec)
+        agents[cond.id] = Agent(player, cond.agent, getattr(player, "sha256", None), stored_path)
     for cid, agent in agents.items():  # the models load in the background together: wait for each
         if isinstance(agent.player, PolicyPlayer):
             try:

@@ -76,7 +76,9 @@ CODEBOOK: dict[str, dict[str, str]] = {
     "session_steps": {
         "participant": _P,
         "session_id": "session id",
-        "step": "protocol step completed (the session resumes at the first step not listed)",
+        "step": "protocol step completed (the session resumes at the first step not listed); "
+        "agents={...} holds each condition's model path, relative to the protocol's project folder "
+        "(absolute in sessions an older haru stored), and its sha256",
         "seq": "1, 2, ... in the order the steps were completed",
         "done_at": f"{_T} the step was completed",
     },
@@ -137,7 +139,8 @@ CODEBOOK: dict[str, dict[str, str]] = {
     "models": {
         "model_id": "model id",
         "kind": "scripted, ppo, gail or gailhf",
-        "path": "model file path as recorded when it was made",
+        "path": "model file path as recorded when it was made (a session's models: relative to the "
+        "protocol's project folder)",
         "sha256": "sha256 of the model file",
         "config": "JSON: the training configuration",
         "data": "JSON: the data the model was trained from (participants, rounds)",

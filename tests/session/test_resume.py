@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 from session_helpers import HARU, ROOT
 
+from study.game.players import file_sha256
+from study.session.manager import registered_agents
 from study.store import read
 from study.store.db import open_db
 
@@ -135,6 +137,8 @@ def test_resume_errors_are_one_line(tmp_path, protocol_module, child_env, refere
 
 
 def test_resume_loads_the_models_registered_with_the_session_from_any_folder(tmp_path, child_env):
+    # The session keeps the model's path relative to the protocol's folder (mine/own_b.zip, no
+    # home folder named) and its sha256; resume finds it from the database's folder.
     import shutil
 
     from session_helpers import write_protocol
@@ -158,8 +162,15 @@ def test_resume_loads_the_models_registered_with_the_session_from_any_folder(tmp
             cwd=elsewhere,
         )
 
-    db = tmp_path / "a.db"
+    db = folder / "a.db"
     assert drive(db, protocol, "briefing", child_env).returncode == -signal.SIGKILL
+    conn = open_db(db)
+    stored = registered_agents(conn, read.session_for(conn, "SIM01")["id"])
+    conn.close()
+    assert stored["self_learned"] == {
+        "path": "mine/own_b.zip",
+        "sha256": file_sha256(folder / "mine" / "own_b.zip"),
+    }
     done = resume(db)
     assert done.returncode == 0, done.stderr
     conn = open_db(db)
@@ -170,7 +181,7 @@ def test_resume_loads_the_models_registered_with_the_session_from_any_folder(tmp
     conn.close()
 
     # The model file is replaced (a consistent model and sidecar, but not the registered one): refused.
-    db = tmp_path / "b.db"
+    db = folder / "b.db"
     assert drive(db, protocol, "briefing", child_env).returncode == -signal.SIGKILL
     for suffix in (".zip", ".json"):
         shutil.copy(ROOT / "models" / f"haru_gailhf_s1{suffix}", folder / "mine" / f"own_b{suffix}")
