@@ -31,7 +31,11 @@ def analyze(
     test: str = typer.Option(
         "paired", "--test", help="paired (right for this within-subjects design) or student (the paper's)."
     ),
-    holm: bool = typer.Option(False, "--holm", help="Add Holm-adjusted p values across items (and scales)."),
+    holm: bool = typer.Option(
+        False,
+        "--holm",
+        help="Add Holm-corrected p values (within the items and within the scales); the marks use them.",
+    ),
     include_incomplete: bool = typer.Option(
         False,
         "--include-incomplete",
