@@ -38,11 +38,11 @@ human's right-side (state, action) pair is directly a left-side pair for Haru.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import warnings
-from dataclasses import dataclass
 from enum import IntEnum
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
@@ -115,26 +115,49 @@ def rom_folder() -> str:
     return folder
 
 
+# RAM byte to centre in play-area pixels (y from row PLAY_TOP), one subtraction each.
+_BALL_X0 = 49 - BALL_W / 2
+_BALL_Y0 = 14 + PLAY_TOP - BALL_H / 2
+_PADDLE_Y0 = {side: PADDLE_OFFSET[side] + PLAY_TOP - PADDLE_HEIGHT / 2 for side in ("left", "right")}
+_LEFT_Y0, _RIGHT_Y0 = _PADDLE_Y0["left"], _PADDLE_Y0["right"]
+
+
+def _coordinates(ram) -> tuple[float, float, float, float, bool]:
+    """``_raw_coordinates`` of anything that indexes to Python ints (``bytes`` of the RAM)."""
+    ball_y = ram[RAM_BALL_Y]
+    ly = ram[RAM_PADDLE["left"]] - _LEFT_Y0
+    ry = ram[RAM_PADDLE["right"]] - _RIGHT_Y0
+    if ball_y:
+        return ram[RAM_BALL_X] - _BALL_X0, ball_y - _BALL_Y0, ly, ry, True
+    return SCREEN_WIDTH / 2, HOME_Y, ly, ry, False
+
+
+def _left_state(now, before) -> tuple[float, ...]:
+    """The left ego state as a tuple, from this frame's and last frame's ``_coordinates``."""
+    bx, by, ly, ry, in_play = now
+    dx = dy = 0.0
+    if in_play and before is not None and before[4]:
+        dx, dy = bx - before[0], by - before[1]
+    return bx, by, dx, dy, ly, ry, float(in_play)
+
+
+def _state_array(left: tuple[float, ...], side: Side) -> np.ndarray:
+    """``side``'s ego state array from the left ego state tuple (mirrored for the right)."""
+    if side == "left":
+        return np.array(left, dtype=np.float32)
+    bx, by, dx, dy, ly, ry, in_play = left
+    return np.array((SCREEN_WIDTH - bx, by, -dx, dy, ry, ly, in_play), dtype=np.float32)
+
+
 def _raw_coordinates(ram: np.ndarray) -> tuple[float, float, float, float, bool]:
     """Ball centre (x, y) and paddle centres (left y, right y) in screen-frame play pixels."""
-    in_play = int(ram[RAM_BALL_Y]) != 0
-    bx = float(ram[RAM_BALL_X]) - 49 + BALL_W / 2 if in_play else SCREEN_WIDTH / 2
-    by = float(ram[RAM_BALL_Y]) - 14 - PLAY_TOP + BALL_H / 2 if in_play else HOME_Y
-    ly = float(ram[RAM_PADDLE["left"]]) - PADDLE_OFFSET["left"] - PLAY_TOP + PADDLE_HEIGHT / 2
-    ry = float(ram[RAM_PADDLE["right"]]) - PADDLE_OFFSET["right"] - PLAY_TOP + PADDLE_HEIGHT / 2
-    return bx, by, ly, ry, in_play
+    return _coordinates(bytes(np.asarray(ram, dtype=np.uint8)))
 
 
 def ego_state(ram: np.ndarray, prev_ram: np.ndarray | None, side: Side) -> np.ndarray:
     """The ego state (``STATE_FIELDS``) of ``side`` from this frame's and last frame's RAM."""
-    bx, by, ly, ry, in_play = _raw_coordinates(ram)
-    dx = dy = 0.0
-    if prev_ram is not None and in_play:
-        pbx, pby, _, _, prev_in_play = _raw_coordinates(prev_ram)
-        if prev_in_play:
-            dx, dy = bx - pbx, by - pby
-    state = np.array([bx, by, dx, dy, ly, ry, float(in_play)], dtype=np.float32)
-    return state if side == "left" else mirror_state(state)
+    before = None if prev_ram is None else _raw_coordinates(prev_ram)
+    return _state_array(_left_state(_raw_coordinates(ram), before), side)
 
 
 def mirror_state(state: np.ndarray) -> np.ndarray:
@@ -180,9 +203,12 @@ def observation(
     ).astype(np.float32)
 
 
-@dataclass(frozen=True, slots=True)
-class StepResult:
-    """What one emulator frame gave: per-side rewards, the scores and whether it ended."""
+class StepResult(NamedTuple):
+    """What one emulator frame gave: per-side rewards, the scores and whether it ended.
+
+    A NamedTuple rather than a frozen dataclass: one is made every frame, at a third
+    of the cost.
+    """
 
     reward_left: float
     reward_right: float
@@ -191,12 +217,37 @@ class StepResult:
     game_over: bool
 
 
+_MAX_SEED = 2**31 - 1  # ALE's random_seed is a C int
+
+
+def _checked_seed(seed: int | None) -> int | None:
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= _MAX_SEED:
+        raise ValueError(f"seed={seed!r}: the emulator's seed must be a whole number 0..{_MAX_SEED}, or None")
+    return int(seed)
+
+
 class PongGame:
     """The real two-player Pong, one emulator frame per ``step``.
 
-    Built with ``pong_v3.parallel_env`` (RAM observations, ROM from ale-py) and
-    stepped through its underlying ``ParallelAtariEnv``, which is the same parallel
-    API without the AEC round trip that the wrapper adds (twice the frame rate).
+    Built with ``pong_v3.parallel_env`` (RAM observations, ROM from ale-py), whose
+    ``ParallelAtariEnv`` loads the ROM, sets the two-player mode and maps the actions.
+    Frames are then stepped on its ALE directly, with the same calls its ``step``
+    makes (``act`` for both paddles at once, ``game_over``, the RAM) into buffers made
+    once: one RAM read per frame, the ego state computed at most once per frame.
+
+    Seeding: the emulator is seeded when it loads the ROM (ALE's ``random_seed``), and
+    loading takes about 0.1 s. ``PongGame(seed=s)`` loads once, resets the game once
+    and keeps a snapshot of the whole emulator (``cloneSystemState``, its random
+    state included). ``reset()`` and ``reset(s)`` restore that snapshot, which is
+    byte for byte the state PettingZoo's ``reset(seed=s)`` leaves (ROM reloaded, game
+    reset), in well under a millisecond; only a seed other than the loaded one reloads
+    the ROM (and takes a new snapshot). So every game from the same seed starts in the
+    same emulator state however many came before. With ``seed=None`` PettingZoo draws
+    a seed at construction and every ``reset()`` goes back to it. With
+    ``repeat_action_probability`` 0 (PettingZoo's setting) Pong's dynamics do not
+    depend on this seed at all; randomness in a match comes from the players.
     """
 
     def __init__(self, *, seed: int | None = None, render: bool = False) -> None:
@@ -209,60 +260,115 @@ class PongGame:
                 auto_rom_install_path=rom_folder(),
                 render_mode="rgb_array" if render else None,
                 max_cycles=10**9,
+                seed=_checked_seed(seed),
             )
+        from multi_agent_ale_py.ale_python_interface import ale_lib
+
         self.env = wrapped.unwrapped
-        self.seed = seed
-        self.ram = np.zeros(128, dtype=np.uint8)
-        self.prev_ram: np.ndarray | None = None
-        self._left: np.ndarray | None = None
+        self.seed = _checked_seed(seed)
+        self.render = render
+        self._lib, self._ale = ale_lib, self.env.ale.obj
+        # pettingzoo_id order ("first_0", "second_0") is (right, left); codes per Action
+        assert list(self.env.possible_agents) == [AGENT_OF_SIDE["right"], AGENT_OF_SIDE["left"]]
+        self._codes = tuple(int(c) for c in self.env.action_mapping[: len(ACTIONS)])
+        self._actions = (ctypes.c_int * 2)()
+        self._rewards = (ctypes.c_int * 2)()
+        self._ram_buffer = (ctypes.c_ubyte * 128)()
+        self._start = None
+        self._start_screen: np.ndarray | None = None
+        self.env.reset()  # no seed: the game reset on the emulator as constructed, no reload
+        self._loaded_seed = seed
+        self._snapshot()
+        self._raw_prev: bytes | None = None
+        self._now = self._before = self._left = None
         self.frame = 0
 
+    def _snapshot(self) -> None:
+        """Keep the emulator's whole state as a game starts, with its RAM and screen.
+
+        ALE's ``getRAM`` and screen are copies it refreshes after each frame, so a restored
+        state shows its own only from the next frame: until then they come from here.
+        """
+        if self._start is not None:
+            self._lib.deleteState(self._start)
+        self._start = self._lib.cloneSystemState(self._ale)
+        self._read_ram()
+        self._start_raw = self._raw
+        self._start_screen = np.asarray(self.env.ale.getScreenRGB()) if self.render else None
+
+    def _read_ram(self) -> None:
+        self._lib.getRAM(self._ale, self._ram_buffer)
+        self._raw = bytes(self._ram_buffer)
+
     def reset(self, seed: int | None = None) -> None:
-        """Start a new game (scores 0-0)."""
-        obs, _ = self.env.reset(seed=self.seed if seed is None else seed)
-        self.ram = np.array(obs["first_0"], dtype=np.uint8)
-        self.prev_ram = None
+        """Start a new game (scores 0-0): the emulator as ``seed`` (default: the game's) left it."""
+        seed = self.seed if seed is None else _checked_seed(seed)
+        if seed is not None and seed != self._loaded_seed:
+            self.env.reset(seed=seed)  # reseeds, reloads the ROM and resets (the slow path)
+            self._loaded_seed = seed
+            self._snapshot()
+        else:
+            self._lib.restoreSystemState(self._ale, self._start)
+        self._raw = self._start_raw
+        self._raw_prev = None
+        self._now = self._before = self._left = None
         self.frame = 0
-        self._left = None
 
     def step(self, left: int, right: int) -> StepResult:
         """Advance one frame with each side's ``Action``."""
         if not (0 <= left < 4 and 0 <= right < 4):
             raise ValueError(f"actions must be 0..3 (NOOP, FIRE, UP, DOWN), got {left}, {right}")
-        obs, rewards, terms, _, _ = self.env.step(
-            {AGENT_OF_SIDE["left"]: int(left), AGENT_OF_SIDE["right"]: int(right)}
-        )
-        self.prev_ram = self.ram
-        self.ram = np.array(obs["first_0"], dtype=np.uint8)
-        self._left = None
+        actions, rewards, lib, ale = self._actions, self._rewards, self._lib, self._ale
+        actions[0] = self._codes[int(right)]
+        actions[1] = self._codes[int(left)]
+        lib.actMulti(ale, actions, rewards)
+        self._raw_prev, self._before = self._raw, self._now
+        lib.getRAM(ale, self._ram_buffer)
+        raw = self._raw = bytes(self._ram_buffer)
+        self._now = self._left = None
         self.frame += 1
-        return StepResult(
-            reward_left=float(rewards.get(AGENT_OF_SIDE["left"], 0)),
-            reward_right=float(rewards.get(AGENT_OF_SIDE["right"], 0)),
-            score_left=int(self.ram[RAM_SCORE["left"]]),
-            score_right=int(self.ram[RAM_SCORE["right"]]),
-            game_over=bool(any(terms.values())),
-        )
+        left_score, right_score = raw[RAM_SCORE["left"]], raw[RAM_SCORE["right"]]
+        return StepResult(float(rewards[1]), float(rewards[0]), left_score, right_score, lib.game_over(ale))
 
     def state(self, side: Side) -> np.ndarray:
-        """The current ego state of ``side`` (computed once per frame, mirrored for the right)."""
-        if self._left is None:
-            self._left = ego_state(self.ram, self.prev_ram, "left")
-        return self._left.copy() if side == "left" else mirror_state(self._left)
+        """The current ego state of ``side``: a new array, computed once per frame, mirrored for the right."""
+        left = self._left
+        if left is None:
+            now = self._now = _coordinates(self._raw)
+            before = None
+            if self._raw_prev is not None:
+                before = self._before if self._before is not None else _coordinates(self._raw_prev)
+            left = self._left = _left_state(now, before)
+        return _state_array(left, side)
+
+    @property
+    def ram(self) -> np.ndarray:
+        """This frame's 128 bytes of RAM (read-only)."""
+        return np.frombuffer(self._raw, dtype=np.uint8)
+
+    @property
+    def prev_ram(self) -> np.ndarray | None:
+        """Last frame's RAM (read-only), None at the start of a game."""
+        return None if self._raw_prev is None else np.frombuffer(self._raw_prev, dtype=np.uint8)
 
     @property
     def in_play(self) -> bool:
         """Whether a ball is on the field (False while a serve is awaited)."""
-        return int(self.ram[RAM_BALL_Y]) != 0
+        return self._raw[RAM_BALL_Y] != 0
 
     @property
     def scores(self) -> tuple[int, int]:
         """(left, right) points as the game counts them."""
-        return int(self.ram[RAM_SCORE["left"]]), int(self.ram[RAM_SCORE["right"]])
+        return self._raw[RAM_SCORE["left"]], self._raw[RAM_SCORE["right"]]
 
     def rgb(self) -> np.ndarray:
         """The current 210x160 RGB frame."""
+        if self.frame == 0 and self._start_screen is not None:
+            return self._start_screen.copy()  # the snapshot restores the emulator, not its screen
         return np.asarray(self.env.ale.getScreenRGB())
 
     def close(self) -> None:
+        if self._start is not None:
+            self._lib.deleteState(self._start)
+            self._start = None
         self.env.close()

@@ -30,6 +30,8 @@ from study.game.serve import ServeTiming, Serving
 
 __all__ = ["EnvConfig", "PongEnv", "make_vec_env", "opponent_factory"]
 
+_FIRE, _NOOP = int(Action.FIRE), int(Action.NOOP)
+
 
 @dataclass(frozen=True, slots=True)
 class EnvConfig:
@@ -82,7 +84,7 @@ class PongEnv(gym.Env):
             self.base_seed = seed
             self.rng = np.random.default_rng(seed)
             self.episode = 0
-        self.game.reset(self.base_seed * 1000 + self.episode)
+        self.game.reset(self.base_seed)  # the emulator as seeded, no ROM reload (see PongGame)
         self.episode += 1
         self.opponent = self.opponents[int(self.rng.integers(len(self.opponents)))]
         self.opponent.reset()
@@ -94,26 +96,35 @@ class PongEnv(gym.Env):
         return observation(state), {"state": state}
 
     def step(self, action):
-        a = int(action)
         decided_on = self._state
-        reward = 0.0
+        steer = int(action)
+        if steer == _FIRE:
+            steer = _NOOP
+        game, opponent, serving, points = self.game, self.opponent, self.serving, self.config.points
+        score_left, score_right = self.score
+        reward = 0
         terminated = False
-        steer = int(Action.NOOP) if a == Action.FIRE else a
+        prev = prev2 = None
+        state = decided_on
+        frames = 0
         for _ in range(self.config.frame_skip):
-            right = self.opponent.act(self.game.state("right"))  # (mirrors the left state)
-            fire = self.serving.fire(self.game.in_play)
-            result = self.game.step(int(Action.FIRE) if fire else steer, right)
-            self.prev2, self.prev = self.prev, self._state
-            self._state = self.game.state("left")
-            self.frames += 1
-            score = (result.score_left, result.score_right)
-            reward += (score[0] - self.score[0]) - (score[1] - self.score[1])
-            self.score = score
-            if max(score) >= self.config.points or result.game_over:
+            right = opponent.act(game.state("right"))  # (mirrors the left state)
+            result = game.step(_FIRE if serving.fire(game.in_play) else steer, right)
+            prev2, prev = prev, state
+            state = game.state("left")
+            frames += 1
+            reward += (result.score_left - score_left) - (result.score_right - score_right)
+            score_left, score_right = result.score_left, result.score_right
+            if score_left >= points or score_right >= points or result.game_over:
                 terminated = True
                 break
+        # the two frames before the last (from earlier steps when this one was shorter)
+        self.prev2, self.prev = (prev2, prev) if frames >= 2 else (self.prev, prev)
+        self._state = state
+        self.frames += frames
+        self.score = (score_left, score_right)
         truncated = not terminated and self.frames >= self.config.max_frames
-        state = self._state
+        reward = float(reward)
         info = {"game_reward": reward, "state": decided_on, "next_state": state, "score": self.score}
         return observation(state, self.prev, self.prev2), reward, terminated, truncated, info
 
