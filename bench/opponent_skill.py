@@ -23,7 +23,7 @@ import subprocess
 import time
 
 from study.game.players import HUMANLIKE, PolicyActor, ScriptedConfig, make_player
-from study.learning.config import PPOConfig, TrainConfig
+from study.learning.config import IMITATION_PPO, TrainConfig
 from study.learning.data import from_trajectories
 from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
@@ -90,7 +90,7 @@ def main() -> None:
                 steps=args.steps,
                 seed=args.seed,
                 env=EnvConfig(opponents=("s1", "s2"), frame_skip=1),
-                ppo=PPOConfig(ent_coef=0.0),
+                ppo=IMITATION_PPO,
                 feedback_strategy=strategy if method == "gailhf" else None,
                 eval_every=0,
             )

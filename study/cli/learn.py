@@ -97,7 +97,7 @@ def train_cmd(
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
 ) -> None:
     """Train Haru by GAIL, GAILHF or self-learned PPO and save the model with its sidecar."""
-    from study.learning.config import METHODS, TrainConfig
+    from study.learning.config import IMITATION_PPO, METHODS, TrainConfig
     from study.learning.env import EnvConfig
 
     if method not in METHODS:
@@ -121,7 +121,7 @@ def train_cmd(
         n_envs=n_envs,
         env=EnvConfig(opponents=opponents, frame_skip=frame_skip, points=points),
         feedback_strategy=strategy if method == "gailhf" else None,
-        **({"ppo": _imitation_ppo()} if method != "ppo" else {}),
+        **({"ppo": IMITATION_PPO} if method != "ppo" else {}),
     )
     if method == "gailhf" and strategy is None and (fb is None or len(fb.values) == 0):
         raise ValueError(
@@ -151,12 +151,6 @@ def train_cmd(
         f"{out}: {result.steps_per_s:.0f} steps/s, {len(result.curve)} episodes, "
         f"last evaluation {result.evals[-1] if result.evals else '-'}; sha256 {meta['sha256'][:12]}"
     )
-
-
-def _imitation_ppo():
-    from study.learning.config import PPOConfig
-
-    return PPOConfig(ent_coef=0.0)  # lr 3e-4: at 1e-4 PPO moved the policy less than the BC anchor did
 
 
 def evaluate_cmd(

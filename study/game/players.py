@@ -18,7 +18,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from study.game.pong import HOME_Y, PADDLE_HEIGHT, PADDLE_X, PLAY_HEIGHT, Action, observation
+from study.game.pong import COAST_FRAMES, HOME_Y, PADDLE_HEIGHT, Action, intercept_y, observation
 from study.game.serve import SERVE_LIMIT_FRAMES, ServeTiming, Serving
 
 __all__ = [
@@ -36,9 +36,6 @@ __all__ = [
     "SCRIPTED",
     "HUMANLIKE",
 ]
-
-PADDLE_FACE_X = PADDLE_X["left"] + 4.0  # ego frame: the own paddle's face
-COAST_FRAMES = 2.0  # a released paddle keeps moving about this many frames' worth
 
 
 @runtime_checkable
@@ -76,15 +73,8 @@ class ScriptedConfig:
 
 
 def predict_intercept(state: np.ndarray) -> float:
-    """Where (ball y) the ball will cross the own paddle's face, bouncing off the walls."""
-    bx, by, dx, dy = (float(v) for v in state[:4])
-    if dx >= 0:
-        return by
-    t = (bx - PADDLE_FACE_X) / -dx
-    y = by + dy * max(t, 0.0)
-    span = PLAY_HEIGHT
-    y = y % (2 * span)
-    return float(span * 2 - y if y > span else y)
+    """Where (ball y) the ball will cross the own paddle's face (``pong.intercept_y``)."""
+    return float(intercept_y(state))
 
 
 class _Scripted:

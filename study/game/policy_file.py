@@ -72,6 +72,13 @@ def load_policy(path: str | Path, meta: dict[str, Any]) -> ActorCriticPolicy:
         raise PolicyFileError(
             path, f"its {WEIGHTS_MEMBER} is not plain weights, refused unrun ({_one_line(exc)}); {FIX}"
         ) from None
+    first = state.get("mlp_extractor.policy_net.0.weight") if isinstance(state, dict) else None
+    if isinstance(first, torch.Tensor) and first.ndim == 2 and first.shape[1] != OBS_DIM:
+        raise PolicyFileError(
+            path,
+            f"it was trained on an observation of {first.shape[1]} features and this version observes "
+            f"{OBS_DIM} features (study.game.pong.observation); retrain it with 'haru train'",
+        )
     policy = ActorCriticPolicy(OBSERVATION_SPACE, ACTION_SPACE, lambda _: 0.0, net_arch=list(arch))
     try:
         policy.load_state_dict(state, strict=True)

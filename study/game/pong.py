@@ -60,6 +60,9 @@ __all__ = [
     "ego_state",
     "mirror_state",
     "observation",
+    "intercept_y",
+    "PADDLE_FACE_X",
+    "COAST_FRAMES",
     "rom_folder",
     "AGENT_OF_SIDE",
     "HOME_Y",
@@ -97,7 +100,9 @@ RAM_PADDLE = {"left": 50, "right": 51}
 PADDLE_OFFSET = {"left": 14, "right": 13}
 RAM_SCORE = {"left": 13, "right": 14}
 
-OBS_DIM = 11
+OBS_DIM = 12
+PADDLE_FACE_X = PADDLE_X["left"] + 4.0  # ego frame: the own paddle's face
+COAST_FRAMES = 2.0  # a released paddle keeps moving about this many frames' worth
 
 
 def rom_folder() -> str:
@@ -169,38 +174,65 @@ def mirror_state(state: np.ndarray) -> np.ndarray:
     return out
 
 
+def intercept_y(state: np.ndarray) -> np.ndarray:
+    """Where (ball y) the ball will cross the own paddle's face, bouncing off the walls.
+
+    A ball moving away (or none in play) gives its y now. Works on one state or an array.
+    """
+    s = np.asarray(state, dtype=np.float64)
+    bx, by, dx, dy = s[..., 0], s[..., 1], s[..., 2], s[..., 3]
+    coming = dx < 0
+    t = np.where(coming, (bx - PADDLE_FACE_X) / np.where(coming, -dx, 1.0), 0.0)
+    y = np.mod(by + dy * np.maximum(t, 0.0), 2 * PLAY_HEIGHT)
+    y = np.where(y > PLAY_HEIGHT, 2 * PLAY_HEIGHT - y, y)
+    return np.where(coming, y, by)
+
+
 def observation(
     state: np.ndarray, prev: np.ndarray | None = None, prev2: np.ndarray | None = None
 ) -> np.ndarray:
-    """Normalised policy features of an ego state, with relative terms and the own paddle's motion.
+    """The policy features of an ego state: the ball's motion and where things are *relative to
+    the own paddle*, never absolute positions.
 
-    ``[ball_x, ball_y, ball_dx, ball_dy, own_y, opp_y, in_play, ball_y - own_y,
-    ball_y - opp_y, own_dy, own_dy_before]``, each scaled to about [-1, 1]. The last two
-    are the own paddle's moves over the last frame and the frame before (``prev`` and
-    ``prev2`` are the ego states one and two frames earlier; zero when not given): the
-    paddle coasts after a key is let go, so steering needs its motion, which no single
-    frame shows. One definition for every learner.
+    ``[ball_x, ball_dx, ball_dy, in_play, own_dy, own_dy_before, ball - own, ball - stop,
+    intercept - own, intercept - stop, home - own, home - stop]``. ``own_dy`` and
+    ``own_dy_before`` are the own paddle's moves over the last frame and the frame before
+    (``prev`` and ``prev2`` are the ego states one and two frames earlier; zero when not
+    given). ``stop`` is where the paddle comes to rest if no key is pressed (it coasts about
+    ``COAST_FRAMES`` frames' worth), ``intercept`` where the ball will cross the paddle's face
+    (``intercept_y``), ``home`` the middle of the field. Offsets are in paddle heights,
+    clipped to +-4; motions in 4-pixel units. Relative features make a cloned policy meet
+    rallies its demonstrations never showed (a Strategy 1 clone scored +4.6 against
+    Strategy 2 instead of +1.3 with absolute positions, 16 rounds each). One definition
+    for every learner.
     """
     s = np.asarray(state, dtype=np.float32)
     p1 = s if prev is None else np.asarray(prev, dtype=np.float32)
     p2 = p1 if prev2 is None else np.asarray(prev2, dtype=np.float32)
-    h = PLAY_HEIGHT / 2
-    return np.stack(
+    own = s[..., 4]
+    own_dy = own - p1[..., 4]
+    stop = own + COAST_FRAMES * own_dy
+    in_play = s[..., 6] >= 0.5
+    ball = np.where(in_play, s[..., 1], HOME_Y)
+    meet = np.where(in_play, intercept_y(s), HOME_Y)
+    offsets = np.clip(
+        np.stack([ball - own, ball - stop, meet - own, meet - stop, HOME_Y - own, HOME_Y - stop], -1)
+        / PADDLE_HEIGHT,
+        -4.0,
+        4.0,
+    )
+    motion = np.stack(
         [
             (s[..., 0] - SCREEN_WIDTH / 2) / (SCREEN_WIDTH / 2),
-            (s[..., 1] - h) / h,
             s[..., 2] / 4.0,
             s[..., 3] / 4.0,
-            (s[..., 4] - h) / h,
-            (s[..., 5] - h) / h,
             s[..., 6],
-            (s[..., 1] - s[..., 4]) / h,
-            (s[..., 1] - s[..., 5]) / h,
-            (s[..., 4] - p1[..., 4]) / 4.0,
+            own_dy / 4.0,
             (p1[..., 4] - p2[..., 4]) / 4.0,
         ],
         axis=-1,
-    ).astype(np.float32)
+    )
+    return np.concatenate([motion, offsets], axis=-1).astype(np.float32)
 
 
 class StepResult(NamedTuple):

@@ -10,7 +10,7 @@ from study.learning.discriminator import DiscConfig
 from study.learning.env import EnvConfig
 from study.learning.human_reward import HumanRewardConfig
 
-__all__ = ["Method", "METHODS", "PPOConfig", "BCConfig", "TrainConfig", "to_dict"]
+__all__ = ["Method", "METHODS", "PPOConfig", "IMITATION_PPO", "BCConfig", "TrainConfig", "to_dict"]
 
 Method = Literal["gail", "gailhf", "ppo"]
 METHODS: tuple[str, ...] = ("gail", "gailhf", "ppo")
@@ -32,11 +32,17 @@ class PPOConfig:
     normalize_reward: bool = True  # VecNormalize(norm_reward) over the learned reward
 
 
+# The imitation methods' generator: no entropy bonus (lr 3e-4: at 1e-4 PPO moved the policy less
+# than the BC anchor did) and a wider net, which a demonstrator's fine control needs.
+IMITATION_PPO = PPOConfig(ent_coef=0.0, net_arch=(128, 128))
+
+
 @dataclass(frozen=True, slots=True)
 class BCConfig:
     """Behaviour-cloning warm start of the policy from the demonstrations."""
 
-    epochs: int = 30
+    epochs: int = 60  # with the imitation net (128, 128): a Strategy 1 clone +4.7 against s2; 30 epochs
+    # of (64, 64) gave +2.0 (20 rounds each)
     batch_size: int = 256
     lr: float = 1e-3
     anchor_steps: int = 40  # BC mini-batch steps before each PPO rollout (0: warm start only; 10 let

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from study.game.players import PolicyActor, ScriptedConfig
-from study.learning.config import BCConfig, PPOConfig, TrainConfig
+from study.learning.config import IMITATION_PPO, BCConfig, TrainConfig
 from study.learning.data import from_trajectories
 from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
@@ -138,7 +138,7 @@ def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[
                     n_envs=config.n_envs,
                     subproc=config.subproc,
                     env=EnvConfig(opponents=("s1", "s2"), points=config.points, max_frames=config.max_frames),
-                    ppo=PPOConfig(ent_coef=0.0),
+                    ppo=IMITATION_PPO,
                     bc=BCConfig(),
                     feedback_strategy=player.strategy if method == "gailhf" else None,
                     feedback_rate=config.feedback_rate,

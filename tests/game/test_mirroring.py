@@ -12,7 +12,16 @@ from scipy.spatial import cKDTree
 
 from study.game.match import MatchConfig, play_match
 from study.game.players import ScriptedConfig, Strategy1, Strategy2
-from study.game.pong import HOME_Y, Action, observation
+from study.game.pong import HOME_Y, Action
+
+
+def _features(states: np.ndarray) -> np.ndarray:
+    """Ego states, centred and scaled, with the ball's offsets from both paddles (for the tree)."""
+    s = np.asarray(states, np.float32)
+    rel = np.stack([s[..., 1] - s[..., 4], s[..., 1] - s[..., 5]], -1) / 80.0
+    return np.concatenate([(s - [80, 80, 0, 0, 80, 80, 0]) / [80, 80, 4, 4, 80, 80, 1], rel], -1).astype(
+        np.float32
+    )
 
 
 class Replay:
@@ -21,7 +30,7 @@ class Replay:
     name, simulated = "replay", True
 
     def __init__(self, states: np.ndarray, actions: np.ndarray, *, swap_up_down: bool = False) -> None:
-        self.tree = cKDTree(observation(states))
+        self.tree = cKDTree(_features(states))
         self.actions = actions.copy()
         if swap_up_down:
             up, down = actions == Action.UP, actions == Action.DOWN
@@ -31,7 +40,7 @@ class Replay:
         pass
 
     def act(self, state: np.ndarray) -> int:
-        return int(self.actions[self.tree.query(observation(state))[1]])
+        return int(self.actions[self.tree.query(_features(state))[1]])
 
 
 def _returns_and_home_rate(states: np.ndarray) -> tuple[int, float]:

@@ -14,9 +14,11 @@ import sys
 import zipfile
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
 
 from study.game.match import MatchConfig, play_match
 from study.game.players import ModelFileError, PolicyPlayer, ScriptedConfig, Strategy1, file_sha256
@@ -128,6 +130,13 @@ def test_broken_files_give_one_model_file_error_naming_the_file(tmp_path):
     bare = tmp_path / "bare.zip"  # policy.pth a plain pickle that runs code
     with zipfile.ZipFile(bare, "w") as zf:
         zf.writestr("policy.pth", pickle.dumps(Touch(marker)))
+    older = tmp_path / "older.zip"  # weights of a model that observed 11 features (before the relative ones)
+    buf = io.BytesIO()
+    old_space = gym.spaces.Box(-4.0, 4.0, shape=(11,), dtype=np.float32)
+    torch.save(ActorCriticPolicy(old_space, ACTION_SPACE, lambda _: 0.0, net_arch=[64, 64]).state_dict(), buf)
+    with zipfile.ZipFile(older, "w") as zf:
+        zf.writestr("policy.pth", buf.getvalue())
+    old_meta = {**meta, "config": {**meta["config"], "ppo": {**meta["config"]["ppo"], "net_arch": [64, 64]}}}
     wrong_arch = {**meta, "config": {**meta["config"], "ppo": {**meta["config"]["ppo"], "net_arch": [32]}}}
     bad_arch = {**meta, "config": {"ppo": {"net_arch": "big"}}}
     cases = [
@@ -136,6 +145,7 @@ def test_broken_files_give_one_model_file_error_naming_the_file(tmp_path):
         (bare, meta, "policy.pth is not plain weights, refused unrun"),
         (ROOT / "models" / "haru_ppo.zip", wrong_arch, re.escape("do not fit net_arch [32]")),
         (ROOT / "models" / "haru_ppo.zip", bad_arch, "is not layer sizes"),
+        (older, old_meta, "trained on an observation of 11 features and this version observes 12 features"),
     ]
     for path, side, what in cases:
         with pytest.raises(ModelFileError, match=what) as err:

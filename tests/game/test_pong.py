@@ -122,7 +122,7 @@ def test_mirroring_swaps_the_point_of_view(game):
         np.testing.assert_allclose(mirror_state(left), right)
         np.testing.assert_allclose(mirror_state(mirror_state(left)), left)
     obs = observation(game.state("left"))
-    assert obs.shape == (OBS_DIM,) == (11,) and np.all(np.abs(obs) <= 2.5)
+    assert obs.shape == (OBS_DIM,) == (12,) and np.all(np.abs(obs) <= 4.0)
 
 
 def test_bad_action_is_refused_with_a_clear_message(game):

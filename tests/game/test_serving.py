@@ -41,9 +41,9 @@ class _PicksNoopWithoutBall:
     demonstrations that wait before serving, picks NOOP whenever no ball is in play."""
 
     def predict(self, obs, deterministic=True):
-        if obs[6] < 0.5:
+        if obs[3] < 0.5:
             return np.int64(Action.NOOP), None
-        return np.int64(Action.DOWN if obs[7] > 0 else Action.UP), None
+        return np.int64(Action.DOWN if obs[6] > 0 else Action.UP), None
 
 
 def test_serve_clock_fires_at_the_drawn_delay_then_retries():

@@ -102,12 +102,19 @@ def test_fidelity_classifier_tells_the_scripted_strategies_apart():
 def test_observation_is_the_one_definition():
     state = np.array([40.0, 100.0, -1.0, 2.0, 70.0, 90.0, 1.0], np.float32)
     obs = observation(state)
-    assert obs.shape == (11,) and abs(obs[7] - (100 - 70) / 80) < 1e-6
-    assert obs[9] == obs[10] == 0.0  # no frames before: the paddle is still
+    assert obs.shape == (12,) and abs(obs[6] - (100 - 70) / 16) < 1e-6  # ball below the paddle
+    assert obs[4] == obs[5] == 0.0  # no frames before: the paddle is still
+    # the ball meets the face (x 20) in 20 frames, 40 px lower: 140, 4.375 paddle heights, clipped
+    assert obs[8] == 4.0 and obs[10] == (80 - 70) / 16
     before = state.copy()
     before[4] = 66.0
     moving = observation(state, before, before)
-    assert moving[9] == 1.0 and moving[10] == 0.0  # 4 px down in the last frame
+    assert moving[4] == 1.0 and moving[5] == 0.0  # 4 px down in the last frame
+    assert abs(moving[7] - (100 - 78) / 16) < 1e-6  # the coasting paddle stops 8 px lower
+    away = observation(np.array([40.0, 100.0, 1.0, 2.0, 70.0, 90.0, 1.0], np.float32))
+    assert away[8] == away[6]  # a ball going away crosses nowhere: its y now
+    idle = observation(np.array([80.0, 80.0, 0.0, 0.0, 50.0, 90.0, 0.0], np.float32))
+    assert idle[6] == idle[8] == idle[10] == (80 - 50) / 16  # no ball: offsets to the middle
 
 
 def _haru(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
