@@ -86,9 +86,9 @@ def table1_tests(table: pd.DataFrame) -> pd.DataFrame:
         dropped = ",".join(sorted(set(table["player"]) - set(both["player"])))
         x, y = both[f"{a}_mean"].to_numpy(float), both[f"{b}_mean"].to_numpy(float)
         for test in ("student", "paired"):
-            res = paired_test(x, y, measure=f"{a} vs {b}", test=test).iloc[0]
+            res = paired_test(x, y, measure=f"{a} vs {b}", test=test, conditions=(a, b)).iloc[0]
             rows.append(
-                (f"{a} vs {b}", test, len(both), res["mean_imitated"], res["mean_self_learned"],
+                (f"{a} vs {b}", test, len(both), res[f"mean_{a}"], res[f"mean_{b}"],
                  res["mean_diff"], res["t"], res["dof"], res["p"], dropped)
             )  # fmt: skip
     columns = ["comparison", "test", "n_players", "mean_a", "mean_b", "mean_diff", "t", "dof", "p", "dropped"]

@@ -19,11 +19,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from analysis.design import StudyDesign
+from study.definition.ids import is_simulated_id
+
 __all__ = [
-    "CONDITIONS",
-    "CONDITION_LABELS",
-    "SECTION1",
-    "SCALES",
     "METHODS",
     "Cleaned",
     "read_responses_csv",
@@ -31,8 +30,9 @@ __all__ = [
     "read_scores_csv",
     "read_curves_csv",
     "read_db",
-    "load_scales",
+    "read_protocols_csv",
     "check_responses",
+    "check_design",
     "check_sessions",
     "aggregate_replicates",
     "paired_wide",
@@ -43,24 +43,16 @@ __all__ = [
     "INCOMPLETE_STATUSES",
 ]
 
-CONDITIONS: tuple[str, str] = ("imitated", "self_learned")
-CONDITION_LABELS = {"imitated": "Imitated Haru", "self_learned": "Self-learned Haru"}
-SECTION1: tuple[str, ...] = ("q1_humanlike", "q2_overall", "q3_continue")
-SCALES: dict[str, tuple[str, ...]] = {
-    "game_performance": ("expression", "intelligence", "anthropomorphism", "amity"),
-    "game_experience": ("wonderfulness", "pleasantness", "like", "satisfaction"),
-}
 METHODS: tuple[str, ...] = ("demonstrations", "gail", "gailhf")
-SCORE_RANGE = (1, 7)
 # Sessions that are still going (their participant may yet finish); ``abandoned`` is never kept.
 INCOMPLETE_STATUSES = ("registered", "running", "paused")
 NO_SESSION = "no session record"
-INSTRUMENT = "haru_experience.yaml"
 
 RESPONSE_COLUMNS = ("participant", "condition", "item", "score")
 SESSION_COLUMNS = ("participant", "order", "status", "simulated")
 SCORE_COLUMNS = ("player", "method", "round", "score")
 CURVE_COLUMNS = ("method", "strategy", "seed", "step", "episode_reward")
+PROTOCOL_COLUMNS = ("protocol_id", "name", "yaml_text")
 
 
 @dataclass(frozen=True)
@@ -111,26 +103,34 @@ def check_responses(df: pd.DataFrame, where: str = "responses") -> pd.DataFrame:
                 f"{where}: {int(out[col].isna().sum())} row(s) have no {col}; fill or remove them"
             )
         out[col] = out[col].astype(str).str.strip()
-    unknown = sorted(set(out["condition"]) - set(CONDITIONS))
-    if unknown:
-        raise ValueError(
-            f"{where}: unknown condition(s) {', '.join(unknown)}; "
-            f"conditions must be {' and '.join(CONDITIONS)}"
-        )
     score = pd.to_numeric(out["score"], errors="coerce")
     bad = out.loc[score.isna() & out["score"].notna(), "score"]
     if len(bad):
         raise ValueError(
-            f"{where}: score {bad.iloc[0]!r} is not a number; scores are 1..7 (empty for missing)"
-        )
-    low, high = SCORE_RANGE
-    outside = score[(score < low) | (score > high)]
-    if len(outside):
-        raise ValueError(
-            f"{where}: score {outside.iloc[0]:g} is outside the 7-point scale {low}..{high}; correct it"
+            f"{where}: score {bad.iloc[0]!r} is not a number; scores are whole answers (empty for missing)"
         )
     out["score"] = score.astype(float)
     return out
+
+
+def check_design(df: pd.DataFrame, design: StudyDesign, where: str = "responses") -> pd.DataFrame:
+    """``df`` (``check_responses``'s frame) checked against the study: its conditions and answer scale.
+
+    Returns ``df`` itself; ``ValueError`` names the first unknown condition or out-of-scale score.
+    """
+    unknown = sorted(set(df["condition"]) - set(design.conditions))
+    if unknown:
+        raise ValueError(
+            f"{where}: unknown condition(s) {', '.join(unknown)}; protocol {design.name}'s conditions "
+            f"are {', '.join(design.conditions)}"
+        )
+    low, high = 1, design.points
+    outside = df["score"][(df["score"] < low) | (df["score"] > high)]
+    if len(outside):
+        raise ValueError(
+            f"{where}: score {outside.iloc[0]:g} is outside the {high}-point scale {low}..{high}; correct it"
+        )
+    return df
 
 
 def check_sessions(df: pd.DataFrame, where: str = "sessions") -> pd.DataFrame:
@@ -223,14 +223,20 @@ def _numeric(col: pd.Series, where: str) -> pd.Series:
     return num.astype(float)
 
 
-def read_db(path: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-    """Read responses, sessions and rounds from the study database at ``path`` (read-only).
+def read_protocols_csv(path: str | Path) -> pd.DataFrame:
+    """Read an exported ``protocols.csv`` (``protocol_id, name, yaml_text``, one row per protocol)."""
+    hint = "put the protocols.csv written by haru export beside responses.csv, or give --protocol"
+    return _read_csv(path, "protocols", PROTOCOL_COLUMNS, hint)
+
+
+def read_db(path: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Read responses, sessions, rounds and protocols from the study database at ``path`` (read-only).
 
     Returns
     -------
     tuple of pandas.DataFrame
-        ``(responses, sessions, rounds)`` with the columns of ``check_responses``,
-        ``check_sessions`` and the store's ``rounds`` reader.
+        ``(responses, sessions, rounds, protocols)`` with the columns of ``check_responses``,
+        ``check_sessions`` and the store's ``rounds`` and ``protocols`` readers.
     """
     from study.store import read
     from study.store.db import open_db
@@ -242,51 +248,10 @@ def read_db(path: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]
         responses = check_responses(read.responses(conn), f"{path} (responses)")
         sessions = check_sessions(read.sessions(conn), f"{path} (sessions)")
         rounds = read.rounds(conn)
+        protocols = read.protocols(conn)
     finally:
         conn.close()
-    return responses, sessions, rounds
-
-
-def load_scales(path: str | Path | None = None) -> dict[str, tuple[str, ...]]:
-    """The multi-item scales: from the instrument YAML if it defines them, else ``SCALES``.
-
-    Without ``path``, ``questionnaires/haru_experience.yaml`` is looked for in the working
-    folder, then beside the package; neither there gives the built-in ``SCALES``. The YAML
-    may hold ``scales: {name: [item, ...]}`` or ``scales: [{id: name, items: [...]}]``.
-    """
-    if path is None:
-        candidates = [
-            Path("questionnaires") / INSTRUMENT,
-            Path(__file__).resolve().parents[1] / "questionnaires" / INSTRUMENT,
-        ]
-        file = next((c for c in candidates if c.is_file()), candidates[0])
-        if not file.is_file():
-            return dict(SCALES)
-    else:
-        file = Path(path)
-        if not file.is_file():
-            raise ValueError(
-                f"no instrument at {file}; give --instrument the questionnaire YAML (or leave it out)"
-            )
-    import yaml
-
-    try:
-        doc = yaml.safe_load(file.read_text(encoding="utf-8")) or {}
-    except yaml.YAMLError as exc:
-        raise ValueError(f"cannot parse {file} as YAML ({exc}); fix the file or remove it") from exc
-    raw = doc.get("scales") if isinstance(doc, dict) else None
-    scales: dict[str, tuple[str, ...]] = {}
-    if isinstance(raw, dict):
-        for name, items in raw.items():
-            if isinstance(items, dict):
-                items = items.get("items", [])
-            scales[str(name)] = tuple(str(i) for i in items)
-    elif isinstance(raw, list):
-        for entry in raw:
-            if isinstance(entry, dict) and "items" in entry:
-                name = entry.get("id") or entry.get("name")
-                scales[str(name)] = tuple(str(i) for i in entry["items"])
-    return scales if scales and all(len(v) >= 2 for v in scales.values()) else dict(SCALES)
+    return responses, sessions, rounds, protocols
 
 
 def aggregate_replicates(df: pd.DataFrame, keys: list[str], value: str) -> Cleaned:
@@ -312,32 +277,34 @@ def aggregate_replicates(df: pd.DataFrame, keys: list[str], value: str) -> Clean
     return Cleaned(grouped, replicates=surplus, notes=(note,))
 
 
-def paired_wide(df: pd.DataFrame, measure: str) -> tuple[pd.DataFrame, list[str]]:
-    """One row per participant with a score in both conditions for ``measure``.
+def paired_wide(
+    df: pd.DataFrame, measure: str, conditions: tuple[str, ...]
+) -> tuple[pd.DataFrame, list[str]]:
+    """One row per participant with a score in every one of ``conditions`` for ``measure``.
 
     ``df`` is a tidy frame without replicates (``participant, condition, item, score``).
-    A participant with a missing score in either condition is dropped as a whole.
+    A participant with a missing score in any condition is dropped as a whole.
 
     Returns
     -------
     tuple
-        A frame indexed by participant with columns ``imitated`` and ``self_learned``
-        (sorted by participant), and the sorted list of dropped participants.
+        A frame indexed by participant with one column per condition, in the order given
+        (rows sorted by participant), and the sorted list of dropped participants.
     """
     sub = df[df["item"] == measure]
     if sub.duplicated(["participant", "condition"]).any():
         raise ValueError(f"{measure}: replicate rows remain; call aggregate_replicates first")
     wide = sub.pivot(index="participant", columns="condition", values="score")
-    wide = wide.reindex(columns=list(CONDITIONS))
+    wide = wide.reindex(columns=list(conditions))
     complete = wide.notna().all(axis=1)
     dropped = sorted(str(p) for p in wide.index[~complete])
     return wide[complete].sort_index(), dropped
 
 
 def simulated_participants(ids: set[str] | list[str], sessions: pd.DataFrame | None = None) -> set[str]:
-    """Those of ``ids`` that are simulated: an id ``SIM...`` or flagged simulated in ``sessions``."""
+    """Those of ``ids`` that are simulated: a simulated id (SIM...) or flagged simulated in ``sessions``."""
     ids = {str(p) for p in ids}
-    out = {p for p in ids if p.upper().startswith("SIM")}
+    out = {p for p in ids if is_simulated_id(p)}
     if sessions is not None and len(sessions):
         flagged = sessions.loc[sessions["simulated"].map(_truthy), "participant"].astype(str)
         out |= set(flagged) & ids

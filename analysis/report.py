@@ -17,19 +17,19 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import figures, tables
+from analysis.design import StudyDesign, design_from_stored, reverse_scored
 from analysis.formats import NOT_SIGNIFICANT, star_legend
 from analysis.learning_study import curve_summary, table1, table1_tests
 from analysis.load import (
-    CONDITIONS,
-    SECTION1,
     aggregate_replicates,
+    check_design,
     check_responses,
     check_sessions,
     is_simulated,
     keep_complete_sessions,
-    load_scales,
     read_curves_csv,
     read_db,
+    read_protocols_csv,
     read_responses_csv,
     read_scores_csv,
     read_sessions_csv,
@@ -151,23 +151,25 @@ def _user_study(
     responses: pd.DataFrame,
     sessions: pd.DataFrame | None,
     out: Path,
+    design: StudyDesign,
     *,
     test: str,
     holm: bool,
-    scales: dict[str, tuple[str, ...]],
     rounds: pd.DataFrame | None,
     not_complete: pd.DataFrame | None = None,
     kept_incomplete: pd.DataFrame | None = None,
 ) -> tuple[list[Block], bool]:
     simulated = is_simulated(responses, sessions)
-    cleaned = aggregate_replicates(responses, ["participant", "condition", "item"], "score")
+    turned, reverse_notes = reverse_scored(responses, design)
+    cleaned = aggregate_replicates(turned, ["participant", "condition", "item"], "score")
     data = cleaned.data
-    results = within_subjects(data, scales=scales, test=test, holm=holm)
-    excluded = exclusions(data, scales)
-    alpha = reliability(data, scales)
-    tables.write_table2(results, out, simulated=simulated)
+    results = within_subjects(data, design, test=test, holm=holm)
+    excluded = exclusions(data, design)
+    alpha = reliability(data, design)
+    tables.write_table2(results, out, design, simulated=simulated)
     p_column = "p_holm" if holm else "p"
-    blocks = [Block("h2", "User study: imitated vs self-learned Haru")]
+    names = [design.label(c) for c in design.conditions]
+    blocks = [Block("h2", f"User study ({design.name}): {' vs '.join(names)}")]
     summary = design_summary(
         data,
         sessions,
@@ -178,21 +180,21 @@ def _user_study(
         kept_incomplete=kept_incomplete,
     )
     blocks.append(Block("table", df=summary))
-    blocks += [Block("p", note) for note in cleaned.notes]
+    blocks += [Block("p", note) for note in (*reverse_notes, *cleaned.notes)]
     blocks.append(
         Block(
             "p",
-            "Table II: differences are imitated - self-learned; t, dof and p from the "
+            f"Table II: differences are {names[0]} - {names[1]}; t, dof and p from the "
             + tables.TEST_NAMES[test]
             + ", Wilcoxon W and p from the Wilcoxon signed-rank test. "
             + correction_note(results, holm=holm),
         )
     )
-    blocks.append(Block("table", df=tables.table2_display(results)))
+    blocks.append(Block("table", df=tables.table2_display(results, design)))
     if len(alpha):
         blocks += [
             Block("p", "Cronbach's alpha of the scales, per condition (95% CI):"),
-            Block("table", df=tables.alpha_display(alpha)),
+            Block("table", df=tables.alpha_display(alpha, design)),
         ]
     p_name = "p (Holm)" if holm else "p"
     marks = f"Marks: {star_legend(p_name)}; {p_name} of the {tables.TEST_NAMES[test]}."
@@ -201,17 +203,18 @@ def _user_study(
         (
             "fig7",
             figures.fig7,
-            "Fig 7: section 1 scores per condition (boxes, every participant, paired lines).",
+            "Fig 7: the single items' scores per condition (boxes, every participant, paired lines).",
         ),
         (
             "fig8",
             figures.fig8,
-            "Fig 8: (a) game performance and (b) game experience items, means with 95% CI, "
-            "on the 7-point scale (1-7).",
+            "Fig 8: "
+            + " and ".join(f"({chr(97 + k)}) {design.label(s).lower()}" for k, s in enumerate(design.scales))
+            + f" items, means with 95% CI, on the {design.points}-point scale (1-{design.points}).",
         ),
     ):
         try:
-            fig = make(data, results, p_column=p_column, simulated=simulated)
+            fig = make(data, results, design, p_column=p_column, simulated=simulated)
         except ValueError as exc:
             blocks.append(Block("p", f"{stem} not drawn: {exc}"))
             continue
@@ -227,16 +230,16 @@ def _user_study(
             rounds = rounds[rounds["status"].astype(str) == "complete"]
         if len(rounds):
             text = "Game scores per condition (completed rounds; points of Haru and of the participant):"
-            blocks += [Block("p", text), Block("table", df=tables.game_scores_display(rounds))]
-    used = [a for a in drawn if a in tables.ABBREVIATIONS]
-    if set(SECTION1) & set(results["measure"]):
-        used.append("Q1, Q2, Q3")
+            blocks += [Block("p", text), Block("table", df=tables.game_scores_display(rounds, design))]
+    known = tables.abbreviations(design)
+    used = [a for a in drawn if a in known]
+    used += [design.short(m) for m in results["measure"] if design.short(m) in known]
     used += ["n", "M", "SD", "Diff", "95% CI", "t", "dof", "p"]
     used += ["p (Holm)"] if holm else []
     used += ["d_z", "d_av", "Wilcoxon W", "Wilcoxon p"]
     used += ["α"] if len(alpha) else []
     used += ["*, **, ***", NOT_SIGNIFICANT] if drawn else []
-    blocks += [Block("h3", "Key to the abbreviations"), Block("table", df=tables.key_display(used))]
+    blocks += [Block("h3", "Key to the abbreviations"), Block("table", df=tables.key_display(used, design))]
     return blocks, simulated
 
 
@@ -345,9 +348,9 @@ def write_report(
     sessions_df: pd.DataFrame | None,
     out_dir: str | Path,
     *,
+    design: StudyDesign | None = None,
     test: str = "paired",
     holm: bool = False,
-    scales: dict[str, tuple[str, ...]] | None = None,
     rounds_df: pd.DataFrame | None = None,
     scores_df: pd.DataFrame | None = None,
     curves_df: pd.DataFrame | None = None,
@@ -367,13 +370,15 @@ def write_report(
         ``participant, order, status, simulated`` for the design summary and the banner.
     out_dir : str or Path
         Folder for the outputs (created if missing).
+    design : StudyDesign
+        The study the responses belong to (``analysis.design``: from the protocol stored with
+        the sessions, or a protocol file); required with ``responses_df``.
     test : {"paired", "student"}
         The t-test of Table II: paired (default) or the paper's Student's t-test.
     holm : bool
         Add Holm-adjusted p values (and use them for the figures' marks).
-    scales, rounds_df, scores_df, curves_df, source
-        Scale definitions (default: the instrument YAML's, else the built-in ones); the
-        rounds' game scores; the learning study's ``scores`` (Table I) and ``curves``
+    rounds_df, scores_df, curves_df, source
+        The rounds' game scores; the learning study's ``scores`` (Table I) and ``curves``
         (Fig 6); a line naming where the data came from.
     include_incomplete : bool
         Keep participants whose session is still registered, running or paused too;
@@ -392,7 +397,12 @@ def write_report(
         blocks.append(Block("p", f"Data: {source}"))
     simulated = False
     if responses_df is not None:
-        responses = check_responses(responses_df)
+        if design is None:
+            raise ValueError(
+                "the study's definition is missing: give the protocol the responses belong to "
+                "(haru analyze --protocol protocols/....yaml)"
+            )
+        responses = check_design(check_responses(responses_df), design)
         sessions = check_sessions(sessions_df) if sessions_df is not None else None
         not_complete = kept_incomplete = None
         if sessions is not None:
@@ -409,18 +419,18 @@ def write_report(
             if rounds_df is not None and "participant" in rounds_df.columns:
                 out_ids = set(not_complete["participant"])
                 rounds_df = rounds_df[~rounds_df["participant"].astype(str).isin(out_ids)]
-        if not set(CONDITIONS) <= set(responses["condition"]):
+        if not set(design.conditions) <= set(responses["condition"]):
             raise ValueError(
                 f"the responses hold only condition(s) {', '.join(sorted(set(responses['condition'])))}; "
-                f"a within-subjects comparison needs both {' and '.join(CONDITIONS)}"
+                f"a within-subjects comparison needs every one of {', '.join(design.conditions)}"
             )
         user, sim = _user_study(
             responses,
             sessions,
             out,
+            design,
             test=test,
             holm=holm,
-            scales=scales or load_scales(),
             rounds=rounds_df,
             not_complete=not_complete,
             kept_incomplete=kept_incomplete,
@@ -434,15 +444,40 @@ def write_report(
     return _render(blocks, out, simulated)
 
 
-def report_from_db(db_path: str | Path, out_dir: str | Path, **kwargs: object) -> Path:
-    """``write_report`` on the responses, sessions and rounds stored in the study database."""
-    responses, sessions, rounds = read_db(db_path)
+def _stored_design(protocols: pd.DataFrame, sessions: pd.DataFrame, responses: pd.DataFrame, where: str):
+    """The design of the protocols stored with the sessions of the participants who answered."""
+    answered = set(responses["participant"].astype(str))
+    mine = sessions[sessions["participant"].astype(str).isin(answered)]
+    if "protocol_id" not in mine.columns:
+        raise ValueError(
+            f"{where} has no protocol_id column, so the study's protocol is unknown; export the "
+            "database again with haru export, or give --protocol protocols/....yaml"
+        )
+    return design_from_stored(protocols, mine["protocol_id"], where)
+
+
+def report_from_db(
+    db_path: str | Path, out_dir: str | Path, *, design: StudyDesign | None = None, **kwargs: object
+) -> Path:
+    """``write_report`` on the responses, sessions and rounds stored in the study database.
+
+    The study is read from the protocols stored with the sessions, unless ``design`` is given.
+    """
+    responses, sessions, rounds, protocols = read_db(db_path)
     if responses.empty:
         raise ValueError(
             f"{db_path} holds no questionnaire responses yet; run the study (or haru demo) first"
         )
+    if design is None:
+        design = _stored_design(protocols, sessions, responses, str(db_path))
     return write_report(
-        responses, sessions, out_dir, rounds_df=rounds, source=f"database {db_path}", **kwargs
+        responses,
+        sessions,
+        out_dir,
+        design=design,
+        rounds_df=rounds,
+        source=f"database {db_path}; study {design.name} from {design.source}",
+        **kwargs,
     )
 
 
@@ -452,9 +487,14 @@ def report_from_files(
     responses: str | Path | None = None,
     scores: str | Path | None = None,
     curves: str | Path | None = None,
+    design: StudyDesign | None = None,
     **kwargs: object,
 ) -> Path:
-    """``write_report`` on exported CSV files (and ``sessions.csv``, ``rounds.csv`` beside the responses)."""
+    """``write_report`` on exported CSV files (``sessions.csv``, ``rounds.csv``, ``protocols.csv`` beside).
+
+    The study is read from ``protocols.csv`` (the protocols of the sessions in ``sessions.csv``),
+    unless ``design`` is given; without either, the responses are refused in one line.
+    """
     responses_df = sessions_df = rounds_df = None
     source = []
     if responses is not None:
@@ -467,6 +507,15 @@ def report_from_files(
             f"{responses}"
             + (f" with {beside}" if sessions_df is not None else " (no sessions.csv beside it)")
         )
+        if design is None:
+            stored = Path(responses).with_name("protocols.csv")
+            if sessions_df is None or not stored.is_file():
+                raise ValueError(
+                    f"no protocols.csv and sessions.csv beside {responses}, so the study's protocol is "
+                    "unknown; put haru export's files together, or give --protocol protocols/....yaml"
+                )
+            design = _stored_design(read_protocols_csv(stored), sessions_df, responses_df, str(stored))
+        source.append(f"study {design.name} from {design.source}")
     scores_df = read_scores_csv(scores) if scores is not None else None
     curves_df = read_curves_csv(curves) if curves is not None else None
     source += [str(p) for p in (scores, curves) if p is not None]
@@ -477,6 +526,7 @@ def report_from_files(
         rounds_df=rounds_df,
         scores_df=scores_df,
         curves_df=curves_df,
+        design=design,
         source="; ".join(source),
         **kwargs,
     )

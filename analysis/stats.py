@@ -9,7 +9,11 @@ right test for this design.
 Effect sizes (Lakens 2013): ``cohen_dz`` = mean difference / sd of the differences (the one
 the paired test's power depends on); ``cohen_dav`` = mean difference / mean of the two sds
 in the root-mean-square sense, sqrt((sd1^2 + sd2^2) / 2), which is what pingouin reports as
-``cohen_d`` for paired data. Differences are always ``imitated - self_learned``.
+``cohen_d`` for paired data. Differences are always the protocol's first condition minus
+its second (``imitated - self_learned`` in the shipped study).
+
+The study (conditions, items, scales, reverse-scored items) is a ``StudyDesign`` read from
+the protocol (``analysis.design``); nothing here knows the shipped study's names.
 """
 
 from __future__ import annotations
@@ -21,7 +25,8 @@ import pandas as pd
 import pingouin as pg
 from scipy import stats as st
 
-from analysis.load import CONDITIONS, SCALES, SECTION1, aggregate_replicates, paired_wide
+from analysis.design import StudyDesign
+from analysis.load import aggregate_replicates, paired_wide
 
 __all__ = [
     "TESTS",
@@ -35,14 +40,24 @@ __all__ = [
 ]
 
 TESTS = ("paired", "student")
-RESULT_COLUMNS = [
-    "measure",
-    "kind",
-    "n",
-    "mean_imitated",
-    "sd_imitated",
-    "mean_self_learned",
-    "sd_self_learned",
+
+
+def result_columns(conditions: tuple[str, str]) -> list[str]:
+    """``paired_test``'s columns for conditions ``(a, b)``: ``mean_a, sd_a, mean_b, sd_b`` among them."""
+    a, b = conditions
+    return [
+        "measure",
+        "kind",
+        "n",
+        f"mean_{a}",
+        f"sd_{a}",
+        f"mean_{b}",
+        f"sd_{b}",
+        *RESULT_TAIL,
+    ]
+
+
+RESULT_TAIL = [
     "mean_diff",
     "ci_low",
     "ci_high",
@@ -82,8 +97,15 @@ def wilcoxon_test(x: np.ndarray, y: np.ndarray) -> tuple[float, float, str]:
     return w_plus, float(res.pvalue), method
 
 
-def paired_test(x: np.ndarray, y: np.ndarray, *, measure: str = "", test: str = "paired") -> pd.DataFrame:
-    """Compare aligned scores ``x`` (imitated) and ``y`` (self-learned) of the same participants.
+def paired_test(
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    measure: str = "",
+    test: str = "paired",
+    conditions: tuple[str, str] = ("x", "y"),
+) -> pd.DataFrame:
+    """Compare aligned scores ``x`` (condition a) and ``y`` (condition b) of the same participants.
 
     Parameters
     ----------
@@ -94,12 +116,14 @@ def paired_test(x: np.ndarray, y: np.ndarray, *, measure: str = "", test: str = 
     test : {"paired", "student"}
         Which t-test fills ``t``, ``dof`` and ``p``: the paired t-test (default) or the
         paper's Student's independent-samples t-test with equal variances.
+    conditions : tuple of str
+        The ids ``(a, b)`` of the two conditions, which name the mean and SD columns.
 
     Returns
     -------
     pandas.DataFrame
-        One row with columns ``measure, kind, n, mean_imitated, sd_imitated,
-        mean_self_learned, sd_self_learned, mean_diff, ci_low, ci_high, test, t, dof, p,
+        One row with columns ``measure, kind, n, mean_<a>, sd_<a>, mean_<b>, sd_<b>,
+        mean_diff, ci_low, ci_high, test, t, dof, p,
         cohen_dz, cohen_dav, wilcoxon_W, wilcoxon_p``. ``ci_low``/``ci_high`` bound the 95%
         CI of the mean difference under the chosen test (scipy; pingouin's is rounded).
         Statistics are NaN with fewer than two pairs.
@@ -111,13 +135,15 @@ def paired_test(x: np.ndarray, y: np.ndarray, *, measure: str = "", test: str = 
     if x.shape != y.shape or np.isnan(x).any() or np.isnan(y).any():
         raise ValueError(f"{measure}: paired scores must be aligned arrays of equal length without NaN")
     n = len(x)
-    row: dict[str, object] = dict.fromkeys(RESULT_COLUMNS, float("nan"))
+    a, b = conditions
+    columns = result_columns(conditions)
+    row: dict[str, object] = dict.fromkeys(columns, float("nan"))
     row.update(measure=measure, kind="item", n=n, test=test)
     if n:
-        row.update(mean_imitated=x.mean(), mean_self_learned=y.mean(), mean_diff=(x - y).mean())
+        row.update({f"mean_{a}": x.mean(), f"mean_{b}": y.mean(), "mean_diff": (x - y).mean()})
     if n >= 2:
         sd_x, sd_y, sd_d = x.std(ddof=1), y.std(ddof=1), (x - y).std(ddof=1)
-        row.update(sd_imitated=sd_x, sd_self_learned=sd_y)
+        row.update({f"sd_{a}": sd_x, f"sd_{b}": sd_y})
         diff = row["mean_diff"]
         with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -136,21 +162,22 @@ def paired_test(x: np.ndarray, y: np.ndarray, *, measure: str = "", test: str = 
             ci_high=float(ci.high),
         )
         row["wilcoxon_W"], row["wilcoxon_p"], _ = wilcoxon_test(x, y)
-    return pd.DataFrame([row], columns=RESULT_COLUMNS)
+    return pd.DataFrame([row], columns=columns)
 
 
-def scale_scores(responses: pd.DataFrame, scales: dict[str, tuple[str, ...]] | None = None) -> pd.DataFrame:
+def scale_scores(responses: pd.DataFrame, design: StudyDesign) -> pd.DataFrame:
     """Each participant's mean over a scale's items per condition (NaN unless all items are present).
+
+    ``responses`` hold reverse-scored items already turned round (``analysis.design.reverse_scored``).
 
     Returns
     -------
     pandas.DataFrame
         Columns ``participant, condition, item, score`` where ``item`` is the scale's name.
     """
-    scales = SCALES if scales is None else scales
     clean = aggregate_replicates(responses, ["participant", "condition", "item"], "score").data
     parts = []
-    for name, items in scales.items():
+    for name, items in design.scale_items:
         sub = clean[clean["item"].isin(items)]
         if sub.empty:
             continue
@@ -163,18 +190,17 @@ def scale_scores(responses: pd.DataFrame, scales: dict[str, tuple[str, ...]] | N
     return pd.concat(parts, ignore_index=True)[["participant", "condition", "item", "score"]]
 
 
-def measure_order(items: list[str] | set[str], scales: dict[str, tuple[str, ...]] | None = None) -> list[str]:
-    """The items in the questionnaire's order (section 1, 2, 3), then any others sorted."""
-    scales = SCALES if scales is None else scales
-    known = list(SECTION1) + [i for members in scales.values() for i in members]
+def measure_order(items: list[str] | set[str], design: StudyDesign) -> list[str]:
+    """The items in the questionnaire's order, then any others sorted."""
+    known = list(design.items)
     present = set(items)
     return [i for i in known if i in present] + sorted(present - set(known))
 
 
 def within_subjects(
     responses: pd.DataFrame,
+    design: StudyDesign,
     *,
-    scales: dict[str, tuple[str, ...]] | None = None,
     test: str = "paired",
     holm: bool = False,
 ) -> pd.DataFrame:
@@ -186,9 +212,9 @@ def within_subjects(
     Parameters
     ----------
     responses : pandas.DataFrame
-        Tidy ``participant, condition, item, score``.
-    scales : dict, optional
-        Scale name to its items (default ``analysis.load.SCALES``).
+        Tidy ``participant, condition, item, score``, reverse-scored items turned round.
+    design : StudyDesign
+        The study: its two conditions (differences are first minus second), items and scales.
     test : {"paired", "student"}
         The t-test of the ``t, dof, p`` columns (see ``paired_test``).
     holm : bool
@@ -201,17 +227,21 @@ def within_subjects(
         columns of ``paired_test`` (``kind`` is ``"item"`` or ``"scale"``), plus ``p_holm``
         when ``holm`` is set.
     """
-    scales = SCALES if scales is None else scales
+    if len(design.conditions) != 2:
+        raise ValueError(
+            f"protocol {design.name} has {len(design.conditions)} conditions; the paired tests compare two"
+        )
+    a, b = design.conditions
     clean = aggregate_replicates(responses, ["participant", "condition", "item"], "score").data
-    scored = scale_scores(clean, scales)
+    scored = scale_scores(clean, design)
     rows = []
     for kind, frame, names in (
-        ("item", clean, measure_order(set(clean["item"]), scales)),
-        ("scale", scored, [s for s in scales if s in set(scored["item"])]),
+        ("item", clean, measure_order(set(clean["item"]), design)),
+        ("scale", scored, [s for s in design.scales if s in set(scored["item"])]),
     ):
         for name in names:
-            wide, _ = paired_wide(frame, name)
-            row = paired_test(wide[CONDITIONS[0]], wide[CONDITIONS[1]], measure=name, test=test)
+            wide, _ = paired_wide(frame, name, design.conditions)
+            row = paired_test(wide[a], wide[b], measure=name, test=test, conditions=(a, b))
             rows.append(row.assign(kind=kind))
     if not rows:
         raise ValueError("no scores to analyse; the responses hold no rows with both conditions")
@@ -226,7 +256,7 @@ def within_subjects(
     return table
 
 
-def exclusions(responses: pd.DataFrame, scales: dict[str, tuple[str, ...]] | None = None) -> pd.DataFrame:
+def exclusions(responses: pd.DataFrame, design: StudyDesign) -> pd.DataFrame:
     """Participants left out of a measure's test because a condition's score is missing.
 
     Returns
@@ -234,26 +264,25 @@ def exclusions(responses: pd.DataFrame, scales: dict[str, tuple[str, ...]] | Non
     pandas.DataFrame
         Columns ``participant, measure, reason``, one row per participant and measure.
     """
-    scales = SCALES if scales is None else scales
     clean = aggregate_replicates(responses, ["participant", "condition", "item"], "score").data
     everyone = sorted(set(clean["participant"]))
     rows = []
     for frame, names in (
-        (clean, measure_order(set(clean["item"]), scales)),
-        (scale_scores(clean, scales), list(scales)),
+        (clean, measure_order(set(clean["item"]), design)),
+        (scale_scores(clean, design), list(design.scales)),
     ):
         for name in names:
             sub = frame[frame["item"] == name]
             if sub.empty:
                 continue
-            wide, dropped = paired_wide(frame, name)
+            wide, dropped = paired_wide(frame, name, design.conditions)
             absent = [p for p in everyone if p not in set(sub["participant"])]
             for p in sorted(set(dropped) | set(absent)):
-                rows.append((p, name, "no complete pair (a score is missing in one or both conditions)"))
+                rows.append((p, name, "incomplete (a score is missing in one or more conditions)"))
     return pd.DataFrame(rows, columns=["participant", "measure", "reason"])
 
 
-def reliability(responses: pd.DataFrame, scales: dict[str, tuple[str, ...]] | None = None) -> pd.DataFrame:
+def reliability(responses: pd.DataFrame, design: StudyDesign) -> pd.DataFrame:
     """Cronbach's alpha of each multi-item scale, per condition (participants with all items).
 
     Returns
@@ -262,11 +291,10 @@ def reliability(responses: pd.DataFrame, scales: dict[str, tuple[str, ...]] | No
         Columns ``scale, condition, n, n_items, alpha, ci_low, ci_high`` (pingouin's
         ``cronbach_alpha`` with its 95% CI; NaN with fewer than two complete participants).
     """
-    scales = SCALES if scales is None else scales
     clean = aggregate_replicates(responses, ["participant", "condition", "item"], "score").data
     rows = []
-    for name, items in scales.items():
-        for cond in CONDITIONS:
+    for name, items in design.scale_items:
+        for cond in design.conditions:
             sub = clean[(clean["condition"] == cond) & clean["item"].isin(items)]
             if sub.empty:
                 continue

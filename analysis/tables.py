@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from analysis.design import StudyDesign
 from analysis.formats import (
     NOT_SIGNIFICANT,
     format_ci,
@@ -22,13 +23,12 @@ from analysis.formats import (
     format_stat,
     star_legend,
 )
-from analysis.load import CONDITION_LABELS
 
 __all__ = [
     "BANNER",
-    "MEASURE_LABELS",
-    "SHORT_LABELS",
     "ABBREVIATIONS",
+    "abbreviations",
+    "measure_label",
     "format_p",
     "markdown_table",
     "latex_table",
@@ -43,43 +43,14 @@ __all__ = [
 ]
 
 BANNER = "SIMULATED DATA: these results come from simulated participants, not from people."
-MEASURE_LABELS = {
-    "q1_humanlike": "Q1 Human-like",
-    "q2_overall": "Q2 Overall",
-    "q3_continue": "Q3 Continue",
-    "expression": "Expression",
-    "intelligence": "Intelligence",
-    "anthropomorphism": "Anthropomorphism",
-    "amity": "Amity",
-    "wonderfulness": "Wonderfulness",
-    "pleasantness": "Pleasantness",
-    "like": "Like",
-    "satisfaction": "Satisfaction",
-    "game_performance": "Game performance (scale)",
-    "game_experience": "Game experience (scale)",
-}
-SHORT_LABELS = {
-    "q1_humanlike": "Q1",
-    "q2_overall": "Q2",
-    "q3_continue": "Q3",
-    "expression": "Exp",
-    "intelligence": "Int",
-    "anthropomorphism": "Ant",
-    "amity": "Ami",
-    "wonderfulness": "Won",
-    "pleasantness": "Ple",
-    "like": "Lik",
-    "satisfaction": "Sat",
-}
 TEST_NAMES = {"paired": "paired t-test", "student": "Student's t-test (independent, equal variances)"}
 # Every abbreviation that a table header, a figure's axis or a mark uses, spelled out for the key.
+# The study's own abbreviations (its items' short names, the difference's direction) come from
+# the protocol: ``abbreviations(design)``.
 ABBREVIATIONS = {
-    **{short: MEASURE_LABELS[m] for m, short in SHORT_LABELS.items() if not short.startswith("Q")},
-    "Q1, Q2, Q3": "the questionnaire's section 1 questions (human-like, overall, continue)",
     "n": "participants with a score in both conditions (complete pairs)",
     "M": "mean",
     "SD": "standard deviation",
-    "Diff": "mean difference, imitated minus self-learned",
     "95% CI": "95% confidence interval (t-based)",
     "t": "t statistic of the test named in the note",
     "dof": "degrees of freedom",
@@ -97,6 +68,20 @@ ABBREVIATIONS = {
     "S1, S2": "demonstrated strategy 1 and strategy 2",
     "sd": "standard deviation over rounds",
 }
+
+
+def measure_label(design: StudyDesign, measure: str) -> str:
+    """A measure's name in Table II: the item's label, or the scale's with ``(scale)``."""
+    label = design.label(measure)
+    return f"{label} (scale)" if measure in design.scales else label
+
+
+def abbreviations(design: StudyDesign) -> dict[str, str]:
+    """``ABBREVIATIONS`` plus the study's: each item's short name (where it differs) and ``Diff``."""
+    a, b = design.conditions[0], design.conditions[-1]
+    out = {design.short(i): design.label(i) for i in design.items if design.short(i) != design.label(i)}
+    out["Diff"] = f"mean difference, {design.label(a)} minus {design.label(b)}"
+    return {**ABBREVIATIONS, **out}
 
 
 def markdown_table(df: pd.DataFrame) -> str:
@@ -131,23 +116,24 @@ def latex_table(df: pd.DataFrame, *, caption: str, label: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def table2_display(results: pd.DataFrame) -> pd.DataFrame:
+def table2_display(results: pd.DataFrame, design: StudyDesign) -> pd.DataFrame:
     """Table II for reading: one row per measure, numbers rounded, labels spelled out.
 
     Returns
     -------
     pandas.DataFrame
-        Columns ``Measure, n, Imitated M (SD), Self-learned M (SD), Diff [95% CI], t, dof, p,
-        d_z, d_av, Wilcoxon W, Wilcoxon p`` (and ``p (Holm)`` when ``results`` has
-        ``p_holm``).
+        Columns ``Measure, n, <a> M (SD), <b> M (SD), Diff [95% CI], t, dof, p, d_z, d_av,
+        Wilcoxon W, Wilcoxon p`` (``<a>``, ``<b>``: the conditions' short names; and
+        ``p (Holm)`` when ``results`` has ``p_holm``).
     """
+    a, b = design.conditions
     rows = []
     for r in results.itertuples(index=False):
         row = {
-            "Measure": MEASURE_LABELS.get(r.measure, r.measure),
+            "Measure": measure_label(design, r.measure),
             "n": int(r.n),
-            "Imitated M (SD)": format_m_sd(r.mean_imitated, r.sd_imitated),
-            "Self-learned M (SD)": format_m_sd(r.mean_self_learned, r.sd_self_learned),
+            f"{design.short(a)} M (SD)": format_m_sd(getattr(r, f"mean_{a}"), getattr(r, f"sd_{a}")),
+            f"{design.short(b)} M (SD)": format_m_sd(getattr(r, f"mean_{b}"), getattr(r, f"sd_{b}")),
             "Diff [95% CI]": f"{format_stat(r.mean_diff)} {format_ci(r.ci_low, r.ci_high)}",
             "t": format_stat(r.t),
             "dof": format_dof(r.dof),
@@ -167,16 +153,19 @@ def table2_display(results: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def write_table2(results: pd.DataFrame, out_dir: str | Path, *, simulated: bool) -> list[Path]:
+def write_table2(
+    results: pd.DataFrame, out_dir: str | Path, design: StudyDesign, *, simulated: bool
+) -> list[Path]:
     """Write ``table2.csv``, ``table2.md`` and ``table2.tex`` into ``out_dir``; the paths written."""
     out = Path(out_dir)
     test = str(results["test"].iloc[0]) if len(results) else "paired"
     csv = out / "table2.csv"
     results.assign(simulated=simulated).to_csv(csv, index=False)
-    shown = table2_display(results)
+    shown = table2_display(results, design)
+    a, b = (design.label(c) for c in design.conditions)
     caption = (
-        f"Imitated vs self-learned Haru: {TEST_NAMES.get(test, test)} per item and scale "
-        "(difference imitated - self-learned), with the Wilcoxon signed-rank test beside it."
+        f"{a} vs {b}: {TEST_NAMES.get(test, test)} per item and scale "
+        f"(difference {a} - {b}), with the Wilcoxon signed-rank test beside it."
     )
     if simulated:
         caption = f"{BANNER} {caption}"
@@ -188,7 +177,7 @@ def write_table2(results: pd.DataFrame, out_dir: str | Path, *, simulated: bool)
     return [csv, md, tex]
 
 
-def alpha_display(alpha: pd.DataFrame) -> pd.DataFrame:
+def alpha_display(alpha: pd.DataFrame, design: StudyDesign) -> pd.DataFrame:
     """Cronbach's alpha for reading (``analysis.stats.reliability``'s table).
 
     Returns
@@ -198,8 +187,8 @@ def alpha_display(alpha: pd.DataFrame) -> pd.DataFrame:
     """
     return pd.DataFrame(
         {
-            "Scale": [MEASURE_LABELS.get(s, s).replace(" (scale)", "") for s in alpha["scale"]],
-            "Condition": [CONDITION_LABELS.get(c, c) for c in alpha["condition"]],
+            "Scale": [design.label(s) for s in alpha["scale"]],
+            "Condition": [design.label(c) for c in alpha["condition"]],
             "n": [format_count(v) for v in alpha["n"]],
             "Items": [format_count(v) for v in alpha["n_items"]],
             "α [95% CI]": [
@@ -210,20 +199,21 @@ def alpha_display(alpha: pd.DataFrame) -> pd.DataFrame:
     )
 
 
-def game_scores_display(rounds: pd.DataFrame) -> pd.DataFrame:
+def game_scores_display(rounds: pd.DataFrame, design: StudyDesign) -> pd.DataFrame:
     """The game scores per condition, for reading (``rounds``: ``condition, score_haru, score_human``).
 
     Returns
     -------
     pandas.DataFrame
         Columns ``Condition, Rounds, Haru's points M (SD), Participant's points M (SD)``, one
-        row per condition in the rounds.
+        row per condition in the rounds, in the protocol's order.
     """
     rows = []
-    for cond, sub in rounds.groupby("condition", sort=True):
+    order = {c: k for k, c in enumerate(design.conditions)}
+    for cond, sub in sorted(rounds.groupby("condition"), key=lambda g: (order.get(g[0], len(order)), g[0])):
         rows.append(
             {
-                "Condition": CONDITION_LABELS.get(cond, cond),
+                "Condition": design.label(cond),
                 "Rounds": format_count(len(sub)),
                 "Haru's points M (SD)": format_m_sd(sub["score_haru"].mean(), sub["score_haru"].std()),
                 "Participant's points M (SD)": format_m_sd(
@@ -235,18 +225,19 @@ def game_scores_display(rounds: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=columns)
 
 
-def key_display(abbreviations: Iterable[str]) -> pd.DataFrame:
-    """The key of the given abbreviations (each one of ``ABBREVIATIONS``), in the order given.
+def key_display(used: Iterable[str], design: StudyDesign | None = None) -> pd.DataFrame:
+    """The key of the given abbreviations (each one of ``abbreviations(design)``), in the order given.
 
     Returns
     -------
     pandas.DataFrame
         Columns ``Abbreviation, Meaning``.
     """
-    names = list(dict.fromkeys(abbreviations))
-    unknown = [a for a in names if a not in ABBREVIATIONS]
-    assert not unknown, f"abbreviations without a meaning in tables.ABBREVIATIONS: {unknown}"
-    return pd.DataFrame({"Abbreviation": names, "Meaning": [ABBREVIATIONS[a] for a in names]})
+    known = abbreviations(design) if design is not None else ABBREVIATIONS
+    names = list(dict.fromkeys(used))
+    unknown = [a for a in names if a not in known]
+    assert not unknown, f"abbreviations without a meaning in tables.abbreviations: {unknown}"
+    return pd.DataFrame({"Abbreviation": names, "Meaning": [known[a] for a in names]})
 
 
 def table1_display(table: pd.DataFrame) -> pd.DataFrame:

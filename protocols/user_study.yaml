@@ -7,9 +7,13 @@ title: Playing Pong with Haru (user study)
 version: 1
 conditions:
   - id: imitated
+    label: Imitated Haru
+    short: Imitated
     agent: models/haru_gailhf_s1.zip
     note: Haru imitating a human's strategy (GAILHF, demonstrations + evaluative feedback)
   - id: self_learned
+    label: Self-learned Haru
+    short: Self-learned
     agent: models/haru_ppo.zip
     note: Haru self-learned from the game reward (PPO)
 labels: [Haru A, Haru B]

@@ -41,10 +41,11 @@ def analyze(
         "--include-incomplete",
         help="Also analyse registered, running and paused sessions (abandoned ones never are).",
     ),
-    instrument: Path | None = typer.Option(
+    protocol: Path | None = typer.Option(
         None,
-        "--instrument",
-        help="Questionnaire YAML whose scales to use (default questionnaires/haru_experience.yaml).",
+        "--protocol",
+        help="The study's protocol YAML (conditions, items, scales); default: the protocol stored "
+        "with the sessions (the database's, or protocols.csv beside --responses).",
     ),
 ) -> None:
     """Analyse the user study (Table II, Fig 7, Fig 8) and/or the learning study (Table I, Fig 6)."""
@@ -54,13 +55,14 @@ def analyze(
         raise ValueError(
             "nothing to analyse; give --db study.db, --responses responses.csv, or --scores scores.csv"
         )
-    from analysis.load import load_scales, read_curves_csv, read_scores_csv
+    from analysis.design import design_from_file
+    from analysis.load import read_curves_csv, read_scores_csv
     from analysis.report import report_from_db, report_from_files
     from study.store.db import explain
     from study.store.files import private_files
 
     start = time.perf_counter()
-    scales = load_scales(instrument)
+    design = design_from_file(protocol) if protocol is not None else None
     # pandas and matplotlib write the tables and figures: the umask makes new files 0600, and the
     # outputs an earlier run left behind are made 0600 before they are written again.
     with private_files():
@@ -72,7 +74,7 @@ def analyze(
                     out,
                     test=test,
                     holm=holm,
-                    scales=scales,
+                    design=design,
                     scores_df=read_scores_csv(scores) if scores is not None else None,
                     curves_df=read_curves_csv(curves) if curves is not None else None,
                     include_incomplete=include_incomplete,
@@ -85,7 +87,7 @@ def analyze(
                     curves=curves,
                     test=test,
                     holm=holm,
-                    scales=scales,
+                    design=design,
                     include_incomplete=include_incomplete,
                 )
         except sqlite3.Error as exc:  # one line, never a traceback (a damaged file is refused on open)

@@ -27,7 +27,7 @@ def demo(
     replaced on each run.
     """
     from analysis.report import report_from_db
-    from study.session.protocol import load_protocol, search_roots
+    from study.definition.protocol import load_protocol, search_roots
     from study.session.registration import load_agents
     from study.session.simulate import simulate_study
     from study.store.db import open_db

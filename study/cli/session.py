@@ -17,7 +17,7 @@ import typer
 from study.cli._help import HaruCommand, HaruGroup
 
 if TYPE_CHECKING:
-    from study.session.protocol import Protocol
+    from study.definition.protocol import Protocol
 
 __all__ = ["register"]
 
@@ -80,9 +80,9 @@ def run(
     fullscreen: bool = typer.Option(False, help="Open the game window full screen."),
 ) -> None:
     """Register a participant and run their whole session: consent, rounds, questionnaires."""
+    from study.definition.protocol import load_protocol, search_roots
     from study.session.console import Console
     from study.session.manager import SessionAbandoned, SessionPaused, SessionRunner
-    from study.session.protocol import load_protocol, search_roots
     from study.session.registration import ParticipantExists, check_participant_id, load_agents
     from study.store import read
     from study.store.db import open_db
@@ -140,7 +140,7 @@ def resume(
     # The model files stored at registration, their paths relative to the protocol's project folder
     # (older sessions: absolute), looked up from the database's folder, the working folder and the
     # package root; the sha256 stored beside each must still match.
-    from study.session.protocol import search_roots
+    from study.definition.protocol import search_roots
 
     roots = [Path(db).resolve().parent, *search_roots(None)]
     agents = load_agents(
@@ -228,7 +228,7 @@ def simulate(
     progress: bool = typer.Option(True, help="Show a progress bar."),
 ) -> None:
     """Run simulated participants (ids SIM..) through the real session manager, headless."""
-    from study.session.protocol import load_protocol, search_roots
+    from study.definition.protocol import load_protocol, search_roots
     from study.session.registration import load_agents
     from study.session.simulate import simulate_study
     from study.store.db import open_db

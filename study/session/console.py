@@ -12,9 +12,9 @@ from __future__ import annotations
 import sys
 from typing import Any, TextIO
 
-from study.session.instrument import shown, whole_number
+from study.definition.instrument import shown, whole_number
+from study.definition.protocol import Condition, Demographic
 from study.session.manager import STALLED, SessionAbandoned, SessionPaused
-from study.session.protocol import Condition, Demographic
 from study.session.questionnaire_prompt import PASTE_CHARS, QuestionnairePrompt
 
 __all__ = ["Console", "PASTE_CHARS"]

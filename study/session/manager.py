@@ -22,8 +22,8 @@ from dataclasses import dataclass
 from typing import Any, Literal
 from typing import Protocol as TypingProtocol
 
-from study.session.instrument import Instrument, Section
-from study.session.protocol import (
+from study.definition.instrument import Instrument, Section
+from study.definition.protocol import (
     Condition,
     Demographic,
     Protocol,

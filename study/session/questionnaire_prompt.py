@@ -20,7 +20,7 @@ import os
 from collections.abc import Callable, Iterator
 from typing import TextIO, TypeVar
 
-from study.session.instrument import Instrument, Item, Section, parse_answer, shown, whole_number
+from study.definition.instrument import Instrument, Item, Section, parse_answer, shown, whole_number
 from study.session.manager import SessionPaused
 
 __all__ = ["QuestionnairePrompt", "PASTE_CHARS", "split_keys", "middle"]

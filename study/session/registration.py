@@ -13,6 +13,16 @@ import secrets
 import sqlite3
 from pathlib import Path
 
+from study.definition.ids import is_simulated_id
+from study.definition.protocol import (
+    PARTICIPANT_ID_PATTERN,
+    SCRIPTED_AGENTS,
+    Protocol,
+    check_agents,
+    portable_agent,
+    protocol_from_text,
+    search_roots,
+)
 from study.session.counterbalance import TAKING_STATUSES, assign
 from study.session.manager import (
     Agent,
@@ -22,16 +32,6 @@ from study.session.manager import (
     agents_record,
     registered_agents,
 )
-from study.session.protocol import (
-    PARTICIPANT_ID_PATTERN,
-    SCRIPTED_AGENTS,
-    Protocol,
-    check_agents,
-    portable_agent,
-    protocol_from_text,
-    search_roots,
-)
-from study.store.records import is_simulated_id
 
 __all__ = [
     "ParticipantExists",
@@ -54,7 +54,7 @@ def check_participant_id(participant: str, *, simulated: bool, pattern: str | No
 
     A real participant's id must match ``pattern`` (the protocol's ``participant_id_pattern``)
     in full; without one (before the protocol is loaded) only the simulated rule is checked.
-    Whether an id is a simulated one is ``study.store.records.is_simulated_id``, the rule the
+    Whether an id is a simulated one is ``study.definition.ids.is_simulated_id``, the rule the
     store holds every participant to; simulated ids are made by ``haru simulate``.
     """
     participant = participant if isinstance(participant, str) else ""

@@ -21,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
+from study.definition.instrument import Instrument, Section
+from study.definition.protocol import Condition, Demographic, Protocol
 from study.game.players import ScriptedConfig
-from study.session.instrument import Instrument, Section
 from study.session.manager import STALLED, Agent, SessionRunner
-from study.session.protocol import Condition, Demographic, Protocol
 from study.session.registration import ParticipantExists, register
 
 __all__ = ["SimulatedParticipant", "simulate_study", "next_sim_ids", "session_seed", "STALL_REPLAYS"]

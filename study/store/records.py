@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from study.definition.ids import is_simulated_id
 from study.store.db import StoreError, check_choice, found, write
 from study.store.db import now as _now
 from study.store.recorder import RoundRecorder, finish_round, start_round, state_blob
@@ -43,11 +44,6 @@ __all__ = [
 IDENTIFYING_KEYS = frozenset(
     {"name", "first_name", "last_name", "surname", "full_name", "email", "phone", "address", "birthday"}
 )
-
-
-def is_simulated_id(participant: str) -> bool:
-    """The one rule for simulated participants' ids: they start with SIM, in any case (SIM01, sim01)."""
-    return participant[:3].upper() == "SIM"
 
 
 def _json(value: dict, what: str) -> str:

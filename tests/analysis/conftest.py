@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from analysis.load import SCALES, SECTION1
+from analysis.design import StudyDesign, design_from_file
 
-ITEMS = list(SECTION1) + [i for items in SCALES.values() for i in items]
+ROOT = Path(__file__).resolve().parents[2]
+SHIPPED = ROOT / "protocols" / "user_study.yaml"
+DESIGN = design_from_file(SHIPPED)  # the shipped study, read from its protocol
+ITEMS = list(DESIGN.items)
 
 
 def make_responses(n: int = 18, *, seed: int = 7, effect: float = 1.0, prefix: str = "SIM") -> pd.DataFrame:
@@ -70,6 +74,12 @@ def make_curves(seed: int = 4) -> pd.DataFrame:
                     mean = -21 + (top + 21) * (1 - np.exp(-step / 3000))
                     rows.append((method, strategy, s, step, mean + rng.normal(0, 2)))
     return pd.DataFrame(rows, columns=["method", "strategy", "seed", "step", "episode_reward"])
+
+
+@pytest.fixture(scope="session")
+def design() -> StudyDesign:
+    """The shipped user study's design, from protocols/user_study.yaml."""
+    return DESIGN
 
 
 @pytest.fixture

@@ -11,9 +11,9 @@ from analysis.load import paired_wide
 from analysis.stats import within_subjects
 
 
-def test_fig7_panels_boxes_points_and_marks(responses):
-    results = within_subjects(responses)
-    fig = fig7(responses, results, simulated=False)
+def test_fig7_panels_boxes_points_and_marks(responses, design):
+    results = within_subjects(responses, design)
+    fig = fig7(responses, results, design, simulated=False)
     axes = fig.axes
     assert [ax.get_title() for ax in axes] == ["(a) Q1 Human-like", "(b) Q2 Overall", "(c) Q3 Continue"]
     for ax, item in zip(axes, ["q1_humanlike", "q2_overall", "q3_continue"], strict=True):
@@ -27,25 +27,25 @@ def test_fig7_panels_boxes_points_and_marks(responses):
     assert fig.get_suptitle() == ""
 
 
-def test_fig8_two_panels_of_four_items_with_means(responses):
-    results = within_subjects(responses)
-    fig = fig8(responses, results, simulated=True)
+def test_fig8_two_panels_of_four_items_with_means(responses, design):
+    results = within_subjects(responses, design)
+    fig = fig8(responses, results, design, simulated=True)
     a, b = fig.axes
     assert a.get_title() == "(a) Game performance" and b.get_title() == "(b) Game experience"
     assert [t.get_text() for t in a.get_xticklabels()] == ["Exp", "Int", "Ant", "Ami"]
     assert [t.get_text() for t in b.get_xticklabels()] == ["Won", "Ple", "Lik", "Sat"]
     bars = [p for p in a.patches if isinstance(p, Rectangle)]
     assert len(bars) == 8
-    wide, _ = paired_wide(responses, "expression")
+    wide, _ = paired_wide(responses, "expression", design.conditions)
     top = [bar.get_y() + bar.get_height() for bar in bars]
     assert top[0] == pytest.approx(wide["imitated"].mean())  # first bar: imitated, Exp
     assert top[4] == pytest.approx(wide["self_learned"].mean())
     assert fig.get_suptitle() == "SIMULATED DATA"
 
 
-def test_fig8_axis_runs_over_the_7_point_scale(responses):
+def test_fig8_axis_runs_over_the_7_point_scale(responses, design):
     # Issue 12 item 12: the axis ran from 0, below the scale's floor of 1.
-    fig = fig8(responses, within_subjects(responses))
+    fig = fig8(responses, within_subjects(responses, design), design)
     for ax in fig.axes:
         low, high = ax.get_ylim()
         assert low == 1 and high >= 7.5  # room above 7 for the marks
@@ -69,10 +69,10 @@ def test_fig6_strategies_methods_and_bands(synth, tmp_path):
     assert [p.name for p in paths] == ["fig6.png", "fig6.svg"] and all(p.stat().st_size > 1000 for p in paths)
 
 
-def test_fig7_needs_its_items(responses):
+def test_fig7_needs_its_items(responses, design):
     other = responses[~responses["item"].isin(["q1_humanlike", "q2_overall", "q3_continue"])]
-    with pytest.raises(ValueError, match="section 1"):
-        fig7(other, within_subjects(other))
+    with pytest.raises(ValueError, match="items that belong to no scale"):
+        fig7(other, within_subjects(other, design), design)
 
 
 def test_stars():

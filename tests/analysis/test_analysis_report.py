@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -12,6 +13,7 @@ from analysis.report import report_from_db, report_from_files, write_report
 from study.cli import main
 
 BANNER = "SIMULATED DATA"
+SHIPPED = Path(__file__).resolve().parents[2] / "protocols" / "user_study.yaml"
 
 
 def run_haru(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
@@ -22,8 +24,8 @@ def run_haru(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
     return int(exit_.value.code or 0), out.out, out.err
 
 
-def test_write_report_outputs_and_banner(responses, sessions, tmp_path):
-    path = write_report(responses, sessions, tmp_path / "out", holm=True)
+def test_write_report_outputs_and_banner(responses, sessions, tmp_path, design):
+    path = write_report(responses, sessions, tmp_path / "out", design=design, holm=True)
     out = path.parent
     assert path.name == "report.html"
     for name in (
@@ -47,33 +49,33 @@ def test_write_report_outputs_and_banner(responses, sessions, tmp_path):
     assert r"\toprule" in (out / "table2.tex").read_text()
 
 
-def test_no_banner_for_people_but_banner_for_any_simulated(synth, tmp_path):
+def test_no_banner_for_people_but_banner_for_any_simulated(synth, tmp_path, design):
     people = synth.responses(n=8, prefix="P")
-    path = write_report(people, synth.sessions(people, simulated=False), tmp_path / "a")
+    path = write_report(people, synth.sessions(people, simulated=False), tmp_path / "a", design=design)
     assert BANNER not in path.read_text() and BANNER not in (tmp_path / "a" / "report.md").read_text()
     mixed = pd.concat([people, synth.responses(n=1, prefix="SIM")])
-    assert BANNER in write_report(mixed, None, tmp_path / "b").read_text()
+    assert BANNER in write_report(mixed, None, tmp_path / "b", design=design).read_text()
     flagged = synth.sessions(people, simulated=False)
     flagged.loc[0, "simulated"] = True
     assert is_simulated(people, flagged)
-    assert BANNER in write_report(people, flagged, tmp_path / "c").read_text()
+    assert BANNER in write_report(people, flagged, tmp_path / "c", design=design).read_text()
 
 
-def test_report_lists_exclusions_and_replicates(responses, sessions, tmp_path):
+def test_report_lists_exclusions_and_replicates(responses, sessions, tmp_path, design):
     df = responses[~((responses["participant"] == "SIM005") & (responses["condition"] == "imitated"))]
     df = pd.concat([df, df.iloc[:1]])
-    write_report(df, sessions, tmp_path)
+    write_report(df, sessions, tmp_path, design=design)
     md = (tmp_path / "report.md").read_text()
     assert "SIM005: q1_humanlike" in md and "complete pairs on every measure | 17" in md
     assert "1 replicate row(s) averaged" in md
 
 
-def test_student_test_replicates_the_paper_option(responses, sessions, tmp_path):
-    write_report(responses, sessions, tmp_path, test="student")
+def test_student_test_replicates_the_paper_option(responses, sessions, tmp_path, design):
+    write_report(responses, sessions, tmp_path, design=design, test="student")
     table = pd.read_csv(tmp_path / "table2.csv")
     assert (table["test"] == "student").all() and (table["dof"] == 34).all()
     with pytest.raises(ValueError, match="unknown test"):
-        write_report(responses, sessions, tmp_path, test="welch")
+        write_report(responses, sessions, tmp_path, design=design, test="welch")
 
 
 def test_cli_analyze_from_exported_files(synth, monkeypatch, capsys, tmp_path):
@@ -87,11 +89,45 @@ def test_cli_analyze_from_exported_files(synth, monkeypatch, capsys, tmp_path):
         "analyze",
         "--responses",
         str(tmp_path / "responses.csv"),
+        "--protocol",
+        str(SHIPPED),
         "--out",
         str(tmp_path / "out"),
     )
     assert code == 0 and "report.html" in out and BANNER in out
     assert (tmp_path / "out" / "fig8.svg").is_file()
+    # Without the protocol (no protocols.csv beside, no --protocol) the study is unknown: one line.
+    code, _, err = run_haru(
+        monkeypatch,
+        capsys,
+        "analyze",
+        "--responses",
+        str(tmp_path / "responses.csv"),
+        "--out",
+        str(tmp_path / "x"),
+    )
+    assert code == 2 and err.count("\n") == 1 and "protocol is unknown" in err and "--protocol" in err
+
+
+def test_a_session_without_a_stored_protocol_is_refused_in_one_line(responses, tmp_path, monkeypatch, capsys):
+    db = tmp_path / "bare.db"
+    _fill_db(db, responses, protocol=False)
+    code, _, err = run_haru(monkeypatch, capsys, "analyze", "--db", str(db), "--out", str(tmp_path / "o"))
+    assert code == 2 and err.count("\n") == 1
+    assert "18 session(s) analysed have no protocol stored with them" in err and "--protocol" in err
+    # the protocol given by hand is used instead, and the built-in study is never guessed
+    code, out, _ = run_haru(
+        monkeypatch,
+        capsys,
+        "analyze",
+        "--db",
+        str(db),
+        "--protocol",
+        str(SHIPPED),
+        "--out",
+        str(tmp_path / "o"),
+    )
+    assert code == 0 and (tmp_path / "o" / "table2.csv").is_file()
 
 
 def test_cli_analyze_learning_study(synth, monkeypatch, capsys, tmp_path):
@@ -153,12 +189,18 @@ def test_cli_power(monkeypatch, capsys):
     assert code == 0 and "n = 18: power" in out and "n needed for power 0.8: 34" in out
 
 
-def _fill_db(path, responses: pd.DataFrame, statuses: dict[str, str] | None = None) -> None:
+def _fill_db(
+    path, responses: pd.DataFrame, statuses: dict[str, str] | None = None, *, protocol: bool = True
+) -> None:
+    """A database of ``responses``, each session stored with the shipped protocol (or with none)."""
+    from study.definition.protocol import load_protocol
     from study.store.db import open_db
-    from study.store.records import add_participant, record_answer, start_session
+    from study.store.records import add_participant, add_protocol, record_answer, start_session
 
     conn = open_db(path)
     try:
+        shipped = load_protocol(SHIPPED, agents=False)
+        protocol_id = add_protocol(conn, name=shipped.name, yaml_text=shipped.to_yaml()) if protocol else None
         for i, (pid, rows) in enumerate(responses.groupby("participant")):
             sim = pid.startswith("SIM")
             add_participant(conn, participant=pid, demographics={}, consent_time=None, simulated=sim)
@@ -166,7 +208,7 @@ def _fill_db(path, responses: pd.DataFrame, statuses: dict[str, str] | None = No
             sid = start_session(
                 conn,
                 participant=pid,
-                protocol_id=None,
+                protocol_id=protocol_id,
                 order=order,
                 seed=i,
                 simulated=sim,
@@ -243,17 +285,19 @@ def test_only_complete_sessions_are_analysed_from_the_db_and_the_export(response
         assert "SIM007: paused; SIM011: running" in md
 
 
-def test_participants_without_a_complete_session_are_listed_and_left_out(responses, sessions, tmp_path):
+def test_participants_without_a_complete_session_are_listed_and_left_out(
+    responses, sessions, tmp_path, design
+):
     sessions = sessions.copy()
     sessions.loc[sessions["participant"] == "SIM002", "status"] = "abandoned"
     sessions = sessions[sessions["participant"] != "SIM004"]  # no session record at all
-    write_report(responses, sessions, tmp_path)
+    write_report(responses, sessions, tmp_path, design=design)
     assert _n(tmp_path) == {16}
     md = (tmp_path / "report.md").read_text()
     assert "SIM002: abandoned; SIM004: no session record" in md
     everyone_out = sessions.assign(status="abandoned")
     with pytest.raises(ValueError, match="has a complete session"):
-        write_report(responses, everyone_out, tmp_path / "none")
+        write_report(responses, everyone_out, tmp_path / "none", design=design)
 
 
 def test_design_summary_counts_simulated_participants_as_is_simulated_does(synth):

@@ -95,12 +95,12 @@ def responses(synth) -> pd.DataFrame:
 
 
 @pytest.fixture(scope="module")
-def out(synth, responses, tmp_path_factory):
+def out(synth, responses, design, tmp_path_factory):
     """One report without and one with --holm (each takes seconds: written once for the module)."""
     root = tmp_path_factory.mktemp("report")
     sessions = synth.sessions(responses)
-    write_report(responses, sessions, root / "plain", rounds_df=ROUNDS)
-    write_report(responses, sessions, root / "holm", holm=True)
+    write_report(responses, sessions, root / "plain", design=design, rounds_df=ROUNDS)
+    write_report(responses, sessions, root / "holm", design=design, holm=True)
     return root
 
 
@@ -135,11 +135,13 @@ def test_formats_one_rule_for_every_number():
     assert (format_dof(17.0), format_dof(16.4), format_ci(-0.421, 1.4249)) == ("17", "16.40", "[-0.42, 1.42]")
 
 
-def test_the_key_explains_every_abbreviation_of_the_figures_and_tables(page, responses):
+def test_the_key_explains_every_abbreviation_of_the_figures_and_tables(page, responses, design):
     key = _key(page)
     assert "Key to the abbreviations" in page.headings
     ticks = [
-        t.get_text() for ax in fig8(responses, within_subjects(responses)).axes for t in ax.get_xticklabels()
+        t.get_text()
+        for ax in fig8(responses, within_subjects(responses, design), design).axes
+        for t in ax.get_xticklabels()
     ]
     assert ticks == ["Exp", "Int", "Ant", "Ami", "Won", "Ple", "Lik", "Sat"]
     shown = {

@@ -11,8 +11,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from study.definition.instrument import load_instrument
 from study.session.console import Console
-from study.session.instrument import load_instrument
 from study.session.manager import SessionAbandoned, SessionPaused
 
 INSTRUMENT = Path(__file__).resolve().parents[2] / "questionnaires" / "haru_experience.yaml"

@@ -13,7 +13,7 @@ import os
 import sys
 import time
 
-from study.session.protocol import load_protocol
+from study.definition.protocol import load_protocol
 from study.session.registration import register
 from study.session.simulate import SimulatedParticipant
 from study.store.db import open_db

@@ -11,8 +11,8 @@ import os
 import signal
 import sys
 
+from study.definition.protocol import load_protocol, search_roots
 from study.session.manager import SessionRunner
-from study.session.protocol import load_protocol, search_roots
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
 from study.store.db import open_db

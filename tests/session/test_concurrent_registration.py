@@ -13,8 +13,8 @@ from pathlib import Path
 
 from session_helpers import ROOT
 
+from study.definition.protocol import load_protocol
 from study.session.counterbalance import slot_order
-from study.session.protocol import load_protocol
 from study.store import read
 from study.store.db import open_db
 

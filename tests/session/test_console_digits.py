@@ -6,8 +6,8 @@ import io
 
 import pytest
 
+from study.definition.protocol import Demographic
 from study.session.console import Console, _parse_field
-from study.session.protocol import Demographic
 
 AGE = Demographic(id="age", prompt="Age in years", kind="int", min=16, max=99)
 GAMING = Demographic(id="gaming", prompt="Games", kind="choice", choices=("never", "daily"))

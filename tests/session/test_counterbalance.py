@@ -5,8 +5,8 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
+from study.definition.protocol import load_protocol
 from study.session.counterbalance import assign, slot_order
-from study.session.protocol import load_protocol
 from study.session.registration import register, taken_orders
 from study.session.simulate import SimulatedParticipant
 from study.store import read, records

@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 from session_helpers import HARU, ROOT, write_protocol
 
-from study.session.protocol import load_protocol, protocol_from_text
+from study.definition.protocol import load_protocol, protocol_from_text
+from study.definition.schema import SpecError
 from study.session.registration import register
-from study.session.schema import SpecError
 from study.session.simulate import SimulatedParticipant
 from study.store import read
 from study.store.db import StoreError, open_db

@@ -14,9 +14,9 @@ from pathlib import Path
 import pandas as pd
 from session_helpers import ROOT, write_protocol
 
+from study.definition.protocol import load_protocol, portable_agent, search_roots
 from study.game.players import file_sha256
 from study.session.manager import AGENTS_STEP, registered_agents
-from study.session.protocol import load_protocol, portable_agent, search_roots
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
 from study.store import read

@@ -18,8 +18,8 @@ from pathlib import Path
 import pytest
 from session_helpers import HARU, ROOT, write_protocol
 
+from study.definition.protocol import load_protocol
 from study.game.players import file_sha256
-from study.session.protocol import load_protocol
 from study.session.registration import load_agents
 
 

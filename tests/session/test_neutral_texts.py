@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from session_helpers import write_protocol
 
-from study.session.protocol import load_protocol
-from study.session.schema import SpecError
+from study.definition.protocol import load_protocol
+from study.definition.schema import SpecError
 
 
 @pytest.mark.parametrize("model", ["models/m.zip", "models/haru.zip", "models/ma.zip", "models/haru_a.zip"])

@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 from session_helpers import INSTRUMENT, ROOT, write_protocol
 
-from study.session.instrument import load_instrument, parse_answer
-from study.session.protocol import load_protocol
-from study.session.schema import SpecError
+from study.definition.instrument import load_instrument, parse_answer
+from study.definition.protocol import load_protocol
+from study.definition.schema import SpecError
 
 ITEMS = [
     "q1_humanlike", "q2_overall", "q3_continue",

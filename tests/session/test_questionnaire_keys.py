@@ -15,8 +15,8 @@ import pexpect
 import pytest
 from session_helpers import INSTRUMENT, ROOT
 
+from study.definition.instrument import load_instrument, parse_answer
 from study.session.console import Console
-from study.session.instrument import load_instrument, parse_answer
 
 DRIVER = Path(__file__).resolve().with_name("questionnaire_driver.py")
 QUESTION_1 = "Question 1 of 3"
@@ -187,7 +187,7 @@ def test_without_a_terminal_the_review_cuts_a_long_answer_and_reads_any_digits()
 
 
 def test_one_digit_rule():
-    from study.session.instrument import whole_number
+    from study.definition.instrument import whole_number
 
     assert [whole_number(t) for t in ("7", " 12 ", "３", "٣", "०")] == [7, 12, 3, 3, 0]
     assert [whole_number(t) for t in ("²", "①", "Ⅳ", "-1", "+1", "1_0", "4.5", "", "1 2")] == [None] * 9

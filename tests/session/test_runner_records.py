@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 from session_helpers import ROOT, write_protocol
 
+from study.definition.protocol import load_protocol
 from study.session.console import Console
 from study.session.manager import SessionPaused, SessionRunner
-from study.session.protocol import load_protocol
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
 from study.store import read

@@ -14,7 +14,7 @@ import sys
 import pytest
 from session_helpers import HARU, ROOT, write_protocol
 
-from study.session.protocol import load_protocol
+from study.definition.protocol import load_protocol
 from study.store.db import open_db
 from study.store.records import add_participant, add_protocol, start_session
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 from session_helpers import HARU
 
+from study.definition.protocol import load_protocol
 from study.session.manager import AGENTS_STEP, plan
-from study.session.protocol import load_protocol
 from study.session.registration import load_agents
 from study.session.simulate import SimulatedParticipant, simulate_study
 from study.store import read

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from session_helpers import write_protocol
 
+from study.definition.protocol import load_protocol
 from study.game.match import Serve, Trajectory, play_match
 from study.session.console import Console
 from study.session.manager import SessionPaused, SessionRunner, stall_description
-from study.session.protocol import load_protocol
 from study.session.registration import load_agents, register
 from study.session.simulate import STALL_REPLAYS, SimulatedParticipant
 from study.session.status import stalled_total, study_status

@@ -19,11 +19,11 @@ import pytest
 from session_helpers import ROOT, write_protocol
 
 import study.game.window as window_module
+from study.definition.protocol import load_protocol
 from study.game.match import _Columns
 from study.game.window import GameWindow
 from study.session.console import Console
 from study.session.manager import SessionPaused, SessionRunner
-from study.session.protocol import load_protocol
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
 from study.store import read

@@ -29,7 +29,7 @@ def simulated_db(folder: Path, participants: int = 2) -> Path:
     """``haru simulate --participants 2 --points 1`` through the library: a closed, healthy database."""
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
-    from study.session.protocol import load_protocol, search_roots
+    from study.definition.protocol import load_protocol, search_roots
     from study.session.registration import load_agents
     from study.session.simulate import simulate_study
     from study.store.db import open_db

@@ -221,8 +221,8 @@ def test_db_check_recovers_a_round_whose_writer_died(study_db, tmp_path):
 def test_codebook_numbers_rounds_as_the_session_plan_does():
     from pathlib import Path
 
+    from study.definition.protocol import load_protocol
     from study.session.manager import plan
-    from study.session.protocol import load_protocol
     from study.store.export import CODEBOOK
 
     root = Path(__file__).resolve().parents[2]

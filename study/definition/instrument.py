@@ -3,7 +3,9 @@
 An instrument has sections of items; every item is a ``points``-point scale (1..points)
 with labelled ends. Items may be reverse-scored, and several items may be grouped into
 a scale scored as the mean of its (reverse-corrected) items. Item text may hold
-``{haru}``, replaced by the neutral label the participant sees ("Haru A").
+``{haru}``, replaced by the neutral label the participant sees ("Haru A"). Items and
+scales may carry a ``label`` (and items a ``short`` one) for the researcher's tables and
+figures; participants never see them.
 
 ``whole_number`` is the one rule for numbers typed at any prompt: decimal digits only,
 ASCII or another script's (Arabic-Indic, full-width: Unicode category Nd), nothing else
@@ -16,7 +18,7 @@ from pathlib import Path
 
 from pydantic import Field, field_validator, model_validator
 
-from study.session.schema import Strict, parse_yaml, read_yaml, validate
+from study.definition.schema import Strict, parse_yaml, read_yaml, validate
 
 __all__ = [
     "Item",
@@ -41,6 +43,8 @@ class Item(Strict):
     low: str = Field(min_length=1, description="label of answer 1")
     high: str = Field(min_length=1, description="label of the top answer")
     reverse: bool = False
+    label: str = Field(default="", description="the item's name in tables and figures (default: from its id)")
+    short: str = Field(default="", description="its abbreviation on a crowded axis (default: the label)")
 
     def prompt(self, label: str) -> str:
         """The question as the participant reads it, with the neutral Haru label filled in."""
@@ -61,6 +65,9 @@ class Scale(Strict):
 
     id: str = Field(pattern=ID)
     items: tuple[str, ...] = Field(min_length=1)
+    label: str = Field(
+        default="", description="the scale's name in tables and figures (default: from its id)"
+    )
 
 
 class Instrument(Strict):

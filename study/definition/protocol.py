@@ -20,8 +20,8 @@ from typing import Any, Literal
 import yaml
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from study.session.instrument import Instrument, load_instrument
-from study.session.schema import SpecError, Strict, parse_yaml, read_yaml, validate
+from study.definition.instrument import Instrument, load_instrument
+from study.definition.schema import SpecError, Strict, parse_yaml, read_yaml, validate
 
 __all__ = [
     "Demographic",
@@ -106,6 +106,8 @@ class Condition(Strict):
     id: str = Field(pattern=ID)
     agent: str = Field(min_length=1, description="s1, s2, random or a model .zip path")
     note: str = Field(default="", description="for the researcher; never shown to participants")
+    label: str = Field(default="", description="its name in the report, never shown to participants")
+    short: str = Field(default="", description="its name on a figure's axis (default: the label)")
     instruction: str = Field(default="", description="shown to the participant before this condition")
     strategy: Literal["s1", "s2"] | None = Field(
         default=None, description="what simulated participants play here (default: their own strategy)"
