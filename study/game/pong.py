@@ -270,16 +270,18 @@ class PongGame:
     once: one RAM read per frame, the ego state computed at most once per frame.
 
     Seeding: the emulator is seeded when it loads the ROM (ALE's ``random_seed``), and
-    loading takes about 0.1 s. ``PongGame(seed=s)`` loads once, resets the game once
-    and keeps a snapshot of the whole emulator (``cloneSystemState``, its random
-    state included). ``reset()`` and ``reset(s)`` restore that snapshot, which is
-    byte for byte the state PettingZoo's ``reset(seed=s)`` leaves (ROM reloaded, game
-    reset), in well under a millisecond; only a seed other than the loaded one reloads
-    the ROM (and takes a new snapshot). So every game from the same seed starts in the
-    same emulator state however many came before. With ``seed=None`` PettingZoo draws
-    a seed at construction and every ``reset()`` goes back to it. With
-    ``repeat_action_probability`` 0 (PettingZoo's setting) Pong's dynamics do not
-    depend on this seed at all; randomness in a match comes from the players.
+    a load takes about 0.1 s. ``PongGame(seed=s)`` loads it seeded with ``s`` as it is
+    built, resets the game once and keeps a snapshot of the whole emulator
+    (``cloneSystemState``, its random state included) with frame 0's RAM and screen.
+    ``reset()`` and ``reset(s)`` restore that snapshot, which is byte for byte the
+    state PettingZoo's ``reset(seed=s)`` leaves (ROM reloaded, game reset), in well
+    under a millisecond. Only a seed other than the loaded one reloads the ROM (and
+    takes a new snapshot); ``reset()`` after that goes back to the game's own seed, as
+    before. So every game from the same seed starts in the same emulator state however
+    many came before. With ``seed=None`` PettingZoo draws a seed as the game is built
+    and every ``reset()`` goes back to it. With ``repeat_action_probability`` 0
+    (PettingZoo's setting) Pong's dynamics do not depend on this seed at all
+    (``tests/game/test_pong_stepping.py``): randomness in a match comes from the players.
     """
 
     def __init__(self, *, seed: int | None = None, render: bool = False) -> None:

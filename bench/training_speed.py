@@ -1,0 +1,260 @@
+"""Training speed against the emulator's: raw pong_v3, PongEnv and ``train``, ratios in one run.
+
+Prints, in one run on this machine (everything real: the ROM, the scripted players, PPO):
+  - the raw emulator, ``pong_v3.parallel_env(...).unwrapped`` with random actions: frames/s,
+    and decisions/s at frame skip 4 (each action held 4 frames) and 1; and the emulator alone
+    (ALE's C calls on buffers made once, PettingZoo's Python step left out), the ceiling;
+  - ``PongEnv`` (single process, random actions) against Strategy 1/2 at frame skip 4, and its
+    ratio to the raw emulator's decision rate (issue 14's target: at least 0.8);
+  - ``train`` steps/s for ``ppo`` and ``gailhf`` configured as ``haru train METHOD --simulate s1``
+    configures them (ppo: opponent s1, frame skip 4; gailhf: s1/s2, frame skip 1, the simulated
+    S1 evaluator, 4 simulated S1 rounds as demonstrations), with ``--n-envs`` envs, each beside
+    the single-process ``PongEnv`` rate of the same env settings and the ratio (target: 1.0);
+  - the machine (CPUs, model, load average before and after) and the commit.
+
+The single-process ratios are given per second and per CPU second of this process too: on
+a machine shared with other jobs the second is the steadier comparison.
+
+Rates alternate raw and env measurements over ``--rounds`` so that a neighbour's load hits
+both alike; each number is the mean over the rounds. A train run is cut after ``--seconds``
+and its rate counts whole rollout-and-update cycles after the first (which warms up), so
+PPO's gradient steps, D's updates and the BC anchor are in it; periodic evaluation is off.
+
+Usage: ``python bench/training_speed.py [--seconds 10] [--rounds 2] [--n-envs 2]``
+(``--seconds 3 --rounds 1`` is the short run; beside the timed parts it records the
+demonstrations and runs each train's BC warm start, a few minutes on a busy 2-core machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import subprocess
+import time
+import warnings
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from study.game.pong import rom_folder
+from study.learning.config import IMITATION_PPO, PPOConfig, TrainConfig
+from study.learning.data import from_trajectories, serve_timing
+from study.learning.env import EnvConfig, PongEnv
+from study.learning.simulated import record_demonstrations
+from study.learning.train import train
+
+
+def machine() -> str:
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return f"{model}, {os.cpu_count()} CPUs ({usable} usable), Python {platform.python_version()}"
+
+
+def commit() -> str:
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], capture_output=True, text=True).stdout.strip()
+
+    dirty = " + uncommitted changes" if git("status", "--porcelain", "--untracked-files=no") else ""
+    return (git("rev-parse", "--short", "HEAD") or "unknown") + dirty
+
+
+def load() -> str:
+    return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def raw_frames_per_s(seconds: float, frame_skip: int = 4) -> tuple[float, float]:
+    """The unwrapped ParallelAtariEnv with random actions, each held ``frame_skip`` frames."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from pettingzoo.atari import pong_v3
+
+        env = pong_v3.parallel_env(obs_type="ram", auto_rom_install_path=rom_folder(), max_cycles=10**9)
+    env = env.unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    frames, start, cpu = 0, time.perf_counter(), time.process_time()
+    while time.perf_counter() - start < seconds:
+        for a, b in rng.integers(0, 4, (64, 2)):
+            action = {"first_0": int(a), "second_0": int(b)}
+            for _ in range(frame_skip):
+                _, _, terms, _, _ = env.step(action)
+                frames += 1
+            if any(terms.values()):
+                env.reset()  # no seed: no ROM reload
+        elapsed, used = time.perf_counter() - start, time.process_time() - cpu
+    env.close()
+    return frames / elapsed, frames / used
+
+
+def ale_frames_per_s(seconds: float) -> float:
+    """The emulator alone: ALE's ``actMulti`` and ``getRAM`` on buffers made once, random actions."""
+    import ctypes
+
+    from multi_agent_ale_py.ale_python_interface import ale_lib
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from pettingzoo.atari import pong_v3
+
+        env = pong_v3.parallel_env(obs_type="ram", auto_rom_install_path=rom_folder(), max_cycles=10**9)
+    env = env.unwrapped
+    env.reset(seed=0)
+    ale, codes = env.ale.obj, [int(c) for c in env.action_mapping[:4]]
+    actions, rewards, ram = (ctypes.c_int * 2)(), (ctypes.c_int * 2)(), (ctypes.c_ubyte * 128)()
+    rng = np.random.default_rng(0)
+    frames, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for a, b in rng.integers(0, 4, (64, 2)):
+            actions[0], actions[1] = codes[a], codes[b]
+            for _ in range(4):
+                ale_lib.actMulti(ale, actions, rewards)
+                ale_lib.getRAM(ale, ram)
+                frames += 1
+            if ale_lib.game_over(ale):
+                ale_lib.reset_game(ale)
+        elapsed = time.perf_counter() - start
+    env.close()
+    return frames / elapsed
+
+
+def env_decisions_per_s(config: EnvConfig, seconds: float) -> tuple[float, float]:
+    """``PongEnv`` in this process, random actions, resets included: per second and per CPU second."""
+    env = PongEnv(config, seed=0)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    steps, start, cpu = 0, time.perf_counter(), time.process_time()
+    while time.perf_counter() - start < seconds:
+        for a in rng.integers(0, 4, 64):
+            _, _, terminated, truncated, _ = env.step(a)
+            steps += 1
+            if terminated or truncated:
+                env.reset()
+        elapsed, used = time.perf_counter() - start, time.process_time() - cpu
+    env.close()
+    return steps / elapsed, steps / used
+
+
+class _Cycles(BaseCallback):
+    """Timestamps of rollout starts; stops training once ``seconds`` have passed."""
+
+    def __init__(self, seconds: float) -> None:
+        super().__init__()
+        self.seconds = seconds
+        self.marks: list[tuple[float, int]] = []
+
+    def _on_rollout_start(self) -> None:
+        self.marks.append((time.perf_counter(), self.num_timesteps))
+
+    def _on_step(self) -> bool:
+        return time.perf_counter() - self.marks[0][0] < self.seconds
+
+    def rate(self, fallback: float) -> float:
+        if len(self.marks) < 3:  # fewer than one whole cycle after the first
+            return fallback
+        (t1, s1), (t2, s2) = self.marks[1], self.marks[-1]
+        return (s2 - s1) / (t2 - t1)
+
+
+def train_config(method: str, n_envs: int, subproc: bool) -> TrainConfig:
+    """The config ``haru train METHOD --simulate s1`` builds (30,000 steps, seed 0), evaluation off."""
+    if method == "ppo":
+        env, ppo, strategy = EnvConfig(opponents=("s1",), frame_skip=4), PPOConfig(), None
+    else:
+        env, ppo, strategy = EnvConfig(opponents=("s1", "s2"), frame_skip=1), IMITATION_PPO, "s1"
+    return TrainConfig(
+        method=method,
+        steps=30_000,
+        seed=0,
+        n_envs=n_envs,
+        subproc=subproc,
+        env=env,
+        ppo=ppo,
+        feedback_strategy=strategy,
+        eval_every=0,
+    )
+
+
+def train_steps_per_s(config: TrainConfig, demos, seconds: float) -> float:
+    cycles = _Cycles(seconds)
+    result = train(config, demos if config.method != "ppo" else None, callbacks=[cycles])
+    return cycles.rate(result.steps_per_s)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--seconds", type=float, default=10.0, help="seconds per measurement (default 10)")
+    parser.add_argument("--rounds", type=int, default=2, help="alternating rounds of each rate (default 2)")
+    parser.add_argument("--n-envs", type=int, default=2, help="training envs (default 2, as haru train)")
+    parser.add_argument(
+        "--vec", choices=("subproc", "dummy"), default="subproc", help="envs in processes or in this one"
+    )
+    parser.add_argument(
+        "--methods", default="ppo,gailhf", help="methods to time, comma-separated (default ppo,gailhf)"
+    )
+    parser.add_argument("--no-train", action="store_true", help="time the emulator and PongEnv only")
+    args = parser.parse_args()
+    if args.seconds <= 0 or args.rounds < 1 or args.n_envs < 1:
+        parser.error("--seconds must be positive, --rounds and --n-envs at least 1")
+    methods = [] if args.no_train else [m.strip() for m in args.methods.split(",") if m.strip()]
+    for m in methods:
+        if m not in ("ppo", "gail", "gailhf"):
+            parser.error(f"--methods: {m!r} is not ppo, gail or gailhf")
+
+    print(f"machine: {machine()}")
+    print(f"commit {commit()}; {load()} at start")
+    demos = from_trajectories(record_demonstrations("s1", rounds=4, seed=0)) if methods else None
+    configs = {m: train_config(m, args.n_envs, args.vec == "subproc") for m in methods}
+    envs = {"s1/s2, frame skip 4": EnvConfig(opponents=("s1", "s2"), frame_skip=4)}
+    for m, cfg in configs.items():
+        env = cfg.env if m == "ppo" else dataclasses.replace(cfg.env, serve=serve_timing(demos))
+        envs.setdefault(f"as {m} trains ({','.join(env.opponents)}, frame skip {env.frame_skip})", env)
+
+    raw, alone, env_rates = [], [], {name: [] for name in envs}
+    for _ in range(args.rounds):
+        raw.append(raw_frames_per_s(args.seconds))
+        alone.append(ale_frames_per_s(args.seconds))
+        for name, cfg in envs.items():
+            env_rates[name].append(env_decisions_per_s(cfg, args.seconds))
+    frames, frames_cpu = np.mean(raw, axis=0)
+    print(
+        f"raw emulator (unwrapped pong_v3, random)       : {frames:8.0f} frames/s = "
+        f"{frames / 4:6.0f} decisions/s at frame skip 4, {frames:6.0f} at 1 "
+        f"({frames_cpu:.0f} frames per CPU second)"
+    )
+    print(
+        f"emulator alone (ALE calls, no Python wrapper)  : {np.mean(alone):8.0f} frames/s "
+        f"= {np.mean(alone) / frames:.2f}x raw: the ceiling of any Python env"
+    )
+    env_rate = {}
+    for name, cfg in envs.items():
+        rate, rate_cpu = np.mean(env_rates[name], axis=0)
+        env_rate[name] = rate
+        ratio, ratio_cpu = rate * cfg.frame_skip / frames, rate_cpu * cfg.frame_skip / frames_cpu
+        target = " (target >= 0.8)" if name.startswith("s1/s2") else ""
+        print(
+            f"PongEnv {name:40s}: {rate:8.0f} decisions/s = {ratio:.2f}x raw{target}; "
+            f"per CPU second {ratio_cpu:.2f}x"
+        )
+
+    for m, cfg in configs.items():
+        rates = [train_steps_per_s(cfg, demos, args.seconds) for _ in range(args.rounds)]
+        rate = float(np.mean(rates))
+        single = next(v for k, v in env_rate.items() if k.startswith(f"as {m} "))
+        print(
+            f"train {m:6s} ({args.n_envs} {args.vec} envs)                : {rate:8.0f} steps/s = "
+            f"{rate / single:.2f}x PongEnv single-process (target >= 1.0)"
+        )
+    print(f"{load()} at the end")
+
+
+if __name__ == "__main__":
+    main()
