@@ -29,6 +29,7 @@ from study.learning.config import TrainConfig, to_dict
 from study.learning.data import Demonstrations, Feedback, decision_observations, serve_timing
 from study.learning.discriminator import DiscriminatorTrainer
 from study.learning.env import make_vec_env, opponent_factory
+from study.learning.evaluate import EvalConfig
 from study.learning.human_reward import HumanReward
 from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
 
@@ -102,14 +103,19 @@ class _CurveCallback(BaseCallback):
 
 
 def quick_eval(model: PPO, config: TrainConfig) -> dict:
-    """Mean score of a few deterministic rounds against the env's first opponent."""
+    """Mean score of a few deterministic rounds against the env's first opponent.
+
+    Rounds run to the test rounds' frame cap (``EvalConfig``), not the training episodes' shorter
+    one: good players' 5-point rounds outlast a training episode, and a capped round is no score.
+    """
+    cap = max(config.env.max_frames, EvalConfig().max_frames)
     scores = []
     for r in range(config.eval_rounds):
         opp = opponent_factory(config.env.opponents[0], config.env, seed=10_000 + r)
         traj = play_match(
             PolicyActor(model, config.env.frame_skip, serve=config.env.serve, seed=r),
             opp,
-            config=MatchConfig(points=config.env.points, seed=10_000 + r, max_frames=config.env.max_frames),
+            config=MatchConfig(points=config.env.points, seed=10_000 + r, max_frames=cap),
         )
         if traj.status == "complete":  # a capped or stalled round is no score
             left, right = traj.final_score

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from study.game.match import MatchConfig, play_match
 from study.game.players import make_player
 from study.learning.evaluate import EvalConfig, evaluate, round_skill
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_a_capped_round_is_reported_capped_not_scored():
@@ -26,3 +29,16 @@ def test_skill_counts_returns_points_and_serves_for_either_side():
     served = [v for v in t.serves if v.side == "left"]
     assert left["serve_delays"] == [v.delay_frames for v in served]
     assert all(0 < d < 120 for d in left["serve_delays"] + right["serve_delays"])
+
+
+def test_training_evaluations_play_to_the_test_rounds_cap_not_the_episodes():
+    """A round that outlasts a training episode (here 60 frames: no point is that quick) is still scored."""
+    from study.game.players import PolicyPlayer
+    from study.learning.config import TrainConfig
+    from study.learning.env import EnvConfig
+    from study.learning.train import quick_eval
+
+    model = PolicyPlayer(ROOT / "models" / "haru_ppo.zip", background=False).model
+    short = TrainConfig(method="ppo", env=EnvConfig(opponents=("random",), points=1, max_frames=60))
+    out = quick_eval(model, short)
+    assert out["rounds"] == short.eval_rounds and out["mean_score"] is not None
