@@ -17,6 +17,7 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import figures, tables
+from analysis.conditions import comparisons, omnibus
 from analysis.design import StudyDesign, design_from_stored, reverse_scored
 from analysis.formats import NOT_SIGNIFICANT, star_legend
 from analysis.learning_study import curve_summary, table1, table1_tests
@@ -163,10 +164,21 @@ def _user_study(
     turned, reverse_notes = reverse_scored(responses, design)
     cleaned = aggregate_replicates(turned, ["participant", "condition", "item"], "score")
     data = cleaned.data
-    results = within_subjects(data, design, test=test, holm=holm)
+    many = len(design.conditions) > 2
+    if many and test != "paired":
+        raise ValueError(
+            f"--test {test} compares two conditions and protocol {design.name} has "
+            f"{len(design.conditions)}; leave --test out (paired comparisons after the omnibus tests)"
+        )
+    if many:
+        results, omni = comparisons(data, design), omnibus(data, design)
+        tables.write_table2_conditions(results, omni, out, design, simulated=simulated)
+        holm = True  # the pairs are always Holm-corrected within each measure
+    else:
+        results = within_subjects(data, design, test=test, holm=holm)
+        tables.write_table2(results, out, design, simulated=simulated)
     excluded = exclusions(data, design)
     alpha = reliability(data, design)
-    tables.write_table2(results, out, design, simulated=simulated)
     p_column = "p_holm" if holm else "p"
     names = [design.label(c) for c in design.conditions]
     blocks = [Block("h2", f"User study ({design.name}): {' vs '.join(names)}")]
@@ -181,16 +193,35 @@ def _user_study(
     )
     blocks.append(Block("table", df=summary))
     blocks += [Block("p", note) for note in (*reverse_notes, *cleaned.notes)]
-    blocks.append(
-        Block(
-            "p",
-            f"Table II: differences are {names[0]} - {names[1]}; t, dof and p from the "
-            + tables.TEST_NAMES[test]
-            + ", Wilcoxon W and p from the Wilcoxon signed-rank test. "
-            + correction_note(results, holm=holm),
+    if many:
+        pairs = len(design.conditions) * (len(design.conditions) - 1) // 2
+        blocks += [
+            Block(
+                "p",
+                f"Table II: {len(design.conditions)} conditions. Per measure, a one-way repeated-measures "
+                "ANOVA (Mauchly's test of sphericity; Greenhouse-Geisser corrected p) and the Friedman "
+                "test beside it:",
+            ),
+            Block("table", df=tables.omnibus_display(omni, design)),
+            Block(
+                "p",
+                f"Then the {pairs} pairs of conditions per measure: differences are a - b; t, dof and p "
+                "from the paired t-test; p (Holm) Holm-corrected within the measure's pairs "
+                f"(pingouin.pairwise_tests), and the figures' marks use it.",
+            ),
+            Block("table", df=tables.comparisons_display(results, design)),
+        ]
+    else:
+        blocks.append(
+            Block(
+                "p",
+                f"Table II: differences are {names[0]} - {names[1]}; t, dof and p from the "
+                + tables.TEST_NAMES[test]
+                + ", Wilcoxon W and p from the Wilcoxon signed-rank test. "
+                + correction_note(results, holm=holm),
+            )
         )
-    )
-    blocks.append(Block("table", df=tables.table2_display(results, design)))
+        blocks.append(Block("table", df=tables.table2_display(results, design)))
     if len(alpha):
         blocks += [
             Block("p", "Cronbach's alpha of the scales, per condition (95% CI):"),
@@ -236,7 +267,11 @@ def _user_study(
     used += [design.short(m) for m in results["measure"] if design.short(m) in known]
     used += ["n", "M", "SD", "Diff", "95% CI", "t", "dof", "p"]
     used += ["p (Holm)"] if holm else []
-    used += ["d_z", "d_av", "Wilcoxon W", "Wilcoxon p"]
+    if many:
+        used += ["F", "ε (GG)", "p (GG)", "Mauchly p", "Friedman Q", "Friedman p", "d_z", "Wilcoxon W"]
+        used += ["Wilcoxon p (Holm)", *(design.short(c) for c in design.conditions)]
+    else:
+        used += ["d_z", "d_av", "Wilcoxon W", "Wilcoxon p"]
     used += ["α"] if len(alpha) else []
     used += ["*, **, ***", NOT_SIGNIFICANT] if drawn else []
     blocks += [Block("h3", "Key to the abbreviations"), Block("table", df=tables.key_display(used, design))]

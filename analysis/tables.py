@@ -34,6 +34,9 @@ __all__ = [
     "latex_table",
     "table2_display",
     "write_table2",
+    "comparisons_display",
+    "omnibus_display",
+    "write_table2_conditions",
     "alpha_display",
     "game_scores_display",
     "key_display",
@@ -55,7 +58,15 @@ ABBREVIATIONS = {
     "t": "t statistic of the test named in the note",
     "dof": "degrees of freedom",
     "p": "two-sided p value, uncorrected",
-    "p (Holm)": "p value Holm-corrected within the items and within the scales",
+    "p (Holm)": "p value Holm-corrected (two conditions: within the items and within the scales; "
+    "more: within each measure's pairs of conditions)",
+    "Wilcoxon p (Holm)": "Wilcoxon signed-rank p, Holm-corrected within each measure's pairs",
+    "F": "F statistic of the one-way repeated-measures ANOVA",
+    "ε (GG)": "Greenhouse-Geisser epsilon (1: sphericity holds)",
+    "p (GG)": "the ANOVA's p value, Greenhouse-Geisser corrected for non-sphericity",
+    "Mauchly p": "p value of Mauchly's test of sphericity",
+    "Friedman Q": "Friedman test statistic (rank-based, beside the ANOVA)",
+    "Friedman p": "p value of the Friedman test",
     "d_z": "Cohen's d_z: mean difference / SD of the differences",
     "d_av": "Cohen's d_av: mean difference / sqrt((SD1² + SD2²) / 2)",
     "Wilcoxon W": "Wilcoxon signed-rank statistic",
@@ -78,9 +89,13 @@ def measure_label(design: StudyDesign, measure: str) -> str:
 
 def abbreviations(design: StudyDesign) -> dict[str, str]:
     """``ABBREVIATIONS`` plus the study's: each item's short name (where it differs) and ``Diff``."""
-    a, b = design.conditions[0], design.conditions[-1]
     out = {design.short(i): design.label(i) for i in design.items if design.short(i) != design.label(i)}
-    out["Diff"] = f"mean difference, {design.label(a)} minus {design.label(b)}"
+    if len(design.conditions) == 2:
+        a, b = design.conditions
+        out["Diff"] = f"mean difference, {design.label(a)} minus {design.label(b)}"
+    else:
+        out["Diff"] = "mean difference, a minus b (the comparison's first and second condition)"
+        out.update({design.short(c): design.label(c) for c in design.conditions})
     return {**ABBREVIATIONS, **out}
 
 
@@ -175,6 +190,96 @@ def write_table2(
     tex = out / "table2.tex"
     tex.write_text(latex_table(shown, caption=caption, label="tab:table2"), encoding="utf-8")
     return [csv, md, tex]
+
+
+def comparisons_display(results: pd.DataFrame, design: StudyDesign) -> pd.DataFrame:
+    """Table II with k > 2 conditions, for reading: one row per measure and pair of conditions.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``Measure, Comparison, n, M (SD) a, M (SD) b, Diff [95% CI], t, dof, p, p (Holm),
+        d_z, Wilcoxon W, Wilcoxon p (Holm)`` (``analysis.conditions.comparisons``' table).
+    """
+    rows = []
+    for r in results.itertuples(index=False):
+        rows.append(
+            {
+                "Measure": measure_label(design, r.measure),
+                "Comparison": f"{design.short(r.a)} - {design.short(r.b)}",
+                "n": int(r.n),
+                "M (SD) a": format_m_sd(r.mean_a, r.sd_a),
+                "M (SD) b": format_m_sd(r.mean_b, r.sd_b),
+                "Diff [95% CI]": f"{format_stat(r.mean_diff)} {format_ci(r.ci_low, r.ci_high)}",
+                "t": format_stat(r.t),
+                "dof": format_dof(r.dof),
+                "p": format_p(r.p),
+                "p (Holm)": format_p(r.p_holm),
+                "d_z": format_stat(r.cohen_dz),
+                "Wilcoxon W": format_stat(r.wilcoxon_W),
+                "Wilcoxon p (Holm)": format_p(r.wilcoxon_p_holm),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def omnibus_display(omni: pd.DataFrame, design: StudyDesign) -> pd.DataFrame:
+    """The omnibus tests for reading (``analysis.conditions.omnibus``' table).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``Measure, n, F, dof, p, ε (GG), p (GG), Mauchly p, Friedman Q, Friedman p``.
+    """
+    dof = [f"{format_dof(a)}, {format_dof(b)}" for a, b in zip(omni["ddof1"], omni["ddof2"], strict=True)]
+    return pd.DataFrame(
+        {
+            "Measure": [measure_label(design, m) for m in omni["measure"]],
+            "n": [format_count(v) for v in omni["n"]],
+            "F": [format_stat(v) for v in omni["F"]],
+            "dof": dof,
+            "p": [format_p(v) for v in omni["p"]],
+            "ε (GG)": [format_stat(v) for v in omni["eps_gg"]],
+            "p (GG)": [format_p(v) for v in omni["p_gg"]],
+            "Mauchly p": [format_p(v) for v in omni["p_spher"]],
+            "Friedman Q": [format_stat(v) for v in omni["friedman_Q"]],
+            "Friedman p": [format_p(v) for v in omni["friedman_p"]],
+        }
+    )
+
+
+def write_table2_conditions(
+    results: pd.DataFrame, omni: pd.DataFrame, out_dir: str | Path, design: StudyDesign, *, simulated: bool
+) -> list[Path]:
+    """Table II for k > 2 conditions: ``table2.csv`` (a row per comparison), ``table2_omnibus.csv``,
+    ``table2.md`` and ``table2.tex`` written into ``out_dir``; the paths written."""
+    out = Path(out_dir)
+    csv, omni_csv = out / "table2.csv", out / "table2_omnibus.csv"
+    results.assign(simulated=simulated).to_csv(csv, index=False)
+    omni.assign(simulated=simulated).to_csv(omni_csv, index=False)
+    names = ", ".join(design.label(c) for c in design.conditions)
+    caption = (
+        f"{names}: repeated-measures ANOVA (Greenhouse-Geisser corrected) and Friedman test per item "
+        "and scale, then paired t-tests of every pair, Holm-corrected within the measure, with the "
+        "Wilcoxon signed-rank test beside them."
+    )
+    if simulated:
+        caption = f"{BANNER} {caption}"
+    shown, tested = omnibus_display(omni, design), comparisons_display(results, design)
+    head = f"**{BANNER}**\n\n" if simulated else ""
+    md = out / "table2.md"
+    md.write_text(
+        f"{head}Table II. {caption}\n\n{markdown_table(shown)}\n"
+        f"Comparisons (a - b):\n\n{markdown_table(tested)}",
+        encoding="utf-8",
+    )
+    tex = out / "table2.tex"
+    tex.write_text(
+        latex_table(shown, caption=caption, label="tab:table2")
+        + latex_table(tested, caption="Paired comparisons (a - b), Holm-corrected.", label="tab:table2b"),
+        encoding="utf-8",
+    )
+    return [csv, omni_csv, md, tex]
 
 
 def alpha_display(alpha: pd.DataFrame, design: StudyDesign) -> pd.DataFrame:

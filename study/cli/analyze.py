@@ -108,7 +108,7 @@ def _private_outputs(out: Path) -> None:
                 make_private(p)
 
 
-_OUTPUTS = {"table1", "table1_tests", "table2", "fig6", "fig7", "fig8", "report"}
+_OUTPUTS = {"table1", "table1_tests", "table2", "table2_omnibus", "fig6", "fig7", "fig8", "report"}
 
 
 def power(
