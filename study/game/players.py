@@ -250,6 +250,9 @@ class PolicyActor:
         return self.action
 
 
+_LOADING = threading.Lock()  # one model load (and its first imports) at a time
+
+
 class PolicyPlayer(PolicyActor):
     """A PPO model file made by ``haru train``, as a player (see ``PolicyActor``).
 
@@ -264,7 +267,7 @@ class PolicyPlayer(PolicyActor):
     simulated = True
 
     def __init__(
-        self, path: str | Path, *, deterministic: bool = True, background: bool = True, seed: int | None = 0
+        self, path: str | Path, *, deterministic: bool = True, background: bool = False, seed: int | None = 0
     ) -> None:
         self.path = Path(path)
         if not self.path.is_file():
@@ -297,8 +300,10 @@ class PolicyPlayer(PolicyActor):
         self._error: BaseException | None = None
         self.count, self.action = 0, int(Action.NOOP)
         self.prev = self.prev2 = None
-        # torch and stable-baselines3 take seconds to import: load in the background, so a
-        # session's first screens appear at once; the first round waits for it in reset().
+        # ``background=True`` loads in a thread (torch takes seconds to import). Off by default:
+        # two threads importing torch, gymnasium or stable-baselines3 at once can fail with
+        # "partially initialized module" (seen in 'haru evaluate' on a loaded machine), so loads
+        # are also serialised by ``_LOADING``. A session loads its models before consent anyway.
         self._loader = threading.Thread(target=self._load, name=f"load {self.path.name}", daemon=True)
         self._loader.start()
         if not background:
@@ -307,9 +312,10 @@ class PolicyPlayer(PolicyActor):
 
     def _load(self) -> None:
         try:
-            from study.game.policy_file import load_policy
+            with _LOADING:
+                from study.game.policy_file import load_policy
 
-            self._model = load_policy(self.path, self.meta)
+                self._model = load_policy(self.path, self.meta)
         except Exception as exc:  # reported in the caller's thread by ``model``, after the file's name
             self._error = ModelFileError(getattr(exc, "why", exc))
 

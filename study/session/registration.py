@@ -256,7 +256,7 @@ def load_agents(
         except ValueError as exc:
             raise ValueError(f"{where}: condition '{cond.id}' agent: {exc}") from None
         agents[cond.id] = Agent(player, cond.agent, getattr(player, "sha256", None), stored_path)
-    for cid, agent in agents.items():  # the models load in the background together: wait for each
+    for cid, agent in agents.items():  # each model is loaded and checked here, before consent
         if isinstance(agent.player, PolicyPlayer):
             try:
                 _ = agent.player.model

@@ -136,6 +136,18 @@ def test_policy_player_checks_files_at_once_and_reports_a_bad_model_before_the_r
     with pytest.raises(ModelFileError, match="changed since it was made"):
         PolicyPlayer(model)
     (tmp_path / "broken.json").write_text(json.dumps({"sha256": file_sha256(model)}))
-    player = PolicyPlayer(model)  # files check out; the (slow) load runs in the background
+    player = PolicyPlayer(model, background=True)  # files check out; the slow load runs in a thread
     with pytest.raises(ModelFileError, match="could not be loaded as a PPO model"):
         player.reset()  # ... and a round's reset reports its failure before play starts
+
+
+def test_policy_player_loads_at_once_by_default_and_reports_a_bad_model_then(tmp_path):
+    import json
+
+    from study.game.players import ModelFileError, PolicyPlayer, file_sha256
+
+    model = tmp_path / "broken.zip"
+    model.write_bytes(b"not a zip at all")
+    (tmp_path / "broken.json").write_text(json.dumps({"sha256": file_sha256(model)}))
+    with pytest.raises(ModelFileError, match="could not be loaded as a PPO model"):
+        PolicyPlayer(model)  # no thread racing the caller's imports

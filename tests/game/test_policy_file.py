@@ -104,7 +104,7 @@ def test_haru_evaluate_plays_a_model_poisoned_outside_the_weights_without_runnin
 
 def test_payload_in_the_weights_is_refused_unrun_in_one_line(tmp_path):
     path, marker = _poisoned(tmp_path, ("policy.pth",))
-    player = PolicyPlayer(path)
+    player = PolicyPlayer(path, background=True)
     with pytest.raises(ModelFileError) as err:
         player.reset()
     message = str(err.value)
