@@ -94,6 +94,9 @@ def train_cmd(
         "who acts every frame; 4 for ppo)",
     ),
     points: int = typer.Option(5, "--points", help="points that end a training episode"),
+    init: Path | None = typer.Option(
+        None, "--init", help="continue from this model's policy (made by 'haru train', same method)"
+    ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
 ) -> None:
     """Train Haru by GAIL, GAILHF or self-learned PPO and save the model with its sidecar."""
@@ -121,6 +124,7 @@ def train_cmd(
         n_envs=n_envs,
         env=EnvConfig(opponents=opponents, frame_skip=frame_skip, points=points),
         feedback_strategy=strategy if method == "gailhf" else None,
+        init=str(init) if init is not None else None,
         **({"ppo": IMITATION_PPO} if method != "ppo" else {}),
     )
     if method == "gailhf" and strategy is None and (fb is None or len(fb.values) == 0):
@@ -139,6 +143,10 @@ def train_cmd(
     if strategy is not None and method == "gailhf":
         note = {**note, "feedback": f"simulated evaluator ({strategy})", "simulated": True}
     note["opponents"] = list(opponents)
+    if init is not None:
+        from study.game.players import file_sha256
+
+        note["init"] = {"model": str(init), "sha256": file_sha256(init)}
     command = "haru " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else ""
     meta = save_model(result, out, name=out.stem, data=note, command=command)
     write_curve_csv(out.with_suffix(".csv"), result.curve, method=method, strategy=simulate or "-", seed=seed)

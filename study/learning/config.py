@@ -72,6 +72,7 @@ class TrainConfig:
     feedback_strategy: str | None = None  # simulated evaluator's strategy; None: no online feedback
     eval_every: int = 10_000  # steps between periodic evaluations
     eval_rounds: int = 2
+    init: str | None = None  # a model made by 'haru train' whose policy weights training starts from
 
     def evaluator_rate(self) -> float:
         """The evaluator's label rate: given, or one that spends the budget in about the first

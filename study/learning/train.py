@@ -38,6 +38,7 @@ __all__ = [
     "behaviour_clone",
     "train",
     "save_model",
+    "start_from",
     "record_run",
     "write_curve_csv",
     "quick_eval",
@@ -221,7 +222,9 @@ def _train_on(
         verbose=0,
     )
     result = TrainResult(model=model, config=config)
-    if demo_pairs is not None and config.bc is not None:
+    if config.init is not None:
+        start_from(model, config)
+    if demo_pairs is not None and config.bc is not None and config.init is None:
         t0 = time.perf_counter()
         result.bc_accuracy = behaviour_clone(
             model,
@@ -241,6 +244,25 @@ def _train_on(
     if reward_env is not None:
         result.feedback_labels = reward_env.labels_given
     return result
+
+
+def start_from(model: PPO, config: TrainConfig) -> None:
+    """Copy the policy of model file ``config.init`` into ``model`` (verified as ``PolicyPlayer`` loads).
+
+    Its network and frame skip must be this run's; the value head comes along, the optimizer
+    starts fresh. The behaviour-cloning warm start is skipped: the weights are the start.
+    """
+    from study.game.players import PolicyPlayer
+
+    source = PolicyPlayer(config.init)
+    arch = list(source.meta.get("config", {}).get("ppo", {}).get("net_arch", []))
+    if arch != list(config.ppo.net_arch) or source.frame_skip != config.env.frame_skip:
+        raise ValueError(
+            f"--init {config.init}: its net {arch} at frame skip {source.frame_skip} is not this run's "
+            f"{list(config.ppo.net_arch)} at frame skip {config.env.frame_skip}"
+            "; give a model of the same method"
+        )
+    model.policy.load_state_dict(source.model.state_dict())
 
 
 def save_model(

@@ -68,6 +68,24 @@ def test_save_and_load_give_the_same_actions_and_a_changed_file_is_refused(tmp_p
         PolicyPlayer(path)
 
 
+def test_init_starts_from_the_saved_policy_and_refuses_another_net(tmp_path, s1_demos):
+    first = train(_tiny("ppo", steps=128), s1_demos)
+    path = tmp_path / "first.zip"
+    save_model(first, path, name="first", data={}, command="test")
+    config = dataclasses.replace(_tiny("ppo", steps=128), init=str(path), seed=5)
+    again = train(dataclasses.replace(config, steps=1))  # one rollout of 128 steps, then one update
+    fresh = train(dataclasses.replace(config, init=None, steps=1))
+    start = first.model.policy.state_dict()
+
+    def distance(result) -> float:
+        return max(float((p - start[k]).abs().max()) for k, p in result.model.policy.state_dict().items())
+
+    assert distance(again) < 0.05 < distance(fresh)  # one update from the saved weights, not seed 5's
+    wide = dataclasses.replace(config, ppo=PPOConfig(net_arch=(128, 128), n_steps=128, batch_size=64))
+    with pytest.raises(ValueError, match="is not this run's"):
+        train(wide)
+
+
 def test_evaluation_scores_equal_the_games(s1_demos):
     result = train(_tiny("ppo", steps=256), s1_demos)
     haru = PolicyActor(result.model, 4)
