@@ -57,7 +57,7 @@ def analyze(
         )
     from analysis.design import design_from_file
     from analysis.load import read_curves_csv, read_scores_csv
-    from analysis.report import report_from_db, report_from_files
+    from analysis.sources import report_from_db, report_from_files
     from study.store.db import explain
     from study.store.files import private_files
 
@@ -69,7 +69,7 @@ def analyze(
         _private_outputs(out)
         try:
             if db is not None:
-                path = report_from_db(
+                report = report_from_db(
                     db,
                     out,
                     test=test,
@@ -80,7 +80,7 @@ def analyze(
                     include_incomplete=include_incomplete,
                 )
             else:
-                path = report_from_files(
+                report = report_from_files(
                     out,
                     responses=responses,
                     scores=scores,
@@ -92,8 +92,8 @@ def analyze(
                 )
         except sqlite3.Error as exc:  # one line, never a traceback (a damaged file is refused on open)
             raise explain(exc, str(db), "cannot read") from exc
-    banner = "SIMULATED DATA" in path.read_text(encoding="utf-8")
-    typer.echo(f"wrote {path} ({time.perf_counter() - start:.1f} s){'  [SIMULATED DATA]' if banner else ''}")
+    path, banner = report.path, "  [SIMULATED DATA]" if report.simulated else ""
+    typer.echo(f"wrote {path} ({time.perf_counter() - start:.1f} s){banner}")
     for name in sorted(p.name for p in path.parent.iterdir() if p.stem in _OUTPUTS):
         typer.echo(f"  {path.parent / name}")
 

@@ -26,7 +26,7 @@ def demo(
     and the report (Table II, Fig 7, Fig 8) are written under --out, which is
     replaced on each run.
     """
-    from analysis.report import report_from_db
+    from analysis.sources import report_from_db
     from study.definition.protocol import load_protocol, search_roots
     from study.session.registration import load_agents
     from study.session.simulate import simulate_study
@@ -54,7 +54,7 @@ def demo(
         f"exported {len(files)} files to {out / 'export'}"
     )
     report = report_from_db(db, out / "report")
-    print(f"report (SIMULATED DATA): {report.resolve().as_uri()}")
+    print(f"report (SIMULATED DATA): {report.path.resolve().as_uri()}")
 
 
 def register(app: typer.Typer) -> None:

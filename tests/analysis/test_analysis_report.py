@@ -9,7 +9,8 @@ import pandas as pd
 import pytest
 
 from analysis.load import is_simulated, read_sessions_csv
-from analysis.report import report_from_db, report_from_files, write_report
+from analysis.report import write_report
+from analysis.sources import report_from_db, report_from_files
 from study.cli import main
 
 BANNER = "SIMULATED DATA"
@@ -25,8 +26,9 @@ def run_haru(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
 
 
 def test_write_report_outputs_and_banner(responses, sessions, tmp_path, design):
-    path = write_report(responses, sessions, tmp_path / "out", design=design, holm=True)
-    out = path.parent
+    report = write_report(responses, sessions, tmp_path / "out", design=design, holm=True)
+    path, out = report.path, report.path.parent
+    assert report.simulated
     assert path.name == "report.html"
     for name in (
         "table2.csv",
@@ -51,14 +53,16 @@ def test_write_report_outputs_and_banner(responses, sessions, tmp_path, design):
 
 def test_no_banner_for_people_but_banner_for_any_simulated(synth, tmp_path, design):
     people = synth.responses(n=8, prefix="P")
-    path = write_report(people, synth.sessions(people, simulated=False), tmp_path / "a", design=design)
-    assert BANNER not in path.read_text() and BANNER not in (tmp_path / "a" / "report.md").read_text()
+    report = write_report(people, synth.sessions(people, simulated=False), tmp_path / "a", design=design)
+    assert not report.simulated  # the flag comes from the data, the banner follows it
+    assert BANNER not in report.path.read_text() and BANNER not in (tmp_path / "a" / "report.md").read_text()
     mixed = pd.concat([people, synth.responses(n=1, prefix="SIM")])
-    assert BANNER in write_report(mixed, None, tmp_path / "b", design=design).read_text()
+    report = write_report(mixed, None, tmp_path / "b", design=design)
+    assert report.simulated and BANNER in report.path.read_text()
     flagged = synth.sessions(people, simulated=False)
     flagged.loc[0, "simulated"] = True
     assert is_simulated(people, flagged)
-    assert BANNER in write_report(people, flagged, tmp_path / "c", design=design).read_text()
+    assert BANNER in write_report(people, flagged, tmp_path / "c", design=design).path.read_text()
 
 
 def test_report_lists_exclusions_and_replicates(responses, sessions, tmp_path, design):
@@ -230,8 +234,8 @@ def _fill_db(
 def test_report_from_db_matches_exported_files(responses, tmp_path, monkeypatch, capsys):
     db = tmp_path / "study.db"
     _fill_db(db, responses)
-    path = report_from_db(db, tmp_path / "from_db")
-    assert BANNER in path.read_text()
+    report = report_from_db(db, tmp_path / "from_db")
+    assert report.simulated and BANNER in report.path.read_text()
     md = (tmp_path / "from_db" / "report.md").read_text()
     assert "order imitated>self_learned | 9" in md and "status complete | 18" in md
     from study.store.db import open_db
@@ -302,7 +306,7 @@ def test_participants_without_a_complete_session_are_listed_and_left_out(
 
 def test_design_summary_counts_simulated_participants_as_is_simulated_does(synth):
     from analysis.load import simulated_participants
-    from analysis.report import design_summary
+    from analysis.sections import design_summary
 
     people = synth.responses(n=4, prefix="P")
     sessions = synth.sessions(people, simulated=False)
