@@ -80,10 +80,11 @@ def run(
     fullscreen: bool = typer.Option(False, help="Open the game window full screen."),
 ) -> None:
     """Register a participant and run their whole session: consent, rounds, questionnaires."""
+    from study.definition.ids import check_participant_id
     from study.definition.protocol import load_protocol, search_roots
     from study.session.console import Console
     from study.session.manager import SessionAbandoned, SessionPaused, SessionRunner
-    from study.session.registration import ParticipantExists, check_participant_id, load_agents
+    from study.session.registration import ParticipantExists, load_agents
     from study.store import read
     from study.store.db import open_db
 

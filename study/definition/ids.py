@@ -1,12 +1,65 @@
-"""The one rule for simulated participants' ids, read by the session, the store and the analysis."""
+"""The one rule for participant ids, real and simulated, read by the session, the store and the analysis.
+
+A real participant's id is a pseudonymous code matching the protocol's
+``participant_id_pattern`` in full (``PARTICIPANT_ID_PATTERN`` by default, e.g. ``P07``).
+A simulated participant's id starts with ``SIM`` in any case (``SIM01``, ``sim07``) and
+only theirs does; ``haru simulate`` makes them as ``simulated_id(n)``.
+"""
 
 from __future__ import annotations
 
-__all__ = ["SIMULATED_PREFIX", "is_simulated_id"]
+import re
+
+__all__ = [
+    "SIMULATED_PREFIX",
+    "PARTICIPANT_ID_PATTERN",
+    "is_simulated_id",
+    "simulated_id",
+    "simulated_number",
+    "check_participant_id",
+]
 
 SIMULATED_PREFIX = "SIM"
+PARTICIPANT_ID_PATTERN = r"[A-Z]{1,4}[0-9]{1,4}"
 
 
 def is_simulated_id(participant: str) -> bool:
     """True for a simulated participant's id: it starts with SIM, in any case (SIM01, sim01)."""
     return str(participant)[: len(SIMULATED_PREFIX)].upper() == SIMULATED_PREFIX
+
+
+def simulated_id(number: int, width: int = 2) -> str:
+    """The simulated participant id numbered ``number``, zero-padded to ``width`` digits (SIM01)."""
+    return f"{SIMULATED_PREFIX}{int(number):0{width}d}"
+
+
+def simulated_number(participant: str) -> int | None:
+    """The number of a simulated id (``SIM07`` and ``sim07`` give 7); None for any other id."""
+    rest = str(participant)[len(SIMULATED_PREFIX) :]
+    return int(rest) if is_simulated_id(participant) and rest.isascii() and rest.isdigit() else None
+
+
+def check_participant_id(participant: str, *, simulated: bool, pattern: str | None = None) -> None:
+    """Refuse an id that is empty, not a pseudonymous code, or claims the wrong simulated flag.
+
+    A real participant's id must match ``pattern`` (the protocol's ``participant_id_pattern``)
+    in full; without one (the store, or before the protocol is loaded) only the simulated rule
+    is checked. Raises ``ValueError`` with one line saying what to use instead.
+    """
+    if not isinstance(participant, str) or not participant.strip():
+        raise ValueError(f"participant id {participant!r} must be a non-empty text id such as P07")
+    if pattern is not None and not simulated and not re.fullmatch(pattern, participant):
+        rule = (
+            "1 to 4 capital letters then 1 to 4 digits, e.g. P07"
+            if pattern == PARTICIPANT_ID_PATTERN
+            else f"an id matching the protocol's participant_id_pattern {pattern}"
+        )
+        raise ValueError(
+            f"participant id {participant[:40]!r} is not a pseudonymous code; use {rule} (never a name)"
+        )
+    if is_simulated_id(participant) != simulated:
+        which = "start with SIM" if simulated else "must not start with SIM (kept for simulated participants)"
+        raise ValueError(
+            f"participant id {participant[:40]!r}: ids of {'simulated' if simulated else 'real'} "
+            f"participants {which}"
+        )

@@ -20,6 +20,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
+from study.definition.ids import PARTICIPANT_ID_PATTERN
 from study.definition.instrument import Instrument, load_instrument
 from study.definition.schema import SpecError, Strict, parse_yaml, read_yaml, validate
 
@@ -36,14 +37,12 @@ __all__ = [
     "search_roots",
     "SCRIPTED_AGENTS",
     "portable_agent",
-    "PARTICIPANT_ID_PATTERN",
 ]
 
 ID = r"^[a-z][a-z0-9_]*$"
 SCRIPTED_AGENTS = ("s1", "s2", "random")
 # Prefixes that reveal a method wherever a word starts with them (imitat: imitated, imitation).
 REVEALING = ("gailhf", "gail", "ppo", "imitat", "self-learn", "self learn", "self_learn", "reinforcement")
-PARTICIPANT_ID_PATTERN = r"[A-Z]{1,4}[0-9]{1,4}"
 # What a participant_id_pattern must never accept: names and contact details.
 NAME_LIKE_IDS = (
     "Jane", "JANE", "JohnSmith", "John_Smith", "Smith-John", "John Smith", "j.smith",

@@ -14,7 +14,6 @@ a person, a simulated participant for ``haru simulate``; both go through this co
 from __future__ import annotations
 
 import contextlib
-import json
 import shlex
 import sqlite3
 from collections.abc import Callable
@@ -39,13 +38,14 @@ __all__ = [
     "SessionAbandoned",
     "plan",
     "SessionRunner",
-    "AGENTS_STEP",
-    "agents_record",
+    "agent_records",
     "registered_agents",
     "STALLED",
+    "RESTORE",
     "stall_description",
 ]
 
+RESTORE = "restore the file the session started with"
 STALLED = " stalled: "  # marks the description ``replay_interrupted`` gets for a stalled round
 
 
@@ -107,23 +107,16 @@ class Agent:
     path: str = ""
 
 
-AGENTS_STEP = "agents="
-
-
-def agents_record(agents: dict[str, Agent]) -> str:
-    """The session step that keeps each condition's loaded agent (path and sha256) from registration."""
-    payload = {cid: {"path": a.path or a.spec, "sha256": a.sha256} for cid, a in sorted(agents.items())}
-    return AGENTS_STEP + json.dumps(payload, sort_keys=True)
+def agent_records(agents: dict[str, Agent]) -> dict[str, dict[str, str | None]]:
+    """What the store keeps of each condition's loaded agent at registration: its path and sha256."""
+    return {cid: {"path": a.path or a.spec, "sha256": a.sha256} for cid, a in sorted(agents.items())}
 
 
 def registered_agents(conn: sqlite3.Connection, session_id: int) -> dict[str, dict[str, Any]] | None:
     """``{condition: {"path", "sha256"}}`` stored when the session was registered; None if not stored."""
     from study.store import read
 
-    for step in read.session_steps(conn, session_id):
-        if step.startswith(AGENTS_STEP):
-            return dict(json.loads(step[len(AGENTS_STEP) :]))
-    return None
+    return read.agents_for(conn, session_id)
 
 
 class Frontend(TypingProtocol):
@@ -226,28 +219,22 @@ class SessionRunner:
         self._check_models()
 
     def _check_models(self) -> None:
+        """Refuse agents whose sha256 is not the one registered, or the one the session's rounds played."""
+        from study.game.model_check import check_sha256
+        from study.store.lookups import round_models
+
         for cid, stored in (registered_agents(self.conn, self.session.id) or {}).items():
             agent = self.agents.get(cid)
-            if agent is not None and agent.sha256 != stored.get("sha256"):
-                raise ValueError(
-                    f"condition '{cid}': the agent {agent.path or agent.spec} "
-                    f"(sha256 {str(agent.sha256)[:12]}) is not the one registered with this session "
-                    f"({stored.get('path')}, sha256 {str(stored.get('sha256'))[:12]}); "
-                    "restore the file the session started with"
+            if agent is not None:
+                name = f"condition '{cid}': the agent {agent.path or agent.spec}"
+                check_sha256(
+                    name, agent.sha256, stored.get("sha256"), since="the session was registered", fix=RESTORE
                 )
-        rows = self.conn.execute(
-            "SELECT DISTINCT condition, model_sha256 FROM rounds "
-            "WHERE session_id = ? AND model_sha256 IS NOT NULL",
-            (self.session.id,),
-        )
-        for row in rows:
-            agent = self.agents.get(row["condition"])
-            if agent is not None and agent.sha256 != row["model_sha256"]:
-                raise ValueError(
-                    f"the model {agent.spec} changed since this session began "
-                    f"(sha256 {str(agent.sha256)[:12]} "
-                    f"!= {row['model_sha256'][:12]}); restore the file the session started with"
-                )
+        for condition, played in round_models(self.conn, self.session.id):
+            agent = self.agents.get(condition)
+            if agent is not None:
+                name = f"the model {agent.spec}"
+                check_sha256(name, agent.sha256, played, since="this session began", fix=RESTORE)
 
     def remaining(self) -> list[Step]:
         """The steps not yet done, in order."""
@@ -259,7 +246,7 @@ class SessionRunner:
     def run(self) -> None:
         """Do every remaining step; the session ends ``complete``, ``paused`` or ``abandoned``."""
         from study.store import records
-        from study.store.db import StoreError, db_path
+        from study.store.db import StoreError, busy_timeout, db_path
 
         step: Step | None = None
         who = self.session.participant
@@ -281,11 +268,9 @@ class SessionRunner:
                 f"Continue with: {resume}"
             ) from None
         except StoreError as exc:  # the store refused a write (locked, disk full, read-only)
-            waited = self.conn.execute("PRAGMA busy_timeout").fetchone()[0]
-            self.conn.execute("PRAGMA busy_timeout = 1000")  # a lock was waited for once already
-            with contextlib.suppress(StoreError):  # that write may be refused too; resume needs no mark
+            # A lock was waited for once already; that write may be refused too (resume needs no mark).
+            with busy_timeout(self.conn, 1.0), contextlib.suppress(StoreError):
                 records.set_session_status(self.conn, self.session.id, "paused")
-            self.conn.execute(f"PRAGMA busy_timeout = {int(waited)}")
             where = step.describe(self.protocol) if step is not None else "the start"
             raise SessionPaused(
                 f"{exc}; {who}'s session is paused at {where}; nothing acknowledged was lost; "
@@ -369,10 +354,10 @@ class SessionRunner:
     def _close_round(self, round_id: int, recorder: Any) -> str:
         """Mark a round that did not end properly interrupted, never left running; its stored status."""
         from study.store import records
+        from study.store.lookups import round_state
 
-        row = self.conn.execute(
-            "SELECT status, score_left, score_right FROM rounds WHERE id = ?", (round_id,)
-        ).fetchone()
+        row = round_state(self.conn, round_id)
+        assert row is not None  # the round was stored by ``_round`` just before
         if row["status"] == "running":
             close = getattr(recorder, "close", None)  # a recorder whose match never ran: stop its writer
             if close is not None:
@@ -392,12 +377,11 @@ class SessionRunner:
         if agent.sha256 is None:
             return None
         from study.store import records
+        from study.store.lookups import model_id_for
 
-        row = self.conn.execute(
-            "SELECT id FROM models WHERE sha256 = ? ORDER BY id LIMIT 1", (agent.sha256,)
-        ).fetchone()
-        if row is not None:
-            return int(row[0])
+        known = model_id_for(self.conn, agent.sha256)
+        if known is not None:
+            return known
         meta = dict(getattr(agent.player, "meta", {}) or {})
         kind = next((str(meta[k]) for k in ("kind", "method") if str(meta.get(k, "")) in _MODEL_KINDS), "ppo")
         return records.add_model(

@@ -8,14 +8,12 @@ participant's unfinished session and its stored protocol for resuming; and
 
 from __future__ import annotations
 
-import re
 import secrets
 import sqlite3
 from pathlib import Path
 
-from study.definition.ids import is_simulated_id
+from study.definition.ids import check_participant_id
 from study.definition.protocol import (
-    PARTICIPANT_ID_PATTERN,
     SCRIPTED_AGENTS,
     Protocol,
     check_agents,
@@ -25,17 +23,17 @@ from study.definition.protocol import (
 )
 from study.session.counterbalance import TAKING_STATUSES, assign
 from study.session.manager import (
+    RESTORE,
     Agent,
     Frontend,
     Session,
     SessionAbandoned,
-    agents_record,
+    agent_records,
     registered_agents,
 )
 
 __all__ = [
     "ParticipantExists",
-    "check_participant_id",
     "taken_orders",
     "register",
     "existing_message",
@@ -49,42 +47,11 @@ class ParticipantExists(ValueError):
     """The participant id already has a session in this database."""
 
 
-def check_participant_id(participant: str, *, simulated: bool, pattern: str | None = None) -> None:
-    """Refuse ids that are not pseudonymous codes, or that claim the wrong simulated flag.
-
-    A real participant's id must match ``pattern`` (the protocol's ``participant_id_pattern``)
-    in full; without one (before the protocol is loaded) only the simulated rule is checked.
-    Whether an id is a simulated one is ``study.definition.ids.is_simulated_id``, the rule the
-    store holds every participant to; simulated ids are made by ``haru simulate``.
-    """
-    participant = participant if isinstance(participant, str) else ""
-    if pattern is not None and not simulated and not re.fullmatch(pattern, participant):
-        rule = (
-            "1 to 4 capital letters then 1 to 4 digits, e.g. P07"
-            if pattern == PARTICIPANT_ID_PATTERN
-            else f"an id matching the protocol's participant_id_pattern {pattern}"
-        )
-        raise ValueError(
-            f"participant id {participant[:40]!r} is not a pseudonymous code; use {rule} (never a name)"
-        )
-    if is_simulated_id(participant) != simulated:
-        which = "start with SIM" if simulated else "must not start with SIM (kept for simulated participants)"
-        raise ValueError(
-            f"participant id {participant[:40]!r}: ids of {'simulated' if simulated else 'real'} "
-            f"participants {which}"
-        )
-
-
 def taken_orders(conn: sqlite3.Connection, protocol_name: str) -> list[tuple[str, ...]]:
     """Orders held by this protocol's sessions that are complete or in progress (abandoned ones are free)."""
-    import json
+    from study.store import lookups
 
-    rows = conn.execute(
-        "SELECT s.condition_order FROM sessions s JOIN protocols p ON p.id = s.protocol_id "
-        f"WHERE p.name = ? AND s.status IN ({','.join('?' * len(TAKING_STATUSES))}) ORDER BY s.id",
-        (protocol_name, *TAKING_STATUSES),
-    )
-    return [tuple(json.loads(r[0])) for r in rows]
+    return lookups.taken_orders(conn, protocol_name, TAKING_STATUSES)
 
 
 def register(
@@ -150,7 +117,7 @@ def register(
         )
         records.log_step(conn, session_id, f"registered:slot={assignment.slot}")
         if agents is not None:
-            records.log_step(conn, session_id, agents_record(agents))
+            records.add_agents(conn, session_id, agent_records(agents))
     return Session(session_id, participant, assignment.order, session_seed, simulated, protocol_id)
 
 
@@ -166,12 +133,12 @@ def existing_message(participant: str, status: str) -> str:
 
 def open_session(conn: sqlite3.Connection, participant: str) -> tuple[Session, Protocol]:
     """The participant's unfinished session and its stored protocol, for resuming."""
-    from study.store import read
+    from study.store import lookups, read
     from study.store.db import db_path
 
     row = read.session_for(conn, participant)
     if row is None:
-        known = [r[0] for r in conn.execute("SELECT participant FROM sessions ORDER BY id DESC LIMIT 5")]
+        known = lookups.recent_participants(conn, 5)
         hint = f" (latest: {', '.join(known)})" if known else " (it has no sessions yet)"
         raise ValueError(
             f"no participant {participant!r} in {db_path(conn)}{hint}; check the id and --db, "
@@ -179,23 +146,19 @@ def open_session(conn: sqlite3.Connection, participant: str) -> tuple[Session, P
         )
     if row["status"] in ("complete", "abandoned"):
         raise ValueError(f"{participant}'s session is {row['status']}; there is nothing to resume")
-    live = conn.execute(
-        "SELECT writer_pid, writer_start FROM rounds WHERE session_id = ? AND status = 'running'",
-        (row["id"],),
-    ).fetchall()
     from study.store.recovery import process_alive, recover_interrupted
 
-    if any(r["writer_pid"] and process_alive(int(r["writer_pid"]), r["writer_start"]) for r in live):
+    live = lookups.running_writers(conn, row["id"])
+    if any(pid and process_alive(int(pid), start) for pid, start in live):
         raise ValueError(
             f"{participant}'s session is being played right now by another haru process; end that first"
         )
     recover_interrupted(conn)
-    text = conn.execute(
-        "SELECT name, yaml_text FROM protocols WHERE id = ?", (row["protocol_id"],)
-    ).fetchone()
-    if text is None:
+    stored = lookups.stored_protocol(conn, row["protocol_id"])
+    if stored is None:
         raise ValueError(f"{participant}'s session has no stored protocol; it cannot be resumed")
-    protocol = protocol_from_text(text["yaml_text"], f"stored protocol {text['name']!r}", stored=True)
+    name, yaml_text = stored
+    protocol = protocol_from_text(yaml_text, f"stored protocol {name!r}", stored=True)
     session = Session(
         int(row["id"]),
         participant,
@@ -225,7 +188,8 @@ def load_agents(
     is refused. Each agent's ``path`` is relative (``protocol.portable_agent``): what is stored
     names no home folder; ``roots`` find it again.
     """
-    from study.game.players import ModelFileError, PolicyPlayer, file_sha256, make_player
+    from study.game.model_check import verify_file
+    from study.game.players import ModelFileError, PolicyPlayer, make_player
 
     where = source or protocol.name
     registered = registered or {}
@@ -244,13 +208,10 @@ def load_agents(
         stored_path = portable_agent(lookup.condition(cond.id).agent, spec, roots)
         stored = registered.get(cond.id, {}).get("sha256")
         if stored is not None and spec not in SCRIPTED_AGENTS:
-            now = file_sha256(spec)
-            if now != stored:
-                raise ValueError(
-                    f"{where}: condition '{cond.id}' agent: the model {spec} changed since the session "
-                    f"was registered (sha256 {now[:12]} != {stored[:12]}); "
-                    "restore the file the session started with"
-                )
+            try:
+                verify_file(spec, stored, since="the session was registered", fix=RESTORE)
+            except ModelFileError as exc:
+                raise ValueError(f"{where}: condition '{cond.id}' agent: the model {exc}") from None
         try:
             player = make_player(spec, seed=0)
         except ValueError as exc:

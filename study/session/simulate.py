@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from study.definition.ids import simulated_id, simulated_number
 from study.definition.instrument import Instrument, Section
 from study.definition.protocol import Condition, Demographic, Protocol
 from study.game.players import ScriptedConfig
@@ -150,15 +151,16 @@ class SimulatedParticipant:
 
 
 def next_sim_ids(conn: sqlite3.Connection, count: int) -> list[str]:
-    """``count`` unused simulated ids after the highest one in the database (SIM01, SIM02, ...)."""
-    numbers = [
-        int(r[0][3:])
-        for r in conn.execute("SELECT participant FROM participants WHERE participant LIKE 'SIM%'")
-        if r[0][3:].isdigit()
-    ]
+    """``count`` unused simulated ids after the highest one in the database (SIM01, SIM02, ...).
+
+    Any id the store holds as simulated counts (``sim07`` as 7): ``study.definition.ids``.
+    """
+    from study.store.lookups import participant_ids
+
+    numbers = [n for n in map(simulated_number, participant_ids(conn)) if n is not None]
     start = max(numbers, default=0) + 1
     width = max(2, len(str(start + count - 1)))
-    return [f"SIM{n:0{width}d}" for n in range(start, start + count)]
+    return [simulated_id(n, width) for n in range(start, start + count)]
 
 
 def simulate_study(
@@ -184,7 +186,7 @@ def simulate_study(
             # Take the next free id now, not up front: another process may be simulating into
             # the same database, and then the id it took first is skipped.
             participant = next_sim_ids(conn, 1)[0]
-            sseed = session_seed(seed, int(participant[3:]) - 1)
+            sseed = session_seed(seed, (simulated_number(participant) or 1) - 1)
             person = SimulatedParticipant(protocol, sseed, on_round=lambda: bar.advance(task))
             try:
                 session = register(conn, protocol, person, participant, seed=sseed, agents=agents)

@@ -6,13 +6,13 @@ order and named beside their participant, e.g. ``P07 (1 stalled round)``.
 
 from __future__ import annotations
 
-import json
 import sqlite3
 from dataclasses import dataclass
 
 import yaml
 
 from study.session.counterbalance import all_orders
+from study.store.lookups import protocol_texts, session_outcomes
 
 __all__ = ["OrderStatus", "study_status", "stalled_total"]
 
@@ -41,19 +41,14 @@ def _conditions(yaml_text: str) -> tuple[str, ...]:
 def study_status(conn: sqlite3.Connection) -> list[OrderStatus]:
     """One row per (protocol, order), every possible order listed, counts of sessions by outcome."""
     counts: dict[tuple[str, tuple[str, ...]], dict[str, list[str]]] = {}
-    for row in conn.execute("SELECT p.name, p.yaml_text FROM protocols p ORDER BY p.id"):
-        conditions = _conditions(row["yaml_text"])
+    for name, yaml_text in protocol_texts(conn):
+        conditions = _conditions(yaml_text)
         if conditions:
             for order in all_orders(conditions):
-                counts.setdefault((row["name"], order), {"complete": [], "in_progress": [], "abandoned": []})
-    rows = conn.execute(
-        "SELECT s.participant, s.condition_order, s.status, COALESCE(p.name, '?') AS name, "
-        "(SELECT COUNT(*) FROM rounds r WHERE r.session_id = s.id AND r.status = 'stalled') AS stalled "
-        "FROM sessions s LEFT JOIN protocols p ON p.id = s.protocol_id ORDER BY s.id"
-    )
+                counts.setdefault((name, order), {"complete": [], "in_progress": [], "abandoned": []})
     stalled: dict[tuple[str, tuple[str, ...]], int] = {}
-    for row in rows:
-        key = (row["name"], tuple(json.loads(row["condition_order"])))
+    for row in session_outcomes(conn):
+        key = (row["protocol"], row["order"])
         bucket = counts.setdefault(key, {"complete": [], "in_progress": [], "abandoned": []})
         kind = row["status"] if row["status"] in ("complete", "abandoned") else "in_progress"
         notes = ["abandoned"] if kind == "abandoned" else []

@@ -47,6 +47,7 @@ __all__ = [
     "schema_version",
     "db_path",
     "write",
+    "busy_timeout",
     "now",
     "explain",
     "damaged",
@@ -159,6 +160,17 @@ def write(conn: sqlite3.Connection, doing: str = "cannot write to") -> Iterator[
         if isinstance(exc, sqlite3.Error):
             raise _explain(exc, conn, doing) from exc
         raise
+
+
+@contextlib.contextmanager
+def busy_timeout(conn: sqlite3.Connection, seconds: float) -> Iterator[None]:
+    """Wait at most ``seconds`` for a lock inside the block, then the connection's own timeout again."""
+    saved = int(conn.execute("PRAGMA busy_timeout").fetchone()[0])
+    conn.execute(f"PRAGMA busy_timeout = {int(seconds * 1000)}")
+    try:
+        yield
+    finally:
+        conn.execute(f"PRAGMA busy_timeout = {saved}")
 
 
 def schema_version(conn: sqlite3.Connection) -> int:

@@ -77,10 +77,19 @@ CODEBOOK: dict[str, dict[str, str]] = {
         "participant": _P,
         "session_id": "session id",
         "step": "protocol step completed (the session resumes at the first step not listed); "
-        "agents={...} holds each condition's model path, relative to the protocol's project folder "
-        "(absolute in sessions an older haru stored), and its sha256",
+        "the agents registered with the session are in agents.csv",
         "seq": "1, 2, ... in the order the steps were completed",
         "done_at": f"{_T} the step was completed",
+    },
+    "agents": {
+        "participant": _P,
+        "session_id": "session the agent was registered with",
+        "condition": "condition id the agent plays Haru in",
+        "path": "what was loaded: a model file's path relative to the protocol's project folder "
+        "(absolute in sessions an older haru stored), or a scripted strategy's name",
+        "sha256": "sha256 of the model file at registration (a resumed session must load the same file); "
+        "empty for a scripted strategy",
+        "registered_at": f"{_T} the agent was registered",
     },
     "rounds": {
         "participant": _P,
@@ -189,6 +198,7 @@ EXPORTS: dict[str, Callable] = {
     "participants": read.participants,
     "sessions": read.sessions,
     "session_steps": _session_steps,
+    "agents": read.agents,
     "rounds": read.rounds,
     "frames": read.frames,
     "feedback": read.feedback_events,

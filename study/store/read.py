@@ -27,6 +27,8 @@ __all__ = [
     "answers_for",
     "session_steps",
     "session_for",
+    "agents",
+    "agents_for",
     "demonstrations",
     "feedback",
     "feedback_events",
@@ -175,6 +177,25 @@ def session_for(conn: sqlite3.Connection, participant: str) -> dict[str, Any] | 
     out["order"] = json.loads(out.pop("condition_order"))
     out["simulated"] = bool(out["simulated"])
     return out
+
+
+def agents(conn: sqlite3.Connection) -> pd.DataFrame:
+    """The agents registered with each session: ``participant, session_id, condition, path,
+    sha256`` (empty for a scripted player), ``registered_at``."""
+    return _frame(
+        conn,
+        "SELECT s.participant, a.session_id, a.condition, a.path, a.sha256, a.registered_at FROM agents a "
+        "JOIN sessions s ON s.id = a.session_id ORDER BY a.session_id, a.condition",
+    )
+
+
+def agents_for(conn: sqlite3.Connection, session_id: int) -> dict[str, dict[str, str | None]] | None:
+    """``{condition: {"path", "sha256"}}`` registered with a session; None when none were stored."""
+    rows = conn.execute(
+        "SELECT condition, path, sha256 FROM agents WHERE session_id = ? ORDER BY condition",
+        (int(session_id),),
+    ).fetchall()
+    return {r["condition"]: {"path": r["path"], "sha256": r["sha256"]} for r in rows} or None
 
 
 def _round_filter(participant: str | None, round_ids: list[int] | None, conditions: list[str] | None):

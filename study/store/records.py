@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from study.definition.ids import is_simulated_id
+from study.definition.ids import check_participant_id
 from study.store.db import StoreError, check_choice, found, write
 from study.store.db import now as _now
 from study.store.recorder import RoundRecorder, finish_round, start_round, state_blob
@@ -28,6 +28,7 @@ __all__ = [
     "start_session",
     "set_session_status",
     "log_step",
+    "add_agents",
     "start_round",
     "finish_round",
     "RoundRecorder",
@@ -36,7 +37,6 @@ __all__ = [
     "add_training_run",
     "add_curve_points",
     "IDENTIFYING_KEYS",
-    "is_simulated_id",
     "state_blob",
     "recover_interrupted",
 ]
@@ -83,13 +83,10 @@ def add_participant(
     simulated: bool,
 ) -> None:
     """Register a pseudonymous participant; adding one again merges the new answers in."""
-    if not isinstance(participant, str) or not participant.strip():
-        raise StoreError(f"participant id {participant!r} must be a non-empty text id such as P001")
-    if bool(simulated) != is_simulated_id(participant):
-        raise StoreError(
-            f"participant {participant!r} with simulated={bool(simulated)}: simulated participants' "
-            "ids start with SIM and only theirs do"
-        )
+    try:
+        check_participant_id(participant, simulated=bool(simulated))  # the session's own rule
+    except ValueError as exc:
+        raise StoreError(str(exc)) from None
     named = IDENTIFYING_KEYS.intersection(k.lower() for k in demographics)
     if named:
         raise StoreError(
@@ -174,8 +171,30 @@ def log_step(conn: sqlite3.Connection, session_id: int, step: str) -> None:
             raise StoreError(f"no session {session_id} in the database; start_session first")
         conn.execute(
             "INSERT OR IGNORE INTO session_steps (session_id, step, seq, done_at) VALUES "
-            "(?, ?, (SELECT COUNT(*) + 1 FROM session_steps WHERE session_id = ?), ?)",
+            "(?, ?, (SELECT COALESCE(MAX(seq), 0) + 1 FROM session_steps WHERE session_id = ?), ?)",
             (int(session_id), step, int(session_id), _now()),
+        )
+
+
+def add_agents(conn: sqlite3.Connection, session_id: int, agents: dict[str, dict[str, str | None]]) -> None:
+    """Store each condition's agent loaded at registration: ``{condition: {"path", "sha256"}}``.
+
+    ``path`` is the model file relative to the protocol's project folder (or a scripted
+    player's name); ``sha256`` is None for a scripted player. A condition again replaces it.
+    """
+    rows = []
+    for condition, agent in sorted(agents.items()):
+        path, sha = agent.get("path"), agent.get("sha256")
+        if not isinstance(path, str) or not path:
+            raise StoreError(f"agent of condition {condition!r} has no path {path!r}; give its model file")
+        rows.append((int(session_id), condition, path, sha, _now()))
+    with write(conn):
+        if conn.execute("SELECT 1 FROM sessions WHERE id = ?", (int(session_id),)).fetchone() is None:
+            raise StoreError(f"no session {session_id} in the database; start_session first")
+        conn.executemany(
+            "INSERT OR REPLACE INTO agents (session_id, condition, path, sha256, registered_at) "
+            "VALUES (?, ?, ?, ?, ?)",
+            rows,
         )
 
 

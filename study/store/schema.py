@@ -188,10 +188,34 @@ _V3 = [
     ) WITHOUT ROWID""",
 ]
 
+# Version 4: each session's registered agents (the model path and sha256 per condition) get
+# their own table; before, one ``agents={json}`` step of ``session_steps`` held them. Those
+# steps move into the table (their time kept as ``registered_at``) and leave ``session_steps``.
+_OLD_AGENTS = "substr(t.step, 1, 7) = 'agents=' AND json_valid(substr(t.step, 8))"
+_MOVABLE = (
+    f"{_OLD_AGENTS} AND json_type(substr(t.step, 8)) = 'object' AND NOT EXISTS (SELECT 1 FROM "
+    "json_each(substr(t.step, 8)) e WHERE json_type(e.value, '$.path') IS NOT 'text')"
+)
+_V4 = [
+    """CREATE TABLE agents (
+        session_id INTEGER NOT NULL REFERENCES sessions(id),
+        condition TEXT NOT NULL,
+        path TEXT NOT NULL,
+        sha256 TEXT,
+        registered_at TEXT NOT NULL,
+        PRIMARY KEY (session_id, condition)
+    )""",
+    "INSERT INTO agents (session_id, condition, path, sha256, registered_at) "
+    "SELECT t.session_id, j.key, json_extract(j.value, '$.path'), json_extract(j.value, '$.sha256'), "
+    f"t.done_at FROM session_steps t, json_each(substr(t.step, 8)) j WHERE {_MOVABLE}",
+    f"DELETE FROM session_steps AS t WHERE {_MOVABLE}",
+]
+
 MIGRATIONS: list[tuple[str, list[str]]] = [
     ("initial schema", _V1),
     ("rounds record their writer process", _V2),
     ("rounds may end stalled or capped; serves", _V3),
+    ("registered agents in their own table", _V4),
 ]
 # Versions whose migration rebuilds a table: ``db.migrate`` applies them with foreign keys
 # off (they cannot be switched inside a transaction) and refuses new foreign-key violations.

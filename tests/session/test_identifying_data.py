@@ -17,7 +17,7 @@ from session_helpers import HARU, ROOT, write_protocol
 from study.definition.protocol import load_protocol, protocol_from_text
 from study.definition.schema import SpecError
 from study.session.registration import register
-from study.session.simulate import SimulatedParticipant
+from study.session.simulate import SimulatedParticipant, next_sim_ids
 from study.store import read
 from study.store.db import StoreError, open_db
 from study.store.records import add_participant
@@ -104,7 +104,7 @@ def test_an_id_pattern_that_lets_names_in_is_refused_on_load(tmp_path: Path, pat
 def test_registration_and_the_store_apply_one_simulated_id_rule(
     tmp_path: Path, participant: str, simulated: bool
 ):
-    from study.session.registration import check_participant_id
+    from study.definition.ids import check_participant_id
 
     protocol = load_protocol(write_protocol(tmp_path), agents=False)
     conn = open_db(tmp_path / "study.db")
@@ -120,6 +120,7 @@ def test_a_simulated_id_accepted_by_registration_is_accepted_by_the_store(tmp_pa
     conn = open_db(tmp_path / "study.db")
     session = register(conn, protocol, SimulatedParticipant(protocol, seed=1), "sim07", seed=1)
     assert session.simulated and bool(read.participants(conn)["simulated"].iloc[0])
+    assert next_sim_ids(conn, 2) == ["SIM08", "SIM09"]  # sim07 is a simulated id to the numbering too
     with pytest.raises(ValueError, match="must not start with SIM"):
         register(conn, protocol, Desk(), "SIM08", seed=1)
     with pytest.raises(StoreError, match="start with SIM"):

@@ -1,27 +1,29 @@
 """Model paths stored with a session name no home folder: relative to the protocol's project, sha256 beside.
 
-Before, the ``agents=`` step of ``session_steps`` (and so ``session_steps.csv``) kept each
-model's absolute path, e.g. ``/home/alice/haru/models/haru_ppo.zip``. A session stored that
-way by an older haru still resumes.
+The ``agents`` table (``agents.csv``) keeps each condition's model path and sha256. Before,
+an ``agents=`` step of ``session_steps`` kept each model's absolute path, e.g.
+``/home/alice/haru/models/haru_ppo.zip``; a session stored that way by an older haru still
+resumes (schema version 4 moves those steps into the table).
 """
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
 import pandas as pd
+import pytest
 from session_helpers import ROOT, write_protocol
 
 from study.definition.protocol import load_protocol, portable_agent, search_roots
 from study.game.players import file_sha256
-from study.session.manager import AGENTS_STEP, registered_agents
+from study.session.manager import registered_agents
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
 from study.store import read
 from study.store.db import open_db
 from study.store.export import export
+from study.store.records import add_agents
 
 
 def study_folder(tmp_path: Path) -> tuple[Path, Path]:
@@ -59,9 +61,10 @@ def test_session_steps_and_exports_keep_relative_model_paths_and_their_sha256(tm
         "self_learned": {"path": "models/b.zip", "sha256": file_sha256(project / "models" / "b.zip")},
     }
     export(conn, tmp_path / "export", parquet=False)
-    steps = pd.read_csv(tmp_path / "export" / "session_steps.csv")
-    agents_step = next(s for s in steps["step"] if s.startswith(AGENTS_STEP))
-    assert json.loads(agents_step[len(AGENTS_STEP) :]) == stored
+    exported = pd.read_csv(tmp_path / "export" / "agents.csv")
+    assert {r.condition: {"path": r.path, "sha256": r.sha256} for r in exported.itertuples()} == stored
+    steps = pd.read_csv(tmp_path / "export" / "session_steps.csv")["step"]
+    assert not any(s.startswith("agents=") for s in steps)
     named = sorted(c.name for c in (tmp_path / "export").glob("*.csv") if "alice" in c.read_text("utf-8"))
     assert named == ["protocols.csv"]  # only the protocol's own text, which names b.zip that way
     conn.close()
@@ -86,13 +89,22 @@ def test_a_session_stored_with_absolute_paths_by_an_older_haru_still_resumes(tmp
     conn = open_db(project / "study.db")
     agents = load_agents(protocol, search_roots(protocol_file), str(protocol_file))
     session = register(conn, protocol, SimulatedParticipant(protocol, 1), "SIM01", seed=1, agents=agents)
-    conn.execute(
-        "UPDATE session_steps SET step = ? WHERE session_id = ? AND step LIKE 'agents=%'",
-        (AGENTS_STEP + json.dumps(old, sort_keys=True), session.id),
-    )
-    conn.commit()
+    add_agents(conn, session.id, old)  # as the migration of an older haru's database leaves them
     assert registered_agents(conn, session.id) == old
     assert read.session_for(conn, "SIM01")["status"] == "registered"
     conn.close()
     resumed = load_agents(protocol, [tmp_path / "elsewhere"], "resume", registered=old)
     assert {c: a.sha256 for c, a in resumed.items()} == {c: s["sha256"] for c, s in old.items()}
+
+
+def test_one_sha256_rule_for_every_recorded_model(tmp_path):
+    from study.game.model_check import check_sha256, verify_file
+    from study.game.players import ModelFileError
+
+    model = tmp_path / "m.zip"
+    model.write_bytes(b"weights")
+    assert verify_file(model, file_sha256(model), since="it was made", fix="retrain it") == file_sha256(model)
+    check_sha256("s1", None, None, since="the session was registered", fix="restore it")  # scripted
+    changed = r"m.zip changed since it was made \(sha256 .* in m.json\); retrain it"
+    with pytest.raises(ModelFileError, match=changed):
+        verify_file(model, "0" * 64, since="it was made", fix="retrain it", recorded_in="m.json")

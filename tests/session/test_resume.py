@@ -67,11 +67,11 @@ def child_env() -> dict:
 @pytest.mark.parametrize(
     ("kill_at", "steps_before", "answers_before", "interrupted"),
     [
-        ("briefing", 2, 0, 0),  # only registered (with its agents)
-        ("round", 4, 0, 1),  # registered, agents, briefing, intro; the first round cut
-        ("answers:2", 5, 2, 0),  # inside the first questionnaire part, two answers in
-        ("answers:13", 10, 13, 0),  # second condition's questionnaire, part 1, two answers in
-        ("debriefing", 13, 22, 0),  # everything but the debriefing
+        ("briefing", 1, 0, 0),  # only registered (its agents in the agents table)
+        ("round", 3, 0, 1),  # registered, briefing, intro; the first round cut
+        ("answers:2", 4, 2, 0),  # inside the first questionnaire part, two answers in
+        ("answers:13", 9, 13, 0),  # second condition's questionnaire, part 1, two answers in
+        ("debriefing", 12, 22, 0),  # everything but the debriefing
     ],
 )
 def test_resume_after_kill(
@@ -104,7 +104,7 @@ def test_resume_after_kill(
     cut = [r for r in after["rounds"] if r[2] == "interrupted"]
     assert len(cut) == interrupted
     if interrupted:
-        first = reference["steps"][4].split(":")[1]
+        first = reference["steps"][3].split(":")[1]
         assert cut == [(first, 1, "interrupted")]
 
 

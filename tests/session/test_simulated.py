@@ -9,7 +9,7 @@ import numpy as np
 from session_helpers import HARU
 
 from study.definition.protocol import load_protocol
-from study.session.manager import AGENTS_STEP, plan
+from study.session.manager import plan
 from study.session.registration import load_agents
 from study.session.simulate import SimulatedParticipant, simulate_study
 from study.store import read
@@ -41,8 +41,9 @@ def test_two_simulated_participants_store_everything(tmp_path: Path, protocol_fi
     for row in sessions.itertuples():
         order = row.order.split(">")
         steps = read.session_steps(conn, row.session_id)
-        assert steps[0].startswith("registered:slot=") and steps[1].startswith(AGENTS_STEP)
-        assert steps[2:] == [s.key for s in plan(protocol, order)]
+        assert steps[0].startswith("registered:slot=")
+        assert steps[1:] == [s.key for s in plan(protocol, order)]
+        assert set(read.agents_for(conn, row.session_id)) == set(order)
 
 
 def test_simulated_answers_follow_the_response_model(protocol_file: Path):
