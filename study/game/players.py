@@ -283,12 +283,10 @@ class PolicyPlayer(PolicyActor):
             raise ModelFileError(
                 f"{sidecar} is not valid JSON ({exc}); restore it from the model's source"
             ) from None
-        self.sha256 = file_sha256(self.path)
-        if self.meta.get("sha256") != self.sha256:
-            raise ModelFileError(
-                f"{self.path} changed since it was made (sha256 {self.sha256[:12]} != "
-                f"{str(self.meta.get('sha256'))[:12]} in {sidecar.name}); retrain or restore it"
-            )
+        from study.game.model_check import verify_file
+
+        recorded, fix = self.meta.get("sha256"), "retrain or restore it"
+        self.sha256 = verify_file(self.path, recorded, since="it was made", fix=fix, recorded_in=sidecar.name)
         self.frame_skip = int(self.meta.get("frame_skip", 4))
         self.deterministic = deterministic
         self.name = str(self.meta.get("name", self.path.stem))
