@@ -143,11 +143,21 @@ def _env_fn(config: EnvConfig, seed: int) -> Callable[[], gym.Env]:
     return make
 
 
-def make_vec_env(config: EnvConfig, *, n_envs: int = 2, seed: int = 0, subproc: bool = True):
-    """``n_envs`` monitored ``PongEnv`` copies, one process each when ``subproc`` (SB3 VecEnv)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+def make_vec_env(
+    config: EnvConfig, *, n_envs: int = 2, seed: int = 0, subproc: bool = True, workers: int | None = None
+):
+    """``n_envs`` monitored ``PongEnv`` copies; with ``subproc``, in ``workers`` processes (default:
+    one per CPU core, at most ``n_envs``), several envs per process (``vec.WorkerVecEnv``).
+
+    The envs, their seeds and so what is learned are the same in-process or in any number of workers.
+    """
+    import os
+
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from study.learning.vec import WorkerVecEnv
 
     fns: Sequence[Callable[[], gym.Env]] = [_env_fn(config, seed + 7919 * i) for i in range(n_envs)]
     if subproc and n_envs > 1:
-        return SubprocVecEnv(list(fns), start_method="fork")
+        return WorkerVecEnv(fns, workers=min(n_envs, workers or os.cpu_count() or 1))
     return DummyVecEnv(list(fns))
