@@ -61,6 +61,7 @@ class SimulatedParticipant:
         )
         self.offset = float(rng.normal(0.0, protocol.simulation.participant_sd))
         self.stall_replays: dict[str, int] = {}
+        self.attempts: dict[tuple[str, int], int] = {}  # rounds played per (condition, round)
 
     def show(self, title: str, text: str) -> None:
         """A simulated participant reads at once."""
@@ -98,7 +99,7 @@ class SimulatedParticipant:
         from study.game.players import make_player
 
         strategy = condition.strategy or self.strategy
-        round_seed = int(_rng(self.seed, config.seed or 0, "human").integers(0, 2**31))
+        round_seed = self.round_seed(condition.id, round_index, config.seed or 0)
         human = make_player(strategy, config=dataclasses.replace(self.skill, seed=round_seed))
         sources = self._evaluator(strategy, round_seed) if self.protocol.feedback else ()
         trajectory = play_match(
@@ -111,6 +112,14 @@ class SimulatedParticipant:
         if self.on_round is not None:
             self.on_round()
         return trajectory
+
+    def round_seed(self, condition: str, round_index: int, match_seed: int) -> int:
+        """The person's seed for a round; a round played again (after a stall or a cut) is a new
+        game for them, with a new seed (the same seed would replay the same stall)."""
+        key = (condition, round_index)
+        attempt = self.attempts[key] = self.attempts.get(key, -1) + 1
+        tag = ("human",) if attempt == 0 else ("human", attempt)
+        return int(_rng(self.seed, match_seed, *tag).integers(0, 2**31))
 
     @staticmethod
     def _evaluator(strategy: str, seed: int) -> tuple:

@@ -21,6 +21,8 @@ from study.store import read
 from study.store.check import check_db
 from study.store.db import open_db
 
+PROTOCOLS = Path(__file__).resolve().parents[2] / "protocols"
+
 STALLED_AT = "Haru A - round 1 of 2"
 
 
@@ -146,3 +148,11 @@ def test_the_console_offers_to_replay_go_on_or_pause_after_a_stalled_round():
     assert cut.replay_interrupted("round 1 of 2 with Haru A") is False  # a cut round: p pauses
     assert "was cut before the end (it stays marked interrupted in the data)" in out.getvalue()
     assert "'g': type r or p" in out.getvalue() and "[g]" not in out.getvalue()
+
+
+def test_a_simulated_participant_plays_a_replayed_round_as_a_new_game():
+    person = SimulatedParticipant(load_protocol(PROTOCOLS / "user_study.yaml"), seed=3)
+    first, again, third = (person.round_seed("imitated", 1, 99) for _ in range(3))
+    assert len({first, again, third}) == 3  # each replay a new game, not the stall again
+    other = SimulatedParticipant(load_protocol(PROTOCOLS / "user_study.yaml"), seed=3)
+    assert other.round_seed("imitated", 1, 99) == first  # the first play stays what it was
