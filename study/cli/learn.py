@@ -76,10 +76,27 @@ def train_cmd(
         None, "--condition", help="with --db: only rounds of this condition (repeatable), e.g. strategy_1"
     ),
     simulate: str | None = typer.Option(
-        None, "--simulate", help="s1/s2: record 4 rounds of a simulated demonstrator"
+        None,
+        "--simulate",
+        help="s1, s2 or package.module:Class (a ScriptedPlayer): record 4 rounds of a simulated demonstrator",
     ),
     feedback: str | None = typer.Option(
-        None, "--feedback", help="s1/s2: simulated evaluator during training (gailhf; default: --simulate's)"
+        None,
+        "--feedback",
+        help="s1, s2 or package.module:Class: the strategy a simulated evaluator judges style by during "
+        "training (gailhf; default: --simulate's)",
+    ),
+    teacher: str | None = typer.Option(
+        None,
+        "--teacher",
+        help="the simulated evaluator's rule (gailhf): style (default), skill, mixed, random (null control) "
+        "or package.module:Class (a TeacherRule); presses 0.3-1 s late, credited by study.game.feedback",
+    ),
+    human_weight: float = typer.Option(
+        1.0,
+        "--human-weight",
+        min=0.0,
+        help="weight of the human reward beside D's (r = r_D + w r_h; paper: 1)",
     ),
     opponent: list[str] = typer.Option(
         None,
@@ -107,13 +124,33 @@ def train_cmd(
         raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
     if steps < 1:
         raise ValueError(f"--steps {steps} must be a positive number of env steps")
-    if simulate is not None and simulate not in ("s1", "s2"):
-        raise ValueError(f"--simulate {simulate!r}: use s1 or s2")
+    from study.game.players import scripted_class
+    from study.learning.human_reward import HumanRewardConfig
+    from study.learning.teachers import check_teacher
+
+    for flag, spec in (("--simulate", simulate), ("--feedback", feedback)):
+        if spec is not None:
+            try:
+                scripted_class(spec)
+            except ValueError as exc:
+                raise ValueError(f"{flag}: {exc}") from None
+    if teacher is not None:
+        if method != "gailhf":
+            raise ValueError(
+                f"--teacher {teacher}: only gailhf takes feedback; drop --teacher or train gailhf"
+            )
+        check_teacher(teacher)
     source_db = db if method != "ppo" else None
     demo, fb, note = _load_data(demos, source_db, participant, list(condition or []), simulate, seed)
     if method != "ppo" and demo is None:
         raise ValueError(f"{method} needs demonstrations: give --demos FILE, --db DB or --simulate s1|s2")
     strategy = feedback or simulate
+    if strategy is None and teacher in ("skill", "random"):
+        strategy = "s1"  # these rules judge no style; the strategy is recorded but unused
+    if teacher is not None and strategy is None:
+        raise ValueError(
+            f"--teacher {teacher} judges style by a strategy: give --feedback s1|s2 or --simulate as well"
+        )
     opponents = tuple(opponent) if opponent else (("s1",) if method == "ppo" else ("s1", "s2"))
     if frame_skip is None:  # a demonstrator's skill needs its frame-by-frame control (models/README.md)
         frame_skip = 4 if method == "ppo" else 1
@@ -124,12 +161,15 @@ def train_cmd(
         n_envs=n_envs,
         env=EnvConfig(opponents=opponents, frame_skip=frame_skip, points=points),
         feedback_strategy=strategy if method == "gailhf" else None,
+        teacher=teacher or "style",
+        human=HumanRewardConfig(weight=human_weight),
         init=str(init) if init is not None else None,
         **({"ppo": IMITATION_PPO} if method != "ppo" else {}),
     )
     if method == "gailhf" and strategy is None and (fb is None or len(fb.values) == 0):
         raise ValueError(
-            "gailhf needs feedback: a --demos/--db with feedback, or --feedback s1|s2 (simulated)"
+            "gailhf needs feedback: a --demos/--db with feedback, or --feedback s1|s2 or --simulate "
+            "(a simulated evaluator; --teacher skill or random needs neither)"
         )
     from tqdm import tqdm
 
@@ -141,7 +181,8 @@ def train_cmd(
     finally:
         bar.close()
     if strategy is not None and method == "gailhf":
-        note = {**note, "feedback": f"simulated evaluator ({strategy})", "simulated": True}
+        who = f"simulated evaluator, teacher {config.teacher} ({strategy})"
+        note = {**note, "feedback": who, "teacher": config.teacher, "simulated": True}
     note["opponents"] = list(opponents)
     if init is not None:
         from study.game.players import file_sha256
@@ -209,18 +250,35 @@ def preliminary_cmd(
     steps: int | None = typer.Option(None, "--steps", help="env steps per training run"),
     seeds: int | None = typer.Option(None, "--seeds", help="training seeds per player and method (3)"),
     rounds: int | None = typer.Option(None, "--rounds", help="test rounds per model"),
-    players: str | None = typer.Option(None, "--players", help="comma-separated subset, e.g. S1,S2,P1"),
+    players: str | None = typer.Option(
+        None,
+        "--players",
+        help="comma-separated subset, e.g. S1,S2,P1; NAME=STRATEGY adds a player (e.g. X=mylab.players:Mine)",
+    ),
+    teacher: str = typer.Option(
+        "style",
+        "--teacher",
+        help="the simulated evaluator's rule: style, skill, mixed, random (null control) or pkg.module:Class",
+    ),
 ) -> None:
-    """The preliminary study with simulated players (S1, S2, P1..P5): GAIL vs GAILHF vs demonstrations."""
+    """The preliminary study with simulated players (S1, S2, P1..P5): GAIL vs GAILHF vs demonstrations.
+
+    Writes OUT/summary.json (teacher, budgets and seeds, per-player scores and diagnostics, and
+    gailhf_vs_gail: the paired t-test over players), scores.csv, curves.csv and the models.
+    """
     from study.learning.experiment import ExperimentConfig, run_preliminary
 
     base = ExperimentConfig.quick() if quick else ExperimentConfig()
     chosen = tuple(p.strip() for p in players.split(",")) if players else None
-    given = {"steps": steps, "seeds": seeds, "test_rounds": rounds, "players": chosen}
+    given = {"steps": steps, "seeds": seeds, "test_rounds": rounds, "players": chosen, "teacher": teacher}
     overrides = {k: v for k, v in given.items() if v is not None}
     config = ExperimentConfig(**{**base.as_kwargs(), **overrides})
     summary = run_preliminary(config, out, log=typer.echo)
-    typer.echo(json.dumps(summary))
+    test = summary["gailhf_vs_gail"]
+    typer.echo(
+        f"{out / 'summary.json'} (SIMULATED): teacher {summary['teacher']}, GAILHF - GAIL = "
+        f"{test['mean_diff']:+.2f} over {test['n_players']} players, t = {test['t']}, p = {test['p']}"
+    )
 
 
 def register(app: typer.Typer) -> None:

@@ -2,7 +2,10 @@
 
 The runner knows nothing of databases, faces or windows: it emits events to
 listeners (``MatchListener``) and asks feedback sources for evaluative feedback on
-Haru (the left paddle) each frame. It returns a ``Trajectory``.
+Haru (the left paddle) each frame. A feedback value a source gives at a frame is
+credited to Haru's state ``config.credit`` says (``study.game.feedback``: by default
+the state 39 frames, 0.65 s, before the press), and that state is the event's. It
+returns a ``Trajectory``.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from typing import Protocol
 
 import numpy as np
 
+from study.game.feedback import CreditWindow, StateHistory
 from study.game.players import Player
 from study.game.pong import STATE_DIM, PongGame
 
@@ -47,6 +51,7 @@ class MatchConfig:
     max_frames: int | None = None  # stop (``capped``) after this many frames
     serve_stall_frames: int | None = 600  # ``stalled``: no ball in play this long after a point (10 s)
     point_stall_frames: int | None = 10_800  # ``stalled``: no point for this long (3 min)
+    credit: CreditWindow = field(default_factory=CreditWindow)  # which state a feedback press labels
 
     def __post_init__(self) -> None:
         if not 1 <= self.points <= 21:
@@ -90,7 +95,11 @@ class Serve:
 
 @dataclass(frozen=True, slots=True)
 class FeedbackEvent:
-    """Evaluative feedback on Haru: +0.1 or -0.1 at a frame, with Haru's ego state."""
+    """Evaluative feedback on Haru: +0.1 or -0.1 pressed at a frame, with the ego state it labels.
+
+    ``state`` is Haru's state at the frame the credit rule picks (``study.game.feedback``),
+    the paper's s' of the sample [s', r_h]; ``frame`` is the frame of the press.
+    """
 
     frame: int
     value: float
@@ -312,6 +321,7 @@ def play_match(
     point_frame = 0  # the frame of the last point (or of the start)
     waiting = gone = False  # a point was scored and the ball is not yet back in play / has left
     players = {"left": left, "right": right}
+    history = StateHistory(cfg.credit)
     server = "left"
     # In real time a cyclic-garbage pass could take a frame's slot; the loop makes no cycles.
     paused_gc = cfg.paced and gc.isenabled()
@@ -329,10 +339,13 @@ def play_match(
                 deadline += period
             sl, sr = game.state("left"), game.state("right")
             al, ar = left.act(sl), right.act(sr)
+            if feedback_sources:
+                history.push(frame, sl)
             for source in feedback_sources:
                 value = source.poll(frame, sl, al)
                 if value:
-                    event = FeedbackEvent(frame, float(value), sl, bool(source.simulated))
+                    labelled = history.credited(frame)
+                    event = FeedbackEvent(frame, float(value), labelled, bool(source.simulated))
                     feedback.append(event)
                     for listener in listeners:
                         listener.on_feedback(event)

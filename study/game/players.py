@@ -4,12 +4,20 @@ All players see the ego state of their own side (``pong.STATE_FIELDS``), so the 
 player can be put on either side. Scripted players are simulated humans: their
 reaction delay and noise set their skill, and they always serve within the
 120-frame serve limit.
+
+Plug-ins. A researcher's own simulated participant is a ``ScriptedPlayer`` subclass in
+their own module, named as ``package.module:Class`` wherever ``s1``/``s2`` are accepted
+(``make_player``, ``haru train --simulate``, ``haru demonstrations record``, the
+preliminary study's players). Naming one imports that module and so runs its code: that
+is intended (it is the researcher's code, named on their command line), unlike data
+files, which are only ever read as arrays.
 """
 
 from __future__ import annotations
 
 import collections
 import hashlib
+import importlib
 import json
 import threading
 from dataclasses import dataclass, replace
@@ -24,6 +32,7 @@ from study.game.serve import SERVE_LIMIT_FRAMES, ServeTiming, Serving
 __all__ = [
     "Player",
     "ScriptedConfig",
+    "ScriptedPlayer",
     "Strategy1",
     "Strategy2",
     "RandomPlayer",
@@ -31,6 +40,10 @@ __all__ = [
     "PolicyPlayer",
     "ModelFileError",
     "make_player",
+    "scripted_player",
+    "scripted_class",
+    "load_class",
+    "is_plugin",
     "predict_intercept",
     "file_sha256",
     "SCRIPTED",
@@ -77,8 +90,21 @@ def predict_intercept(state: np.ndarray) -> float:
     return float(intercept_y(state))
 
 
-class _Scripted:
-    """Shared machinery: delay line, noise, serving, moving towards a target y."""
+class ScriptedPlayer:
+    """Base class of scripted (simulated) players: a subclass says where to steer, this does the rest.
+
+    Contract for a subclass (a plug-in demonstrator, see the module docstring):
+
+    - ``name``: a short class attribute naming the strategy (``s1``);
+    - ``__init__(config: ScriptedConfig | None = None)``: call ``super().__init__(config)`` last;
+    - ``target(state) -> float | None``: the paddle-centre y to steer to in this ego state
+      (already seen with the reaction delay), or None to keep still. Called only while a
+      ball is in play.
+
+    This class adds the human part: the reaction delay, slips (``noise``), a per-rally aim
+    offset (``aim_sd``), steering for the paddle's coasting, and serving after
+    ``serve_frames``. ``reset()`` restarts its random stream from ``config.seed``.
+    """
 
     name = "scripted"
     simulated = True
@@ -130,7 +156,7 @@ class _Scripted:
         return int(Action.DOWN if gap > 0 else Action.UP)
 
 
-class Strategy1(_Scripted):
+class Strategy1(ScriptedPlayer):
     """Follows the ball while it approaches, and goes back home after each return."""
 
     name = "s1"
@@ -146,7 +172,7 @@ class Strategy1(_Scripted):
         return float(state[1] + state[3] * self.config.reaction_frames)
 
 
-class Strategy2(_Scripted):
+class Strategy2(ScriptedPlayer):
     """Keeps still; moves fast to the predicted intercept only when the ball comes near.
 
     After the hit the paddle stays where it met the ball.
@@ -332,22 +358,73 @@ SCRIPTED = {"s1": Strategy1, "s2": Strategy2}
 HUMANLIKE = ScriptedConfig(reaction_frames=15, noise=0.2, aim_sd=4.0, serve_frames=40)
 
 
+def is_plugin(spec: str) -> bool:
+    """True for a ``package.module:Class`` spec (not a file path)."""
+    module, sep, cls = spec.partition(":")
+    return bool(sep) and bool(cls) and all(part.isidentifier() for part in module.split(".") + [cls])
+
+
+def load_class(spec: str, *, what: str) -> type:
+    """Import ``package.module:Class`` and return the class (this runs that module: the caller named it)."""
+    if not is_plugin(spec):
+        raise ValueError(f"{what} {spec!r} must look like 'package.module:ClassName'")
+    module_name, _, class_name = spec.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(
+            f"{what} {spec!r}: cannot import module {module_name!r} ({exc}); put it on PYTHONPATH"
+        ) from None
+    cls = getattr(module, class_name, None)
+    if not isinstance(cls, type):
+        raise ValueError(f"{what} {spec!r}: module {module_name!r} has no class {class_name!r}")
+    return cls
+
+
+def scripted_class(spec: str) -> type:
+    """The scripted player class of a strategy spec: ``s1``, ``s2`` or a plug-in ``package.module:Class``.
+
+    A plug-in must subclass ``ScriptedPlayer`` (its contract is there).
+    """
+    if spec in SCRIPTED:
+        return SCRIPTED[spec]
+    if not is_plugin(spec):
+        raise ValueError(
+            f"unknown strategy {spec!r}; use {', '.join(sorted(SCRIPTED))} or a plug-in package.module:Class"
+        )
+    cls = load_class(spec, what="strategy")
+    if not issubclass(cls, ScriptedPlayer):
+        raise ValueError(
+            f"strategy {spec!r} is not a ScriptedPlayer subclass; subclass study.game.players.ScriptedPlayer "
+            "and give it target(state)"
+        )
+    return cls
+
+
+def scripted_player(spec: str, config: ScriptedConfig | None = None) -> ScriptedPlayer:
+    """A scripted player of strategy ``spec`` (see ``scripted_class``) with ``config``'s skill."""
+    player = scripted_class(spec)(config)
+    if is_plugin(spec) and getattr(player, "name", ScriptedPlayer.name) == ScriptedPlayer.name:
+        player.name = spec  # recorded rounds name the plug-in
+    return player
+
+
 def make_player(spec: str, *, seed: int | None = None, config: ScriptedConfig | None = None):
-    """A player from its command-line name: ``s1``, ``s2``, ``s1-human``, ``s2-human``, ``random``
-    or a model path.
+    """A player from its command-line name: ``s1``, ``s2``, ``s1-human``, ``s2-human``, ``random``,
+    a plug-in strategy ``package.module:Class`` (a ``ScriptedPlayer`` subclass) or a model path.
 
     ``-human`` plays the strategy with ``HUMANLIKE`` skill (about 250 ms reaction, 20% noise).
     (``human`` needs a window; ``study.game.window`` makes that one.)
     """
     if spec.endswith("-human") and spec.removesuffix("-human") in SCRIPTED:
         return SCRIPTED[spec.removesuffix("-human")](replace(HUMANLIKE, seed=seed))
-    if spec in SCRIPTED:
-        cfg = config or ScriptedConfig(seed=seed)
-        return SCRIPTED[spec](cfg)
+    if spec in SCRIPTED or is_plugin(spec):
+        return scripted_player(spec, config or ScriptedConfig(seed=seed))
     if spec == "random":
         return RandomPlayer(seed)
     if spec.endswith(".zip") or Path(spec).exists():
         return PolicyPlayer(spec)
     raise ValueError(
-        f"unknown player {spec!r}; use s1, s2, s1-human, s2-human, random, human or a model .zip path"
+        f"unknown player {spec!r}; use s1, s2, s1-human, s2-human, random, human, "
+        "a plug-in package.module:Class or a model .zip path"
     )

@@ -2,7 +2,8 @@
 
 ``GameWindow`` is at once a match listener (it draws each frame and acknowledges
 feedback), a feedback source (P gives +0.1, N gives -0.1 on Haru's play; each press is
-delivered on the first frame after it is seen) and the keyboard of ``KeyboardPlayer``.
+delivered on the first frame after it is seen, and ``play_match`` credits it to the state
+shortly before, ``study.game.feedback``) and the keyboard of ``KeyboardPlayer``.
 With ``feedback=False`` (a protocol with ``feedback: false``) the window neither shows the
 feedback keys nor takes or acknowledges them. Esc or closing the window ends the round
 (marked interrupted). With ``start_prompt`` (``play_in_window``; the session and ``haru

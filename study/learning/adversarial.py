@@ -9,10 +9,17 @@
   after each rollout, D takes ``steps_per_round`` mini-batch steps on the
   demonstrations versus that rollout's pairs, and H is refitted on its buffer.
 
-``gail`` is D's reward alone; ``gailhf`` adds the human reward (raw feedback, then
-H(s') once ``threshold`` samples exist). A simulated evaluator judges the action
-taken in state s; the sample kept is [s', r_h] with s' the state the action led to,
-as a person watching the game labels what they see.
+``gail`` is D's reward alone; ``gailhf`` adds the human reward, weighted,
+``r = r_D + w r_h`` (``HumanRewardConfig.weight``, 1 in the paper; raw feedback, then
+H(s') once ``threshold`` samples exist). A simulated evaluator judges the action taken
+in state s at the step's first frame and presses later (``simulated``); the sample kept
+is [s', r_h] with s' the state the credit rule picks (``study.game.feedback``), the same
+rule as for a person's keys in a live round. Before the switch the raw value is the
+reward of the step at which the key is pressed.
+
+Diagnostics (``reward_diagnostics``, ``AdversarialCallback.history``): D's accuracy on
+held-out demonstrated pairs versus each rollout's generated pairs before D trains on
+them, D's reward on both, and the human reward's size beside D's.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from study.game.feedback import CreditWindow, StateHistory
 from study.learning.discriminator import DiscriminatorTrainer
 from study.learning.human_reward import HumanReward
 
@@ -42,10 +50,12 @@ def bc_step(policy, optimizer, obs, actions) -> float:
     return float(loss.detach())
 
 
-def combine_rewards(disc_reward: np.ndarray, human_reward: np.ndarray | None) -> np.ndarray:
-    """The generator's reward: D's reward plus the human reward (none for ``gail``)."""
+def combine_rewards(
+    disc_reward: np.ndarray, human_reward: np.ndarray | None, weight: float = 1.0
+) -> np.ndarray:
+    """The generator's reward: D's reward plus ``weight`` times the human reward (none for ``gail``)."""
     d = np.asarray(disc_reward, np.float32)
-    return d if human_reward is None else d + np.asarray(human_reward, np.float32)
+    return d if human_reward is None else d + np.float32(weight) * np.asarray(human_reward, np.float32)
 
 
 class LearnedRewardVecEnv(VecEnvWrapper):
@@ -58,16 +68,20 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         discriminator: DiscriminatorTrainer,
         human: HumanReward | None = None,
         sources: Sequence | None = None,
+        credit: CreditWindow | None = None,
     ) -> None:
         super().__init__(venv)
         self.discriminator = discriminator
         self.human = human
+        self.weight = human.config.weight if human is not None else 0.0
         self.sources = list(sources or [])
         if self.sources and len(self.sources) != venv.num_envs:
             raise ValueError(f"give one feedback source per env ({venv.num_envs}), got {len(self.sources)}")
+        self.histories = [StateHistory(credit) for _ in range(venv.num_envs)]
         self.last_obs: np.ndarray | None = None
         self.actions: np.ndarray | None = None
         self.labels_given = 0
+        self.totals = np.zeros(5)  # steps, sum r_D, sum r_D^2, sum |r_h|, steps with r_h != 0
 
     def reset(self) -> np.ndarray:
         self.last_obs = self.venv.reset()
@@ -83,19 +97,26 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         disc = self.discriminator.reward(self.last_obs, self.actions)
         human = None
         if self.human is not None:
-            states = np.stack([info["state"] for info in infos])
             after = np.stack([info.get("next_state", info["state"]) for info in infos])
             raw = np.zeros(len(infos), np.float32)
             for i, source in enumerate(self.sources):
-                value = source.poll(0, states[i], int(self.actions[i]))
-                if value:  # judged on (s, a); stored as the sample [s', r_h]
+                info, history = infos[i], self.histories[i]
+                frame = int(info.get("state_frame", len(history)))
+                history.push(frame, info["state"])
+                value = source.poll(frame, info["state"], int(self.actions[i]))
+                if value:  # pressed now; the sample is [s', r_h] at the state the credit rule picks
                     raw[i] = float(value)
-                    self.human.add(after[i : i + 1], raw[i : i + 1])
+                    self.human.add(history.credited(frame)[None], raw[i : i + 1])
                     self.labels_given += 1
-                if dones[i] and hasattr(source, "reset"):
-                    source.reset()
+                if dones[i]:
+                    history.clear()
+                    if hasattr(source, "reset"):
+                        source.reset()
             human = self.human.reward(after, raw)
-        reward = combine_rewards(disc, human)
+            self.totals[3] += float(np.abs(human).sum())
+            self.totals[4] += float((human != 0).sum())
+        self.totals[:3] += (len(disc), float(disc.sum()), float((disc.astype(np.float64) ** 2).sum()))
+        reward = combine_rewards(disc, human, self.weight)
         for i, info in enumerate(infos):
             info["game_reward"] = float(game_reward[i])
             info["disc_reward"] = float(disc[i])
@@ -103,6 +124,23 @@ class LearnedRewardVecEnv(VecEnvWrapper):
                 info["human_reward"] = float(human[i])
         self.last_obs = obs
         return obs, reward, dones, infos
+
+    def reward_diagnostics(self) -> dict:
+        """D's and the human reward's size over all steps so far, and the human reward's weight."""
+        n, s, s2, h_abs, h_n = self.totals
+        if n == 0:
+            return {}
+        mean = s / n
+        sd = float(np.sqrt(max(s2 / n - mean**2, 0.0)))
+        out = {"steps": int(n), "disc_reward_mean": float(mean), "disc_reward_sd": sd}
+        if self.human is not None:
+            out.update(
+                human_weight=float(self.weight),
+                human_reward_abs_mean=float(h_abs / n),
+                human_reward_share=float(h_n / n),
+                weighted_human_abs_to_disc_sd=float(self.weight * h_abs / n / sd) if sd > 0 else None,
+            )
+        return out
 
 
 class AdversarialCallback(BaseCallback):
@@ -138,6 +176,7 @@ class AdversarialCallback(BaseCallback):
         self.batch_size = batch_size
         self.rng = np.random.default_rng(seed)
         self.opt = None
+        self.history: list[dict] = []  # per rollout: D on held-out pairs (``DiscriminatorTrainer.heldout``)
 
     def anchor_steps_now(self) -> int:
         """BC steps for the coming rollout: ``anchor_steps`` fading linearly to 0 at ``anchor_until``."""
@@ -173,6 +212,11 @@ class AdversarialCallback(BaseCallback):
         buf = self.model.rollout_buffer
         obs = buf.observations.reshape(-1, buf.observations.shape[-1])
         actions = buf.actions.reshape(-1)
+        held = self.reward_env.discriminator.heldout(obs, actions)  # before D sees this rollout
+        if held:
+            self.history.append({"step": int(self.num_timesteps), **held})
+            self.logger.record("train/disc_heldout_acc", held["accuracy"])
+            self.logger.record("train/disc_reward_sd", held["reward_sd"])
         stats = self.reward_env.discriminator.update(obs, actions)
         self.logger.record("train/disc_loss", stats["disc_loss"])
         self.logger.record("train/disc_acc", stats["disc_acc"])

@@ -6,9 +6,11 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from study.game.feedback import HUMAN_DELAY_FRAMES, CreditWindow
 from study.learning.discriminator import DiscConfig
 from study.learning.env import EnvConfig
 from study.learning.human_reward import HumanRewardConfig
+from study.learning.teachers import check_teacher
 
 __all__ = ["Method", "METHODS", "PPOConfig", "IMITATION_PPO", "BCConfig", "TrainConfig", "to_dict"]
 
@@ -70,6 +72,9 @@ class TrainConfig:
     feedback_mistakes: float = 0.0
     feedback_budget: int | None = 200  # labels the simulated evaluator gives in all
     feedback_strategy: str | None = None  # simulated evaluator's strategy; None: no online feedback
+    teacher: str = "style"  # simulated evaluator's rule: style, skill, mixed, random, package.module:Class
+    feedback_delay: tuple[int, int] = HUMAN_DELAY_FRAMES  # its key press comes this many frames late
+    credit: CreditWindow = field(default_factory=CreditWindow)  # which state a press labels (game.feedback)
     eval_every: int = 10_000  # steps between periodic evaluations
     eval_rounds: int = 2
     init: str | None = None  # a model made by 'haru train' whose policy weights training starts from
@@ -90,6 +95,7 @@ class TrainConfig:
             raise ValueError(f"--steps {self.steps} must be a positive number of env steps")
         if self.n_envs < 1:
             raise ValueError(f"n_envs={self.n_envs} must be at least 1")
+        check_teacher(self.teacher)
 
 
 def to_dict(config: Any) -> dict:

@@ -17,6 +17,11 @@ a gradient) and near 0 for pairs D rejects. In Pong an episode's length is set b
 the game, not by the policy dying early, so the positive sign adds no survival
 incentive that a bounded-length episode would not have. ``log D`` would instead
 be <= 0 and vanish in gradient where D is confident, which is why it is not used.
+
+Held out. The last ``holdout`` share of the demonstrated pairs (the end of the last
+recorded round: a block, since neighbouring frames are near copies) is kept from D's
+training; ``heldout`` measures D on it against generated pairs D has not trained on yet
+(a rollout's, before ``update`` sees them): accuracy and the spread of D's reward.
 """
 
 from __future__ import annotations
@@ -44,7 +49,12 @@ class DiscConfig:
     steps_per_round: int = 16  # mini-batch updates after each PPO rollout
     label_smoothing: float = 0.1  # demonstrations labelled 1 - eps, generator eps
     grad_penalty: float = 1.0  # weight of (|grad l| - 0) ** 2 on interpolated pairs
+    holdout: float = 0.1  # share of demonstrated pairs kept out of D's training, to measure it on
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.holdout < 0.5:
+            raise ValueError(f"DiscConfig holdout={self.holdout} must be in [0, 0.5), e.g. 0.1")
 
 
 def one_hot(actions: np.ndarray | torch.Tensor) -> torch.Tensor:
@@ -83,8 +93,12 @@ class DiscriminatorTrainer:
         self.rng = np.random.default_rng(self.config.seed)
         self.net = Discriminator(self.config.hidden)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
-        self.demo_obs = torch.as_tensor(demo_obs, dtype=torch.float32)
-        self.demo_act = one_hot(demo_actions)
+        n_held = int(len(demo_obs) * self.config.holdout) if len(demo_obs) >= 20 else 0
+        cut = len(demo_obs) - n_held
+        self.demo_obs = torch.as_tensor(demo_obs[:cut], dtype=torch.float32)
+        self.demo_act = one_hot(demo_actions[:cut])
+        self.held_obs = np.asarray(demo_obs[cut:], np.float32)
+        self.held_act = np.asarray(demo_actions[cut:])
         self.last_stats: dict[str, float] = {}
 
     def update(
@@ -120,6 +134,26 @@ class DiscriminatorTrainer:
             accs.append(float(((logits > 0) == (labels > 0.5)).float().mean()))
         self.last_stats = {"disc_loss": float(np.mean(losses)), "disc_acc": float(np.mean(accs))}
         return self.last_stats
+
+    def heldout(self, gen_obs: np.ndarray, gen_actions: np.ndarray) -> dict[str, float]:
+        """D on the held-out demonstrated pairs vs generated pairs it has not trained on ({} if none held).
+
+        ``accuracy`` is the balanced share classified right (0.5: chance); ``reward_*`` are
+        D's reward ``-log(1 - D)`` on each set, ``reward_sd`` over both together.
+        """
+        if not len(self.held_obs) or not len(gen_obs):
+            return {}
+        g_obs = np.asarray(gen_obs, np.float32).reshape(-1, OBS_DIM)
+        p_demo = self.probability(self.held_obs, self.held_act)
+        p_gen = self.probability(g_obs, gen_actions)
+        r_demo, r_gen = self.reward(self.held_obs, self.held_act), self.reward(g_obs, gen_actions)
+        return {
+            "accuracy": float(0.5 * ((p_demo > 0.5).mean() + (p_gen < 0.5).mean())),
+            "reward_demo_mean": float(r_demo.mean()),
+            "reward_gen_mean": float(r_gen.mean()),
+            "reward_sd": float(np.concatenate([r_demo, r_gen]).std()),
+            "heldout_pairs": len(self.held_obs),
+        }
 
     @torch.no_grad()
     def probability(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:

@@ -12,7 +12,8 @@ Reward: the game's, ``+1`` for a point Haru wins and ``-1`` for a point it loses
 read from the score counters (PettingZoo's extra serve-timer penalties are not
 points and are left out). ``info`` carries ``game_reward`` and ``state``, the raw ego
 state on which this step's action was chosen (for feedback sources), and ``next_state``,
-the ego state the action led to (the labelled state s' of the feedback). An episode ends
+the ego state the action led to, with their frames in the episode (``state_frame``,
+``frame``: the feedback's timing and credit, ``study.game.feedback``). An episode ends
 when a side reaches ``points`` or is truncated after ``max_frames`` frames.
 """
 
@@ -125,7 +126,14 @@ class PongEnv(gym.Env):
         self.score = (score_left, score_right)
         truncated = not terminated and self.frames >= self.config.max_frames
         reward = float(reward)
-        info = {"game_reward": reward, "state": decided_on, "next_state": state, "score": self.score}
+        info = {
+            "game_reward": reward,
+            "state": decided_on,
+            "next_state": state,
+            "score": self.score,
+            "state_frame": self.frames - frames,  # the episode's frame of ``state``
+            "frame": self.frames,  # ... and of ``next_state``
+        }
         return observation(state, self.prev, self.prev2), reward, terminated, truncated, info
 
     def close(self) -> None:

@@ -5,8 +5,16 @@ at a good skill; ``P1``..``P5`` are naive players of rising skill (slower reacti
 more noise and more feedback mistakes for the lower numbers). For each player we
 record ``demo_rounds`` rounds against the house opponent (Strategy 1, 4-frame
 reaction, 5% noise), train GAIL and GAILHF (GAILHF with a simulated evaluator of the
-player's strategy giving ``feedback_labels`` labels online) over ``seeds`` seeds, and
-test each model for ``test_rounds`` rounds against the same house opponent.
+player's strategy giving ``feedback_labels`` labels online, judging by ``teacher``:
+``style``, ``skill``, ``mixed``, ``random`` or a plug-in, see ``teachers``) over
+``seeds`` seeds, and test each model for ``test_rounds`` rounds against the same house
+opponent. A player may also be given as ``NAME=SPEC`` with SPEC a strategy (``s2`` or
+a plug-in ``package.module:Class``), played at S1's skill.
+
+``summary.json`` holds the budget and seeds (``config``), ``teacher``, per player the
+mean scores, fidelity and reward diagnostics (``diagnostics``, see
+``train.reward_diagnostics``), and ``gailhf_vs_gail``: the paired t-test over players of
+their mean GAILHF and GAIL scores (``scipy.stats.ttest_rel``, two-sided).
 
 Outputs in ``out``: ``scores.csv`` (``player,method,round,score``; methods
 ``demonstrations``, ``gail``, ``gailhf``; gail/gailhf rounds are numbered across
@@ -25,14 +33,15 @@ from pathlib import Path
 
 import numpy as np
 
-from study.game.players import PolicyActor, ScriptedConfig
+from study.game.players import PolicyActor, ScriptedConfig, scripted_class
 from study.learning.config import IMITATION_PPO, BCConfig, TrainConfig
 from study.learning.data import from_trajectories
 from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
 from study.learning.simulated import record_demonstrations
+from study.learning.teachers import check_teacher
 
-__all__ = ["SimPlayer", "PLAYERS", "ExperimentConfig", "run_preliminary"]
+__all__ = ["SimPlayer", "PLAYERS", "ExperimentConfig", "run_preliminary", "resolve_players", "paired_test"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +85,11 @@ class ExperimentConfig:
     max_frames: int = 6000
     n_envs: int = 2
     subproc: bool = True
+    teacher: str = "style"  # the simulated evaluator's rule (teachers)
+
+    def __post_init__(self) -> None:
+        check_teacher(self.teacher)
+        resolve_players(self.players)
 
     @classmethod
     def quick(cls) -> ExperimentConfig:
@@ -98,19 +112,61 @@ class ExperimentConfig:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
+def resolve_players(names: tuple[str, ...]) -> dict[str, SimPlayer]:
+    """The simulated players by name: ``PLAYERS``' names, or ``NAME=SPEC`` for a strategy at S1's skill."""
+    known = {p.name: p for p in PLAYERS}
+    chosen: dict[str, SimPlayer] = {}
+    for entry in names:
+        name, sep, spec = entry.partition("=")
+        if sep:
+            try:
+                scripted_class(spec)
+            except ValueError as exc:
+                raise ValueError(f"player {entry!r}: {exc}") from None
+            chosen[name] = dataclasses.replace(known["S1"], name=name, strategy=spec)
+        elif entry in known:
+            chosen[entry] = known[entry]
+        else:
+            raise ValueError(
+                f"unknown simulated player {entry!r}; choose from {sorted(known)} or give NAME=STRATEGY "
+                "(e.g. X=mylab.players:Mine)"
+            )
+    return chosen
+
+
+def paired_test(gailhf: list[float], gail: list[float]) -> dict:
+    """GAILHF minus GAIL over players (paired t-test on their mean scores, ``scipy.stats.ttest_rel``)."""
+    from scipy import stats
+
+    a, b = np.asarray(gailhf, float), np.asarray(gail, float)
+    out: dict = {
+        "test": "paired t-test over players' mean scores (scipy.stats.ttest_rel, two-sided)",
+        "n_players": len(a),
+        "mean_diff": float(np.mean(a - b)) if len(a) else None,
+        "t": None,
+        "p": None,
+    }
+    if len(a) >= 2 and np.std(a - b) > 0:
+        res = stats.ttest_rel(a, b)
+        out.update(t=float(res.statistic), p=float(res.pvalue))
+    return out
+
+
 def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[[str], None] = print) -> dict:
     """Run the study; write ``scores.csv``, ``curves.csv``, ``summary.json``; the summary."""
     from study.learning.train import save_model, train
 
-    players = {p.name: p for p in PLAYERS}
-    unknown = [n for n in config.players if n not in players]
-    if unknown:
-        raise ValueError(f"unknown simulated players {unknown}; choose from {sorted(players)}")
+    players = resolve_players(config.players)
     out = Path(out)
     (out / "models").mkdir(parents=True, exist_ok=True)
     score_rows = ["player,method,round,score"]
     curve_rows = ["method,strategy,seed,step,episode_reward"]
-    summary: dict = {"simulated": True, "config": config.as_kwargs(), "players": {}}
+    summary: dict = {
+        "simulated": True,
+        "teacher": config.teacher,
+        "config": config.as_kwargs(),
+        "players": {},
+    }
     ev_cfg = dict(points=config.points, max_frames=config.max_frames)
     t_start = time.perf_counter()
     for name in config.players:
@@ -118,7 +174,7 @@ def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[
         trajs = record_demonstrations(
             player.strategy,
             rounds=config.demo_rounds,
-            seed=1 + [p.name for p in PLAYERS].index(name),
+            seed=1 + list(players).index(name),
             player_config=player.scripted(),
             points=config.points,
             max_frames=config.max_frames,
@@ -129,7 +185,7 @@ def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[
         demos = from_trajectories(trajs, source=f"simulated {name}")
         entry: dict = {"strategy": player.strategy, "demonstrations": float(np.mean(demo_scores))}
         for method in ("gail", "gailhf"):
-            scores, fidelity = [], []
+            scores, fidelity, diagnostics = [], [], []
             for seed in range(config.seeds):
                 tc = TrainConfig(
                     method=method,
@@ -141,6 +197,7 @@ def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[
                     ppo=IMITATION_PPO,
                     bc=BCConfig(),
                     feedback_strategy=player.strategy if method == "gailhf" else None,
+                    teacher=config.teacher,
                     feedback_rate=config.feedback_rate,
                     feedback_mistakes=player.mistake_rate,
                     feedback_budget=config.feedback_labels,
@@ -152,8 +209,14 @@ def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[
                     result,
                     path,
                     name=path.stem,
-                    data={"player": name, "simulated": True, "demo_rounds": config.demo_rounds},
+                    data={
+                        "player": name,
+                        "simulated": True,
+                        "demo_rounds": config.demo_rounds,
+                        "teacher": config.teacher if method == "gailhf" else None,
+                    },
                 )
+                diagnostics.append(_brief(result.diagnostics))
                 for step, r in result.curve:
                     curve_rows.append(f"{method},{name},{seed},{step},{r:g}")
                 res = evaluate(
@@ -164,7 +227,7 @@ def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[
                 for s in res.scores:
                     score_rows.append(f"{name},{method},{len(scores) + 1},{s}")
                     scores.append(s)
-                fidelity.append(res.strategy_fractions()[player.strategy])
+                fidelity.append(res.strategy_fractions().get(player.strategy, float("nan")))
                 log(
                     f"{name} {method} seed {seed}: mean score {res.mean_score:+.2f}, "
                     f"fidelity {fidelity[-1]:.2f}, "
@@ -173,9 +236,27 @@ def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[
             entry[method] = float(np.mean(scores))
             entry[f"{method}_sd"] = float(np.std(scores, ddof=1)) if len(scores) > 1 else 0.0
             entry[f"{method}_fidelity"] = float(np.mean(fidelity))
+            entry[f"{method}_diagnostics"] = diagnostics
         summary["players"][name] = entry
         (out / "scores.csv").write_text("\n".join(score_rows) + "\n")  # rewritten after each player
         (out / "curves.csv").write_text("\n".join(curve_rows) + "\n")
+    entries = summary["players"].values()
+    summary["gailhf_vs_gail"] = paired_test([e["gailhf"] for e in entries], [e["gail"] for e in entries])
     summary["seconds"] = round(time.perf_counter() - t_start, 1)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _brief(diagnostics: dict) -> dict:
+    """The few numbers per run a summary needs: D's and H's held-out accuracy, the reward sizes."""
+    disc = diagnostics.get("discriminator", {}).get("last_quarter", {})
+    human = diagnostics.get("human_reward", {})
+    rewards = diagnostics.get("rewards", {})
+    return {
+        "disc_heldout_accuracy": disc.get("accuracy"),
+        "disc_reward_sd": disc.get("reward_sd"),
+        "human_heldout_accuracy": human.get("heldout", {}).get("accuracy"),
+        "human_labels": human.get("labels"),
+        "human_predicting": human.get("predicting"),
+        "weighted_human_abs_to_disc_sd": rewards.get("weighted_human_abs_to_disc_sd"),
+    }

@@ -4,11 +4,16 @@ H is fitted by mean-squared error on random mini-batches (the paper's eq. 1),
 ``L = 1/n sum (r_h - H(s'))^2``, where ``s'`` is Haru's ego state at the labelled frame
 (``pong.observation`` features). While the buffer holds fewer than ``threshold``
 samples (200 in the paper) the raw feedback given at a step is the human reward of
-that step; from then on H's prediction is, at every step.
+that step; from then on H's prediction is, at every step. ``weight`` scales the human
+reward against D's (``r = r_D + weight * r_h``; 1 in the paper, where r_h is simply added).
+
+``heldout`` measures H on labels it was not fitted on: contiguous folds of the buffer
+(labels close in time are alike), a fresh H fitted on the rest with the same schedule.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,11 +34,14 @@ class HumanRewardConfig:
     lr: float = 1e-3
     batch_size: int = 64
     steps_per_fit: int = 50  # mini-batch updates each time H is fitted
+    weight: float = 1.0  # the human reward's weight relative to D's reward (r = r_D + weight * r_h)
     seed: int = 0
 
     def __post_init__(self) -> None:
         if self.threshold < 1:
             raise ValueError(f"threshold={self.threshold} must be at least 1 sample")
+        if not self.weight >= 0:
+            raise ValueError(f"human reward weight={self.weight} must be >= 0 (1: the paper's plain sum)")
 
 
 class HumanRewardNet(nn.Module):
@@ -61,6 +69,7 @@ class HumanReward:
         self.states = np.zeros((0, STATE_DIM), np.float32)
         self.values = np.zeros(0, np.float32)
         self.fits = 0
+        self.fit_steps = 0  # mini-batch updates taken in all
         self.fitted_at = 0  # buffer size at the last fit
 
     def __len__(self) -> int:
@@ -95,6 +104,7 @@ class HumanReward:
             self.opt.step()
             losses.append(loss.item())
         self.fits += 1
+        self.fit_steps += len(losses)
         self.fitted_at = len(self)
         return float(np.mean(losses))
 
@@ -103,6 +113,41 @@ class HumanReward:
         """H(s') for ego states."""
         obs = torch.as_tensor(observation(np.asarray(states, np.float32).reshape(-1, STATE_DIM)))
         return self.net(obs).numpy().astype(np.float32)
+
+    def heldout(self, *, folds: int = 5, max_steps: int = 1000) -> dict:
+        """H's accuracy on held-out labels by ``folds``-fold cross-validation ({} under 2 labels a fold).
+
+        Each fold is a contiguous block of the buffer; a fresh H (this config, seed + fold) is
+        fitted on the rest for as many mini-batch steps as this H took (at least one fit's,
+        at most ``max_steps``). ``accuracy``: the share of held-out labels whose sign H
+        predicts; ``majority``: the share of the commoner label (what a constant guess gets).
+        """
+        n = len(self)
+        if n < 2 * folds:
+            return {}
+        steps = int(min(max(self.fit_steps, self.config.steps_per_fit), max_steps))
+        bounds = np.linspace(0, n, folds + 1).astype(int)
+        right, sq = 0, 0.0
+        torch_state = torch.get_rng_state()  # a fold's seeding must not move the caller's torch stream
+        for k in range(folds):
+            test = np.zeros(n, bool)
+            test[bounds[k] : bounds[k + 1]] = True
+            fold = HumanReward(dataclasses.replace(self.config, seed=self.config.seed + 1 + k))
+            fold.add(self.states[~test], self.values[~test])
+            fold.fit(steps)
+            pred = fold.predict(self.states[test])
+            right += int((np.sign(pred) == np.sign(self.values[test])).sum())
+            sq += float(((pred - self.values[test]) ** 2).sum())
+        torch.set_rng_state(torch_state)
+        positive = float((self.values > 0).mean())
+        return {
+            "labels": n,
+            "folds": folds,
+            "fit_steps": steps,
+            "accuracy": right / n,
+            "mse": sq / n,
+            "majority": max(positive, 1.0 - positive),
+        }
 
     def reward(self, states: np.ndarray, raw: np.ndarray) -> np.ndarray:
         """The human reward per step: the raw feedback (0 where none) before the switch, H(s') after."""

@@ -5,7 +5,10 @@ Methods: ``ppo`` learns from the game reward alone; ``gail`` from D's reward;
 imitation methods start from a behaviour-cloning fit of the policy to the
 demonstrations at the generator's decision frames (``data.decision_pairs``).
 Models are saved as stable-baselines3 zips with a JSON sidecar (sha256, frame skip,
-config, data, metrics, command) that ``PolicyPlayer`` requires.
+config, data, metrics, command) that ``PolicyPlayer`` requires. The imitation methods'
+metrics carry ``diagnostics`` (``reward_diagnostics``): D's accuracy on held-out
+demonstrated vs generated pairs and its reward spread, H's accuracy on held-out labels,
+and the human reward's weight and size beside D's.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ __all__ = [
     "record_run",
     "write_curve_csv",
     "quick_eval",
+    "reward_diagnostics",
 ]
 
 
@@ -58,6 +62,7 @@ class TrainResult:
     steps_per_s: float = 0.0
     feedback_labels: int = 0
     bc_accuracy: float | None = None
+    diagnostics: dict = field(default_factory=dict)  # see ``reward_diagnostics``
 
 
 def behaviour_clone(
@@ -183,25 +188,28 @@ def _train_on(
                             mistake_rate=config.feedback_mistakes,
                             budget=per_env,
                             seed=config.seed * 31 + i,
+                            teacher=config.teacher,
+                            delay_frames=config.feedback_delay,
                         )
                     )
                     for i in range(config.n_envs)
                 ]
-        reward_env = LearnedRewardVecEnv(venv, discriminator=disc, human=human, sources=sources)
+        reward_env = LearnedRewardVecEnv(
+            venv, discriminator=disc, human=human, sources=sources, credit=config.credit
+        )
         venv = reward_env
         bc = config.bc
-        callbacks.append(
-            AdversarialCallback(
-                reward_env,
-                anchor=demo_pairs if bc is not None else None,
-                anchor_steps=bc.anchor_steps if bc is not None else 0,
-                anchor_lr=bc.anchor_lr if bc is not None else 0.0,
-                anchor_until=bc.anchor_until if bc is not None and bc.anchor_until else float("inf"),
-                total_steps=config.steps,
-                batch_size=bc.batch_size if bc is not None else 256,
-                seed=config.seed,
-            )
+        adversarial = AdversarialCallback(
+            reward_env,
+            anchor=demo_pairs if bc is not None else None,
+            anchor_steps=bc.anchor_steps if bc is not None else 0,
+            anchor_lr=bc.anchor_lr if bc is not None else 0.0,
+            anchor_until=bc.anchor_until if bc is not None and bc.anchor_until else float("inf"),
+            total_steps=config.steps,
+            batch_size=bc.batch_size if bc is not None else 256,
+            seed=config.seed,
         )
+        callbacks.append(adversarial)
     if config.ppo.normalize_reward and config.method != "ppo":
         venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=config.ppo.gamma)
     p = config.ppo
@@ -243,7 +251,37 @@ def _train_on(
     result.steps_per_s = model.num_timesteps / max(result.seconds, 1e-9)
     if reward_env is not None:
         result.feedback_labels = reward_env.labels_given
+        result.diagnostics = reward_diagnostics(reward_env, adversarial.history)
     return result
+
+
+def reward_diagnostics(reward_env: LearnedRewardVecEnv, history: list[dict]) -> dict:
+    """Whether the learned rewards can shape learning, for the sidecar's ``metrics.diagnostics``.
+
+    ``discriminator``: D on held-out demonstrated pairs vs each rollout's generated pairs
+    (before D trained on them), at the last rollout and averaged over the last quarter of
+    rollouts. ``human_reward``: H's held-out accuracy (``HumanReward.heldout``), whether H
+    was predicting at the end, and the labels. ``rewards``: D's reward mean and sd per step,
+    the human reward's weight, its mean size and share of steps (``reward_diagnostics``).
+    """
+    out: dict = {"rewards": reward_env.reward_diagnostics()}
+    if history:
+        last = history[-max(1, len(history) // 4) :]
+        keys = [k for k in history[-1] if k not in ("step", "heldout_pairs")]
+        out["discriminator"] = {
+            "heldout_pairs": history[-1]["heldout_pairs"],
+            "final": {k: round(float(history[-1][k]), 4) for k in keys},
+            "last_quarter": {k: round(float(np.mean([h[k] for h in last])), 4) for k in keys},
+            "rollouts": len(history),
+        }
+    human = reward_env.human
+    if human is not None:
+        out["human_reward"] = {
+            "labels": len(human),
+            "predicting": human.predicting,
+            "heldout": human.heldout(),
+        }
+    return out
 
 
 def start_from(model: PPO, config: TrainConfig) -> None:
@@ -306,6 +344,7 @@ def save_model(
             "bc_accuracy": result.bc_accuracy,
             "feedback_labels": result.feedback_labels,
             "evals": result.evals,
+            **({"diagnostics": result.diagnostics} if result.diagnostics else {}),
             **(metrics or {}),
         },
         "command": command,

@@ -151,3 +151,21 @@ def test_policy_player_loads_at_once_by_default_and_reports_a_bad_model_then(tmp
     (tmp_path / "broken.json").write_text(json.dumps({"sha256": file_sha256(model)}))
     with pytest.raises(ModelFileError, match="could not be loaded as a PPO model"):
         PolicyPlayer(model)  # no thread racing the caller's imports
+
+
+def test_a_plugin_strategy_loads_by_name_and_plays(monkeypatch):
+    from pathlib import Path
+
+    from study.game.players import ScriptedPlayer, scripted_class
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "plugins"))
+    player = make_player("haru_lab:StayHome", seed=1)
+    assert isinstance(player, ScriptedPlayer) and player.simulated and player.name == "stay-home"
+    traj = play_match(make_player("s1", seed=2), player, config=MatchConfig(points=1, seed=1, max_frames=400))
+    assert np.abs(traj.state_right[-100:, 4] - HOME_Y).max() < 12  # it keeps to the middle
+    with pytest.raises(ValueError, match="not a ScriptedPlayer subclass"):
+        scripted_class("haru_lab:NotAPlayer")
+    with pytest.raises(ValueError, match="has no class 'Nope'"):
+        make_player("haru_lab:Nope")
+    with pytest.raises(ValueError, match="package.module:Class"):
+        make_player("s3")

@@ -56,8 +56,9 @@ def test_feedback_keys_land_on_the_frame_after_the_press_with_harus_state(window
     )
     got = [(e.frame, e.value) for e in t.feedback]
     assert got == [(41, 0.1), (91, -0.1), (92, 0.1)]
+    delay = MatchConfig().credit.delay  # the credit rule (study.game.feedback): the state before the press
     for event in t.feedback:
-        np.testing.assert_array_equal(event.state, t.state_left[event.frame])
+        np.testing.assert_array_equal(event.state, t.state_left[max(0, event.frame - delay)])
         assert not event.simulated
     assert window.ack == (0.1, 92)  # the last press is acknowledged on screen
 

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from study.game.feedback import CreditWindow
 from study.game.match import MatchConfig, play_match
 from study.game.players import RandomPlayer
 from study.game.pong import observation
@@ -16,6 +17,8 @@ from study.learning.discriminator import DiscConfig, DiscriminatorTrainer
 from study.learning.env import EnvConfig, PongEnv, make_vec_env
 from study.learning.human_reward import HumanReward, HumanRewardConfig
 from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
+
+NOW = (0, 0)  # an evaluator that presses at once, and a credit window on the press's own state
 
 
 def test_window_action_cancels_taps_and_keeps_serves():
@@ -91,9 +94,11 @@ def test_learned_reward_is_disc_plus_human_and_keeps_game_reward(s1_demos):
     states, actions = decision_pairs(s1_demos, 4)
     disc = DiscriminatorTrainer(observation(states), actions, DiscConfig(seed=0))
     venv = DummyVecEnv([lambda: PongEnv(EnvConfig(points=1, max_frames=2000), seed=5)])
-    source = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, seed=0))
+    source = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, seed=0, delay_frames=NOW))
     human = HumanReward(HumanRewardConfig(threshold=10_000))
-    env = LearnedRewardVecEnv(venv, discriminator=disc, human=human, sources=[source])
+    env = LearnedRewardVecEnv(
+        venv, discriminator=disc, human=human, sources=[source], credit=CreditWindow(*NOW)
+    )
     obs = env.reset()
     rng = np.random.default_rng(0)
     total_game, given, labelled = 0.0, 0, []
@@ -104,7 +109,7 @@ def test_learned_reward_is_disc_plus_human_and_keeps_game_reward(s1_demos):
         raw = infos[0]["human_reward"]
         given += raw != 0
         if raw != 0:
-            labelled.append(infos[0]["next_state"])
+            labelled.append(infos[0]["state"])  # credited with no delay: the state at the press
         np.testing.assert_allclose(reward, combine_rewards(expected_disc, np.array([raw])), rtol=1e-6)
         assert infos[0]["disc_reward"] == expected_disc[0]
         total_game += infos[0]["game_reward"]
@@ -113,20 +118,23 @@ def test_learned_reward_is_disc_plus_human_and_keeps_game_reward(s1_demos):
     assert given > 50 and len(human) == given and env.labels_given == given
     np.testing.assert_allclose(np.abs(human.values), 0.1)
     np.testing.assert_array_equal(human.states, np.stack(labelled))  # samples [s', r_h]
+    assert env.reward_diagnostics()["human_weight"] == 1.0
     venv.close()
 
 
 def test_simulated_evaluator_agrees_with_its_strategy_and_is_simulated():
-    ev = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, seed=0))
+    ev = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, seed=0, delay_frames=NOW))
     assert ev.simulated
     state = np.array([60.0, 120.0, -1.0, 0.0, 60.0, 80.0, 1.0], np.float32)  # ball well below, approaching
     assert ev.judge(state, 3) == 0.1  # DOWN follows the ball
     assert ev.judge(state, 2) == -0.1
     waiting = np.array([80.0, 80.0, 0.0, 0.0, 60.0, 80.0, 0.0], np.float32)
     assert ev.poll(0, waiting, 1) is None
-    flips = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, mistake_rate=1.0, seed=0))
+    flips = SimulatedEvaluator(
+        EvaluatorConfig(strategy="s1", rate=1.0, mistake_rate=1.0, seed=0, delay_frames=NOW)
+    )
     assert flips.poll(0, state, 3) == -0.1
-    capped = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, budget=2, seed=0))
+    capped = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, budget=2, seed=0, delay_frames=NOW))
     assert [capped.poll(i, state, 3) for i in range(4)] == [0.1, 0.1, None, None]
 
 
@@ -183,7 +191,7 @@ def test_both_behaviour_cloning_loops_take_the_one_bc_step(monkeypatch, s1_demos
 
 def test_a_spent_evaluator_stops_judging(monkeypatch):
     state = np.array([60.0, 120.0, -1.0, 0.0, 60.0, 80.0, 1.0], np.float32)
-    capped = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, budget=2, seed=0))
+    capped = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, budget=2, seed=0, delay_frames=NOW))
     judged = []
     real = capped.judge
     monkeypatch.setattr(capped, "judge", lambda s, a: judged.append(a) or real(s, a))
@@ -192,12 +200,19 @@ def test_a_spent_evaluator_stops_judging(monkeypatch):
 
 
 def test_recorded_demonstrators_keep_the_given_skill(monkeypatch):
+    import study.game.players as players
     import study.learning.simulated as simulated
     from study.game.players import ScriptedConfig
 
     seen = []
-    real = simulated.SCRIPTED["s2"]
-    monkeypatch.setitem(simulated.SCRIPTED, "s2", lambda cfg: seen.append(cfg) or real(cfg))
+    real = players.SCRIPTED["s2"]
+
+    class Seen(real):
+        def __init__(self, cfg):
+            seen.append(cfg)
+            super().__init__(cfg)
+
+    monkeypatch.setitem(players.SCRIPTED, "s2", Seen)
     skill = ScriptedConfig(reaction_frames=7, noise=0.2, aim_sd=5.0, serve_frames=11, seed=99)
     simulated.record_demonstrations("s2", rounds=2, seed=1, player_config=skill, points=1, max_frames=200)
     assert seen == [dataclasses.replace(skill, seed=1100), dataclasses.replace(skill, seed=1101)]

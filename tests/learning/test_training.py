@@ -162,6 +162,7 @@ def test_cli_train_then_evaluate_json(tmp_path, monkeypatch, s1_demos):
     out = tmp_path / "haru_gailhf_s1.zip"
     save_npz(tmp_path / "demos.npz", s1_demos)
     args = ["train", "gailhf", "--demos", str(tmp_path / "demos.npz"), "--feedback", "s1", "--steps", "256"]
+    args += ["--teacher", "mixed", "--human-weight", "0.5"]
     args += ["--seed", "0", "--n-envs", "1", "--points", "1", "--out", str(out), "--no-progress"]
     monkeypatch.setattr(sys, "argv", ["haru", *args])
     run = _cli(*args)
@@ -169,6 +170,13 @@ def test_cli_train_then_evaluate_json(tmp_path, monkeypatch, s1_demos):
     side = json.loads(out.with_suffix(".json").read_text())
     assert side["data"]["simulated"] is True and side["config"]["env"]["points"] == 1
     assert "--feedback s1" in side["command"] and side["metrics"]["feedback_labels"] > 0
+    assert side["config"]["teacher"] == "mixed" and side["data"]["teacher"] == "mixed"
+    assert side["config"]["human"]["weight"] == 0.5 and side["config"]["credit"] == {
+        "earliest": 60,
+        "latest": 18,
+    }
+    diag = side["metrics"]["diagnostics"]
+    assert 0 <= diag["discriminator"]["final"]["accuracy"] <= 1 and diag["rewards"]["human_weight"] == 0.5
     assert out.with_suffix(".csv").read_text().startswith("method,strategy,seed,step,episode_reward")
     ev = _cli("evaluate", str(out), "--opponent", "s2", "--rounds", "2", "--points", "1", "--json")
     assert ev.exit_code == 0, (ev.output, ev.exception)
@@ -179,7 +187,7 @@ def test_cli_train_then_evaluate_json(tmp_path, monkeypatch, s1_demos):
 
 @pytest.mark.slow
 def test_experiment_preliminary_quick(tmp_path):
-    run = _cli("experiment", "preliminary", "--quick", "--out", str(tmp_path))
+    run = _cli("experiment", "preliminary", "--quick", "--teacher", "random", "--out", str(tmp_path))
     assert run.exit_code == 0, (run.output, run.exception)
     scores = (tmp_path / "scores.csv").read_text().splitlines()
     assert scores[0] == "player,method,round,score"
@@ -187,7 +195,10 @@ def test_experiment_preliminary_quick(tmp_path):
     assert methods == {"demonstrations", "gail", "gailhf"}
     assert {line.split(",")[0] for line in scores[1:]} == {"S1", "P2"}
     assert (tmp_path / "curves.csv").read_text().startswith("method,strategy,seed,step,episode_reward")
-    assert json.loads((tmp_path / "summary.json").read_text())["simulated"] is True
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["simulated"] is True and summary["teacher"] == "random"
+    assert {"mean_diff", "t", "p", "test"} <= set(summary["gailhf_vs_gail"])
+    assert summary["gailhf_vs_gail"]["n_players"] == 2
 
 
 def test_an_early_error_leaves_no_env_workers(monkeypatch, s1_demos):
@@ -207,7 +218,7 @@ def test_an_early_error_leaves_no_env_workers(monkeypatch, s1_demos):
         train(_tiny("gail"), short)
     assert made == []  # the demonstrations are checked before any worker starts
     bad = dataclasses.replace(_tiny("gailhf"), n_envs=2, subproc=True, feedback_strategy="s9")
-    with pytest.raises(ValueError, match="evaluator strategy 's9' unknown"):
+    with pytest.raises(ValueError, match="unknown strategy 's9'"):
         train(bad, s1_demos)
     (venv,) = made
     assert venv.closed and not any(proc.is_alive() for proc in venv.processes)
