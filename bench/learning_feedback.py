@@ -4,9 +4,11 @@ Trains one GAILHF run on a simulated player's demonstrations and prints, per qua
 of training: D's reward (mean, sd), the human reward (share of steps with one, mean
 |r_h|, H's predictions once used), the reward normaliser's scale, labels given, and
 the policy change (mean KL on demonstrated states) from the per-rollout BC anchor
-steps versus from PPO's update. Example::
+steps versus from PPO's update, and the training's reward diagnostics (D and H held
+out, ``train.reward_diagnostics``). The teacher and the human reward's weight are
+options. Example::
 
-    python bench/learning_feedback.py --player S1 --steps 6000 --anchor-steps 10
+    python bench/learning_feedback.py --player S1 --steps 6000 --teacher skill --human-weight 2
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from study.learning.config import BCConfig, PPOConfig, TrainConfig
 from study.learning.data import decision_pairs, from_trajectories
 from study.learning.env import EnvConfig
 from study.learning.experiment import PLAYERS
+from study.learning.human_reward import HumanRewardConfig
 from study.learning.simulated import record_demonstrations
 from study.learning.train import train
 
@@ -81,6 +84,8 @@ def main() -> None:
     ap.add_argument("--anchor-steps", type=int, default=BCConfig().anchor_steps)
     ap.add_argument("--rate", type=float, default=None, help="label rate (default: TrainConfig's auto)")
     ap.add_argument("--lr", type=float, default=1e-4, help="PPO learning rate")
+    ap.add_argument("--teacher", default="style", help="style, skill, mixed, random or package.module:Class")
+    ap.add_argument("--human-weight", type=float, default=1.0, help="weight of r_h beside D's reward")
     args = ap.parse_args()
     player = {p.name: p for p in PLAYERS}[args.player]
     trajs = record_demonstrations(player.strategy, rounds=4, seed=1, player_config=player.scripted())
@@ -104,6 +109,8 @@ def main() -> None:
         feedback_strategy=player.strategy,
         feedback_rate=args.rate,
         feedback_mistakes=player.mistake_rate,
+        teacher=args.teacher,
+        human=HumanRewardConfig(weight=args.human_weight),
         eval_every=0,
     )
     result = train(cfg, demos, callbacks=[probe])
@@ -112,7 +119,7 @@ def main() -> None:
     disc = np.array([r["disc"] for r in rows])
     human = np.array([r["human"] for r in rows])
     scale = np.array([r["scale"] for r in rows])
-    out = {"labels_given": result.feedback_labels, "quarters": []}
+    out = {"teacher": args.teacher, "labels_given": result.feedback_labels, "quarters": []}
     for q in range(4):
         m = (steps > q * args.steps / 4) & (steps <= (q + 1) * args.steps / 4)
         out["quarters"].append(
@@ -128,6 +135,7 @@ def main() -> None:
         )
     out["kl_anchor_mean"] = float(np.mean(probe.kl_anchor)) if probe.kl_anchor else None
     out["kl_ppo_mean"] = float(np.mean(probe.kl_ppo)) if probe.kl_ppo else None
+    out["diagnostics"] = result.diagnostics
     print(json.dumps(out, indent=1))
 
 
