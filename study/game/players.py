@@ -73,6 +73,9 @@ class ScriptedConfig:
     noise: float = 0.05  # chance per steering frame of a slip (a random move) instead of the intended one
     aim_sd: float = 2.0  # sd (pixels) of where on the paddle the player aims, drawn per rally
     serve_frames: int = 30  # frames waited before serving (must stay under 120)
+    patience: int | None = None  # hits in one rally after which the player aims at a paddle edge
+    # to end it, as a person tires of a rally that never ends (None: never; the default keeps
+    # every demonstration and evaluation as it was)
     seed: int | None = None
 
     def __post_init__(self) -> None:
@@ -83,6 +86,8 @@ class ScriptedConfig:
             )
         if not 0.0 <= self.noise <= 1.0:
             raise ValueError(f"noise={self.noise} must be a probability in [0, 1]")
+        if self.patience is not None and self.patience < 1:
+            raise ValueError(f"patience={self.patience} must be a positive number of hits, or None")
 
 
 def predict_intercept(state: np.ndarray) -> float:
@@ -102,8 +107,9 @@ class ScriptedPlayer:
       ball is in play.
 
     This class adds the human part: the reaction delay, slips (``noise``), a per-rally aim
-    offset (``aim_sd``), steering for the paddle's coasting, and serving after
-    ``serve_frames``. ``reset()`` restarts its random stream from ``config.seed``.
+    offset (``aim_sd``), an edge hit once a rally outlasts ``patience``, steering for the
+    paddle's coasting, and serving after ``serve_frames``. ``reset()`` restarts its random
+    stream from ``config.seed``.
     """
 
     name = "scripted"
@@ -122,6 +128,7 @@ class ScriptedPlayer:
         self.waiting = 0
         self.aim = 0.0
         self.last_dx = 0.0
+        self.hits = 0  # direction changes of the ball in this rally
 
     def target(self, state: np.ndarray) -> float | None:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -138,10 +145,15 @@ class ScriptedPlayer:
             if self.waiting >= self.config.serve_frames:
                 self.waiting = 0
                 return int(Action.FIRE)
+            self.hits = 0
             return int(Action.NOOP)
         self.waiting = 0
         if np.sign(seen[2]) != np.sign(self.last_dx):
             self.aim = float(self.rng.normal(0.0, self.config.aim_sd))
+            self.hits += 1
+            patience = self.config.patience
+            if patience is not None and self.hits > patience:  # tired of it: hit with an edge
+                self.aim = float(self.rng.choice((-1.0, 1.0))) * (PADDLE_HEIGHT / 2 - 2)
         self.last_dx = float(seen[2])
         goal = self.target(seen)
         if goal is None:

@@ -58,6 +58,9 @@ class SimulatedParticipant:
             noise=float(rng.uniform(0.02, 0.12)),
             aim_sd=float(rng.uniform(1.0, 4.0)),
             serve_frames=int(rng.integers(15, 61)),
+            # tires of a rally after 20-40 hits (its own stream: the other draws stay as they were);
+            # a deterministic Haru and a player who never tires can return a flat ball forever
+            patience=int(_rng(self.seed, "patience").integers(20, 41)),
         )
         self.offset = float(rng.normal(0.0, protocol.simulation.participant_sd))
         self.stall_replays: dict[str, int] = {}

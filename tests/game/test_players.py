@@ -169,3 +169,24 @@ def test_a_plugin_strategy_loads_by_name_and_plays(monkeypatch):
         make_player("haru_lab:Nope")
     with pytest.raises(ValueError, match="package.module:Class"):
         make_player("s3")
+
+
+def _flat_rally(player, hits: int) -> list[int]:
+    """The player's actions while a flat ball along the top wall goes back and forth ``hits`` times."""
+    actions = []
+    for hit in range(hits):
+        dx = -4.0 if hit % 2 else 4.0
+        for x in (40.0, 80.0, 120.0):
+            actions.append(player.act(np.array([x, 0.0, dx, 0.0, -1.0, -1.0, 1.0], np.float32)))
+    return actions
+
+
+def test_a_player_with_patience_ends_a_rally_that_never_ends_and_one_without_keeps_still():
+    still = Strategy2(ScriptedConfig(reaction_frames=0, noise=0.0, aim_sd=0.0, seed=1))
+    assert set(_flat_rally(still, 30)) == {int(Action.NOOP)}  # pinned at the wall, returning it flat
+    tired = Strategy2(ScriptedConfig(reaction_frames=0, noise=0.0, aim_sd=0.0, patience=10, seed=1))
+    acts = _flat_rally(tired, 30)
+    assert set(acts[: 10 * 3]) == {int(Action.NOOP)}  # patient for 10 hits ...
+    assert int(Action.DOWN) in acts[10 * 3 :]  # ... then moves to meet the ball with an edge
+    with pytest.raises(ValueError, match="patience=0 must be a positive number of hits"):
+        ScriptedConfig(patience=0)
