@@ -1,15 +1,17 @@
 """``haru db check``'s work: integrity, counts, rounds that did not finish, unfinished sessions.
 
 A file too damaged to read (``open_db`` refuses most on open, after ``PRAGMA quick_check``)
-raises ``StoreError`` saying how to get the data back, never a raw SQLite error.
+raises ``StoreError`` saying how to get the data back, never a raw SQLite error. On a
+PostgreSQL server the server checks its own pages and enforces every foreign key, so the
+integrity line reports the server instead of a journal.
 """
 
 from __future__ import annotations
 
-import sqlite3
 from dataclasses import dataclass, field
 
-from study.store.db import db_path, explain, schema_version
+from study.store.db import Connection, database_errors, db_path, explain, schema_version
+from study.store.db import _backend as backend_of
 from study.store.read import table_counts
 from study.store.recovery import recover_interrupted, stale_rounds
 
@@ -39,8 +41,9 @@ class CheckReport:
     def lines(self) -> list[str]:
         """The report as printable lines."""
         ok = self.integrity == ["ok"]
+        engine = "server" if self.journal.startswith("PostgreSQL") else "journal"
         out = [
-            f"{self.path}: schema version {self.version}, journal {self.journal}, "
+            f"{self.path}: schema version {self.version}, {engine} {self.journal}, "
             f"integrity {'ok' if ok else 'FAILED'}, "
             f"foreign keys {'ok' if not self.foreign_key_violations else 'FAILED'}",
             "tables: " + ", ".join(f"{k} {v}" for k, v in self.counts.items()),
@@ -77,7 +80,7 @@ def _ids(ids: list[int]) -> str:
 
 
 def check_db(
-    conn: sqlite3.Connection, *, recover: bool = True, strict: bool = False, other_hosts: bool = False
+    conn: Connection, *, recover: bool = True, strict: bool = False, other_hosts: bool = False
 ) -> CheckReport:
     """Check the database; ``recover`` marks dead writers' rounds interrupted first.
 
@@ -87,13 +90,12 @@ def check_db(
     """
     try:
         return _check(conn, recover=recover, strict=strict, other_hosts=other_hosts)
-    except sqlite3.DatabaseError as exc:
+    except database_errors() as exc:
         raise explain(exc, db_path(conn), "cannot check") from exc
 
 
-def _check(conn: sqlite3.Connection, *, recover: bool, strict: bool, other_hosts: bool) -> CheckReport:
-    integrity = [str(r[0]) for r in conn.execute("PRAGMA integrity_check")]
-    fk = len(conn.execute("PRAGMA foreign_key_check").fetchall())
+def _check(conn: Connection, *, recover: bool, strict: bool, other_hosts: bool) -> CheckReport:
+    integrity, fk, journal = backend_of(conn).integrity(conn)
     dead, elsewhere = stale_rounds(conn)
     if other_hosts:
         dead, elsewhere = sorted(dead + [rid for rid, _ in elsewhere]), []
@@ -134,7 +136,7 @@ def _check(conn: sqlite3.Connection, *, recover: bool, strict: bool, other_hosts
     return CheckReport(
         path=db_path(conn),
         version=schema_version(conn),
-        journal=str(conn.execute("PRAGMA journal_mode").fetchone()[0]),
+        journal=journal,
         integrity=integrity,
         foreign_key_violations=fk,
         counts=table_counts(conn),

@@ -10,13 +10,12 @@ every file written ``0600`` (``study.store.files``).
 
 from __future__ import annotations
 
-import sqlite3
 from collections.abc import Callable
 from pathlib import Path
 
 from study.state import STATE_FIELDS
 from study.store import read
-from study.store.db import StoreError, db_path, explain
+from study.store.db import Connection, StoreError, database_errors, db_path, explain, snapshot
 from study.store.files import private_dir, private_open
 
 __all__ = ["export", "CODEBOOK", "EXPORTS", "RECOVERY_ONLY", "describe", "codebook_text"]
@@ -184,7 +183,7 @@ CODEBOOK: dict[str, dict[str, str]] = {
 }
 
 
-def _session_steps(conn: sqlite3.Connection):
+def _session_steps(conn: Connection):
     return read._frame(
         conn,
         "SELECT s.participant, t.session_id, t.step, t.seq, t.done_at FROM session_steps t "
@@ -243,20 +242,14 @@ def codebook_text(columns: dict[str, list[str]], *, parquet: bool) -> str:
     return "\n".join(lines)
 
 
-def _snapshot(conn: sqlite3.Connection) -> dict:
+def _snapshot(conn: Connection) -> dict:
     """Every table read in one read transaction: consistent even while a session writes."""
-    own = not conn.in_transaction
-    if own:
-        conn.execute("BEGIN")
-    try:
+    with snapshot(conn):
         return {name: fn(conn) for name, fn in EXPORTS.items()}
-    finally:
-        if own:
-            conn.execute("COMMIT")
 
 
 def export(
-    conn: sqlite3.Connection, out: str | Path, *, parquet: bool | None = None, simulated: bool = True
+    conn: Connection, out: str | Path, *, parquet: bool | None = None, simulated: bool = True
 ) -> list[Path]:
     """Write every table as ``<out>/<table>.csv`` (and ``.parquet``) plus ``codebook.md``; the paths.
 
@@ -282,7 +275,7 @@ def export(
             ) from exc
     try:
         tables = _snapshot(conn)
-    except sqlite3.Error as exc:
+    except database_errors() as exc:
         raise explain(exc, db_path(conn), "cannot read") from exc
     try:
         private_dir(folder)

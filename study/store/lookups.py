@@ -7,8 +7,10 @@ back as plain tuples or dicts (the edges of the store), never as cursors.
 from __future__ import annotations
 
 import json
-import sqlite3
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from study.store.db import Connection
 
 __all__ = [
     "taken_orders",
@@ -25,7 +27,7 @@ __all__ = [
 
 
 def taken_orders(
-    conn: sqlite3.Connection, protocol_name: str, statuses: tuple[str, ...]
+    conn: Connection, protocol_name: str, statuses: tuple[str, ...]
 ) -> list[tuple[str, ...]]:
     """Condition orders of the protocol's sessions whose status is one of ``statuses``, oldest first."""
     rows = conn.execute(
@@ -36,18 +38,18 @@ def taken_orders(
     return [tuple(json.loads(r[0])) for r in rows]
 
 
-def recent_participants(conn: sqlite3.Connection, limit: int = 5) -> list[str]:
+def recent_participants(conn: Connection, limit: int = 5) -> list[str]:
     """The participants of the latest ``limit`` sessions, newest first."""
     rows = conn.execute("SELECT participant FROM sessions ORDER BY id DESC LIMIT ?", (int(limit),))
     return [str(r[0]) for r in rows]
 
 
-def participant_ids(conn: sqlite3.Connection) -> list[str]:
+def participant_ids(conn: Connection) -> list[str]:
     """Every registered participant's id, sorted."""
     return [str(r[0]) for r in conn.execute("SELECT participant FROM participants ORDER BY participant")]
 
 
-def running_writers(conn: sqlite3.Connection, session_id: int) -> list[tuple[int | None, str | None]]:
+def running_writers(conn: Connection, session_id: int) -> list[tuple[int | None, str | None]]:
     """(writer pid, writer start) of each round of the session still marked ``running``."""
     rows = conn.execute(
         "SELECT writer_pid, writer_start FROM rounds WHERE session_id = ? AND status = 'running'",
@@ -56,7 +58,7 @@ def running_writers(conn: sqlite3.Connection, session_id: int) -> list[tuple[int
     return [(r[0], r[1]) for r in rows]
 
 
-def stored_protocol(conn: sqlite3.Connection, protocol_id: int | None) -> tuple[str, str] | None:
+def stored_protocol(conn: Connection, protocol_id: int | None) -> tuple[str, str] | None:
     """(name, YAML text) of a stored protocol, or None when there is no such protocol."""
     if protocol_id is None:
         return None
@@ -64,12 +66,12 @@ def stored_protocol(conn: sqlite3.Connection, protocol_id: int | None) -> tuple[
     return None if row is None else (str(row[0]), str(row[1]))
 
 
-def protocol_texts(conn: sqlite3.Connection) -> list[tuple[str, str]]:
+def protocol_texts(conn: Connection) -> list[tuple[str, str]]:
     """(name, YAML text) of every stored protocol, in the order they were stored."""
     return [(str(r[0]), str(r[1])) for r in conn.execute("SELECT name, yaml_text FROM protocols ORDER BY id")]
 
 
-def round_models(conn: sqlite3.Connection, session_id: int) -> list[tuple[str, str]]:
+def round_models(conn: Connection, session_id: int) -> list[tuple[str, str]]:
     """Distinct (condition, model sha256) of the session's rounds played by a model."""
     rows = conn.execute(
         "SELECT DISTINCT condition, model_sha256 FROM rounds "
@@ -79,7 +81,7 @@ def round_models(conn: sqlite3.Connection, session_id: int) -> list[tuple[str, s
     return [(str(r[0]), str(r[1])) for r in rows]
 
 
-def round_state(conn: sqlite3.Connection, round_id: int) -> dict[str, Any] | None:
+def round_state(conn: Connection, round_id: int) -> dict[str, Any] | None:
     """A round's ``status, score_left, score_right`` (scores None before one was committed), or None."""
     row = conn.execute(
         "SELECT status, score_left, score_right FROM rounds WHERE id = ?", (int(round_id),)
@@ -87,13 +89,13 @@ def round_state(conn: sqlite3.Connection, round_id: int) -> dict[str, Any] | Non
     return None if row is None else {"status": row[0], "score_left": row[1], "score_right": row[2]}
 
 
-def model_id_for(conn: sqlite3.Connection, sha256: str) -> int | None:
+def model_id_for(conn: Connection, sha256: str) -> int | None:
     """The id of the first model recorded with this sha256, or None."""
     row = conn.execute("SELECT id FROM models WHERE sha256 = ? ORDER BY id LIMIT 1", (sha256,)).fetchone()
     return None if row is None else int(row[0])
 
 
-def session_outcomes(conn: sqlite3.Connection) -> list[dict[str, Any]]:
+def session_outcomes(conn: Connection) -> list[dict[str, Any]]:
     """One dict per session, oldest first: ``participant, order`` (tuple), ``status, protocol``
     (``?`` when none is stored) and ``stalled`` (its rounds that stalled)."""
     rows = conn.execute(

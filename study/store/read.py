@@ -8,7 +8,6 @@ are never returned).
 from __future__ import annotations
 
 import json
-import sqlite3
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -17,6 +16,8 @@ from study.state import STATE_DIM
 
 if TYPE_CHECKING:
     import pandas as pd
+
+    from study.store.db import Connection
 
 __all__ = [
     "responses",
@@ -46,7 +47,7 @@ __all__ = [
 ORDER_SEP = ">"
 
 
-def _frame(conn: sqlite3.Connection, sql: str, params: tuple = (), columns: list[str] | None = None):
+def _frame(conn: Connection, sql: str, params: tuple = (), columns: list[str] | None = None):
     import pandas as pd
 
     cur = conn.execute(sql, params)
@@ -61,7 +62,7 @@ def states_from_blobs(blobs: list[bytes]) -> np.ndarray:
     return np.frombuffer(b"".join(blobs), dtype="<f4").reshape(-1, STATE_DIM).astype(np.float32)
 
 
-def responses(conn: sqlite3.Connection) -> pd.DataFrame:
+def responses(conn: Connection) -> pd.DataFrame:
     """One row per questionnaire answer.
 
     Returns columns ``participant, condition, item, score`` (score an integer).
@@ -75,7 +76,7 @@ def responses(conn: sqlite3.Connection) -> pd.DataFrame:
     )
 
 
-def answers(conn: sqlite3.Connection) -> pd.DataFrame:
+def answers(conn: Connection) -> pd.DataFrame:
     """Every answer with its instrument and time.
 
     Returns columns ``participant, session_id, condition, instrument, item, value, answered_at``.
@@ -88,7 +89,7 @@ def answers(conn: sqlite3.Connection) -> pd.DataFrame:
     )
 
 
-def sessions(conn: sqlite3.Connection) -> pd.DataFrame:
+def sessions(conn: Connection) -> pd.DataFrame:
     """One row per session.
 
     Returns columns ``participant, session_id, order`` (condition ids in play order
@@ -97,7 +98,7 @@ def sessions(conn: sqlite3.Connection) -> pd.DataFrame:
     """
     df = _frame(
         conn,
-        "SELECT s.participant, s.id AS session_id, s.condition_order AS 'order', s.status, s.simulated, "
+        "SELECT s.participant, s.id AS session_id, s.condition_order AS \"order\", s.status, s.simulated, "
         "s.seed, "
         "s.protocol_id, p.name AS protocol, s.created_at, s.updated_at, s.finished_at "
         "FROM sessions s LEFT JOIN protocols p ON p.id = s.protocol_id ORDER BY s.id",
@@ -107,7 +108,7 @@ def sessions(conn: sqlite3.Connection) -> pd.DataFrame:
     return df
 
 
-def participants(conn: sqlite3.Connection) -> pd.DataFrame:
+def participants(conn: Connection) -> pd.DataFrame:
     """One row per participant: ``participant, simulated, consent_time`` and one
     ``demo_<key>`` column per demographic answer the protocol asked for."""
     import pandas as pd
@@ -126,7 +127,7 @@ def participants(conn: sqlite3.Connection) -> pd.DataFrame:
     return pd.concat([base, demo[sorted(demo.columns)]], axis=1)
 
 
-def rounds(conn: sqlite3.Connection) -> pd.DataFrame:
+def rounds(conn: Connection) -> pd.DataFrame:
     """One row per round.
 
     Returns columns ``participant, session_id, condition, round, score_haru,
@@ -145,7 +146,7 @@ def rounds(conn: sqlite3.Connection) -> pd.DataFrame:
     )
 
 
-def answers_for(conn: sqlite3.Connection, session_id: int) -> dict[tuple[str, str], int]:
+def answers_for(conn: Connection, session_id: int) -> dict[tuple[str, str], int]:
     """A session's answers so far as ``{(condition, item): value}``."""
     rows = conn.execute(
         "SELECT condition, item, value FROM answers WHERE session_id = ? ORDER BY answered_at",
@@ -154,7 +155,7 @@ def answers_for(conn: sqlite3.Connection, session_id: int) -> dict[tuple[str, st
     return {(r["condition"], r["item"]): int(r["value"]) for r in rows}
 
 
-def session_steps(conn: sqlite3.Connection, session_id: int) -> list[str]:
+def session_steps(conn: Connection, session_id: int) -> list[str]:
     """The steps a session has completed, in the order they were done."""
     rows = conn.execute(
         "SELECT step FROM session_steps WHERE session_id = ? ORDER BY seq", (int(session_id),)
@@ -162,7 +163,7 @@ def session_steps(conn: sqlite3.Connection, session_id: int) -> list[str]:
     return [r["step"] for r in rows]
 
 
-def session_for(conn: sqlite3.Connection, participant: str) -> dict[str, Any] | None:
+def session_for(conn: Connection, participant: str) -> dict[str, Any] | None:
     """A participant's latest session (``id, participant, protocol_id, order`` as a list,
     ``seed, status, simulated, created_at, updated_at, finished_at``), or None."""
     row = conn.execute(
@@ -179,7 +180,7 @@ def session_for(conn: sqlite3.Connection, participant: str) -> dict[str, Any] | 
     return out
 
 
-def agents(conn: sqlite3.Connection) -> pd.DataFrame:
+def agents(conn: Connection) -> pd.DataFrame:
     """The agents registered with each session: ``participant, session_id, condition, path,
     sha256`` (empty for a scripted player), ``registered_at``."""
     return _frame(
@@ -189,7 +190,7 @@ def agents(conn: sqlite3.Connection) -> pd.DataFrame:
     )
 
 
-def agents_for(conn: sqlite3.Connection, session_id: int) -> dict[str, dict[str, str | None]] | None:
+def agents_for(conn: Connection, session_id: int) -> dict[str, dict[str, str | None]] | None:
     """``{condition: {"path", "sha256"}}`` registered with a session; None when none were stored."""
     rows = conn.execute(
         "SELECT condition, path, sha256 FROM agents WHERE session_id = ? ORDER BY condition",
@@ -204,16 +205,16 @@ def _round_filter(participant: str | None, round_ids: list[int] | None, conditio
         where.append("s.participant = ?")
         params.append(participant)
     if round_ids is not None:
-        where.append(f"r.id IN ({','.join('?' * len(round_ids))})" if round_ids else "0")
+        where.append(f"r.id IN ({','.join('?' * len(round_ids))})" if round_ids else "1 = 0")
         params.extend(int(i) for i in round_ids)
     if conditions is not None:
-        where.append(f"r.condition IN ({','.join('?' * len(conditions))})" if conditions else "0")
+        where.append(f"r.condition IN ({','.join('?' * len(conditions))})" if conditions else "1 = 0")
         params.extend(conditions)
     return (" WHERE " + " AND ".join(where)) if where else "", tuple(params)
 
 
 def demonstrations(
-    conn: sqlite3.Connection,
+    conn: Connection,
     *,
     participant: str | None = None,
     round_ids: list[int] | None = None,
@@ -231,7 +232,7 @@ def demonstrations(
 
 
 def feedback(
-    conn: sqlite3.Connection,
+    conn: Connection,
     *,
     participant: str | None = None,
     round_ids: list[int] | None = None,
@@ -247,7 +248,7 @@ def feedback(
     return states_from_blobs([r[0] for r in rows]), np.array([r[1] for r in rows], dtype=np.float32)
 
 
-def frames(conn: sqlite3.Connection, *, round_ids: list[int] | None = None) -> pd.DataFrame:
+def frames(conn: Connection, *, round_ids: list[int] | None = None) -> pd.DataFrame:
     """One row per frame: ``round_id, frame, time, action_haru, action_human, reward_haru,
     reward_human, score_haru, score_human``, then Haru's ego state as ``haru_<field>`` and
     the human's as ``human_<field>`` for each of ``pong.STATE_FIELDS``."""
@@ -282,7 +283,7 @@ def frames(conn: sqlite3.Connection, *, round_ids: list[int] | None = None) -> p
     return df
 
 
-def serves(conn: sqlite3.Connection, round_ids: list[int] | None = None) -> pd.DataFrame:
+def serves(conn: Connection, round_ids: list[int] | None = None) -> pd.DataFrame:
     """One row per serve: ``participant, round_id, frame`` (first frame with the ball in play),
     ``side`` (left = Haru, right = the human), ``delay_frames`` (from the point), ``source``."""
     where, params = _round_filter(None, round_ids, None)
@@ -295,7 +296,7 @@ def serves(conn: sqlite3.Connection, round_ids: list[int] | None = None) -> pd.D
     )
 
 
-def feedback_events(conn: sqlite3.Connection) -> pd.DataFrame:
+def feedback_events(conn: Connection) -> pd.DataFrame:
     """One row per feedback event: ``participant, round_id, frame, value, simulated, given_at``
     and Haru's ego state as ``haru_<field>``."""
     from study.state import STATE_FIELDS
@@ -313,7 +314,7 @@ def feedback_events(conn: sqlite3.Connection) -> pd.DataFrame:
     return df
 
 
-def curves(conn: sqlite3.Connection) -> pd.DataFrame:
+def curves(conn: Connection) -> pd.DataFrame:
     """Learning curves: ``method, strategy, seed, step, episode_reward, run_id, model_id``."""
     return _frame(
         conn,
@@ -322,7 +323,7 @@ def curves(conn: sqlite3.Connection) -> pd.DataFrame:
     )
 
 
-def models(conn: sqlite3.Connection) -> pd.DataFrame:
+def models(conn: Connection) -> pd.DataFrame:
     """Models: ``model_id, kind, path, sha256, config, data, metrics`` (JSON text), ``created_at``."""
     return _frame(
         conn,
@@ -331,7 +332,7 @@ def models(conn: sqlite3.Connection) -> pd.DataFrame:
     )
 
 
-def training_runs(conn: sqlite3.Connection) -> pd.DataFrame:
+def training_runs(conn: Connection) -> pd.DataFrame:
     """Training runs: ``run_id, model_id, method, strategy, seed, config`` (JSON text), ``created_at``."""
     return _frame(
         conn,
@@ -340,19 +341,16 @@ def training_runs(conn: sqlite3.Connection) -> pd.DataFrame:
     )
 
 
-def protocols(conn: sqlite3.Connection) -> pd.DataFrame:
+def protocols(conn: Connection) -> pd.DataFrame:
     """Protocols: ``protocol_id, name, sha256, yaml_text, created_at``."""
     return _frame(
         conn, "SELECT id AS protocol_id, name, sha256, yaml_text, created_at FROM protocols ORDER BY id"
     )
 
 
-def table_counts(conn: sqlite3.Connection) -> dict[str, int]:
+def table_counts(conn: Connection) -> dict[str, int]:
     """Rows per table of the schema."""
-    names = [
-        r[0]
-        for r in conn.execute(
-            "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' ORDER BY name"
-        )
-    ]
+    from study.store.db import table_names
+
+    names = table_names(conn)
     return {n: int(conn.execute(f'SELECT COUNT(*) FROM "{n}"').fetchone()[0]) for n in names}

@@ -11,13 +11,12 @@ ended (``schema.ROUND_STATUSES``) and its serves.
 from __future__ import annotations
 
 import queue
-import sqlite3
 import threading
 from collections.abc import Iterable
 
 import numpy as np
 
-from study.store.db import StoreError, check_choice, db_path, found, open_db, write
+from study.store.db import Connection, StoreError, check_choice, db_path, found, reopen, write
 from study.store.db import now as _now
 from study.store.recovery import process_identity
 from study.store.schema import ROUND_STATUSES
@@ -33,7 +32,7 @@ def state_blob(state: np.ndarray) -> bytes:
 
 
 def start_round(
-    conn: sqlite3.Connection,
+    conn: Connection,
     *,
     session_id: int,
     condition: str,
@@ -50,7 +49,7 @@ def start_round(
         cur = conn.execute(
             "INSERT INTO rounds (session_id, condition, round_index, agent, model_id, model_sha256, "
             "status, started_at, writer_pid, writer_host, writer_start) "
-            "VALUES (?, ?, ?, ?, ?, ?, 'running', ?, ?, ?, ?)",
+            "VALUES (?, ?, ?, ?, ?, ?, 'running', ?, ?, ?, ?) RETURNING id",
             (
                 int(session_id),
                 condition,
@@ -64,7 +63,7 @@ def start_round(
                 start,
             ),
         )
-        return int(cur.lastrowid)
+        return int(cur.fetchone()[0])
 
 
 def _winner(score_left: int, score_right: int) -> str:
@@ -72,7 +71,7 @@ def _winner(score_left: int, score_right: int) -> str:
 
 
 def finish_round(
-    conn: sqlite3.Connection,
+    conn: Connection,
     round_id: int,
     *,
     score_left: int,
@@ -107,7 +106,7 @@ def finish_round(
 class _Inline:
     """Commits each job at once, on the caller's thread."""
 
-    def __init__(self, conn: sqlite3.Connection, round_id: int) -> None:
+    def __init__(self, conn: Connection, round_id: int) -> None:
         self.conn, self.round_id = conn, round_id
         self.error: StoreError | None = None
         self.frames_written = 0
@@ -129,7 +128,7 @@ class _Inline:
 class _Background(_Inline):
     """Commits the jobs in order on a thread with its own connection, so play never waits on the disk."""
 
-    def __init__(self, conn: sqlite3.Connection, round_id: int) -> None:
+    def __init__(self, conn: Connection, round_id: int) -> None:
         super().__init__(conn, round_id)
         self.queue: queue.Queue = queue.Queue()
         self.thread = threading.Thread(target=self._run, name=f"haru-store-round-{round_id}", daemon=True)
@@ -163,13 +162,13 @@ class _Background(_Inline):
 
 
 def _insert(
-    conn: sqlite3.Connection,
+    conn: Connection,
     round_id: int,
     batch: list[tuple],
     feedback: tuple | None,
     score: tuple[int, int],
 ) -> None:
-    with write(conn, f"cannot save round {round_id} to"):
+    with write(conn, f"cannot save round {round_id} to", exclusive=False):
         if batch:
             conn.executemany("INSERT INTO frames VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", batch)
         if feedback is not None:
@@ -195,7 +194,7 @@ class RoundRecorder:
 
     def __init__(
         self,
-        conn: sqlite3.Connection,
+        conn: Connection,
         round_id: int,
         *,
         flush_seconds: float = 0.5,
@@ -225,10 +224,8 @@ class RoundRecorder:
                 "UPDATE rounds SET writer_pid = ?, writer_host = ?, writer_start = ? WHERE id = ?",
                 (pid, host, start, self.round_id),
             )
-        path = db_path(conn)
-        if background and path != ":memory:":
-            timeout = conn.execute("PRAGMA busy_timeout").fetchone()[0] / 1000
-            self._writer: _Inline = _Background(open_db(path, busy_timeout=timeout), self.round_id)
+        if background and db_path(conn) != ":memory:":
+            self._writer: _Inline = _Background(reopen(conn), self.round_id)
         else:
             self._writer = _Inline(conn, self.round_id)
 
@@ -238,7 +235,7 @@ class RoundRecorder:
         return self._writer.frames_written
 
     @property
-    def writer_conn(self) -> sqlite3.Connection:
+    def writer_conn(self) -> Connection:
         """The connection the frames are committed on."""
         return self._writer.conn
 

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import sqlite3
 from typing import Any
 
 import numpy as np
 
 from study.definition.ids import check_participant_id
-from study.store.db import StoreError, check_choice, found, write
+from study.store.db import Connection, StoreError, check_choice, found, write
 from study.store.db import now as _now
 from study.store.recorder import RoundRecorder, finish_round, start_round, state_blob
 from study.store.recovery import recover_interrupted
@@ -63,19 +62,20 @@ def _plain(value: Any) -> Any:
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
-def add_protocol(conn: sqlite3.Connection, *, name: str, yaml_text: str) -> int:
+def add_protocol(conn: Connection, *, name: str, yaml_text: str) -> int:
     """Store a protocol's YAML text once (same sha256, same id); its id."""
     sha = hashlib.sha256(yaml_text.encode("utf-8")).hexdigest()
     with write(conn):
         conn.execute(
-            "INSERT OR IGNORE INTO protocols (name, sha256, yaml_text, created_at) VALUES (?, ?, ?, ?)",
+            "INSERT INTO protocols (name, sha256, yaml_text, created_at) VALUES (?, ?, ?, ?) "
+            "ON CONFLICT (sha256) DO NOTHING",
             (name, sha, yaml_text, _now()),
         )
         return int(conn.execute("SELECT id FROM protocols WHERE sha256 = ?", (sha,)).fetchone()[0])
 
 
 def add_participant(
-    conn: sqlite3.Connection,
+    conn: Connection,
     *,
     participant: str,
     demographics: dict,
@@ -113,7 +113,7 @@ def add_participant(
 
 
 def start_session(
-    conn: sqlite3.Connection,
+    conn: Connection,
     *,
     participant: str,
     protocol_id: int | None,
@@ -135,7 +135,7 @@ def start_session(
             raise StoreError(f"participant {participant!r} is not registered; call add_participant first")
         cur = conn.execute(
             "INSERT INTO sessions (participant, protocol_id, condition_order, seed, status, simulated, "
-            "created_at, updated_at, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "created_at, updated_at, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
             (
                 participant,
                 protocol_id,
@@ -148,10 +148,10 @@ def start_session(
                 stamp if status in ("complete", "abandoned") else None,
             ),
         )
-        return int(cur.lastrowid)
+        return int(cur.fetchone()[0])
 
 
-def set_session_status(conn: sqlite3.Connection, session_id: int, status: str) -> None:
+def set_session_status(conn: Connection, session_id: int, status: str) -> None:
     """Move a session to ``status`` (registered|running|paused|complete|abandoned)."""
     check_choice(status, SESSION_STATUSES, "session status")
     stamp = _now()
@@ -164,19 +164,20 @@ def set_session_status(conn: sqlite3.Connection, session_id: int, status: str) -
         found(cur, "session", session_id)
 
 
-def log_step(conn: sqlite3.Connection, session_id: int, step: str) -> None:
+def log_step(conn: Connection, session_id: int, step: str) -> None:
     """Record that ``step`` of a session is done (again is a no-op)."""
     with write(conn):
         if conn.execute("SELECT 1 FROM sessions WHERE id = ?", (int(session_id),)).fetchone() is None:
             raise StoreError(f"no session {session_id} in the database; start_session first")
         conn.execute(
-            "INSERT OR IGNORE INTO session_steps (session_id, step, seq, done_at) VALUES "
-            "(?, ?, (SELECT COALESCE(MAX(seq), 0) + 1 FROM session_steps WHERE session_id = ?), ?)",
+            "INSERT INTO session_steps (session_id, step, seq, done_at) VALUES "
+            "(?, ?, (SELECT COALESCE(MAX(seq), 0) + 1 FROM session_steps WHERE session_id = ?), ?) "
+            "ON CONFLICT (session_id, step) DO NOTHING",
             (int(session_id), step, int(session_id), _now()),
         )
 
 
-def add_agents(conn: sqlite3.Connection, session_id: int, agents: dict[str, dict[str, str | None]]) -> None:
+def add_agents(conn: Connection, session_id: int, agents: dict[str, dict[str, str | None]]) -> None:
     """Store each condition's agent loaded at registration: ``{condition: {"path", "sha256"}}``.
 
     ``path`` is the model file relative to the protocol's project folder (or a scripted
@@ -192,19 +193,20 @@ def add_agents(conn: sqlite3.Connection, session_id: int, agents: dict[str, dict
         if conn.execute("SELECT 1 FROM sessions WHERE id = ?", (int(session_id),)).fetchone() is None:
             raise StoreError(f"no session {session_id} in the database; start_session first")
         conn.executemany(
-            "INSERT OR REPLACE INTO agents (session_id, condition, path, sha256, registered_at) "
-            "VALUES (?, ?, ?, ?, ?)",
+            "INSERT INTO agents (session_id, condition, path, sha256, registered_at) "
+            "VALUES (?, ?, ?, ?, ?) ON CONFLICT (session_id, condition) DO UPDATE SET "
+            "path = excluded.path, sha256 = excluded.sha256, registered_at = excluded.registered_at",
             rows,
         )
 
 
 def record_answer(
-    conn: sqlite3.Connection, *, session_id: int, condition: str, instrument: str, item: str, value: int
+    conn: Connection, *, session_id: int, condition: str, instrument: str, item: str, value: int
 ) -> None:
     """Store one questionnaire answer now; answering the same item again replaces it."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
         raise StoreError(f"answer to {instrument}/{item} must be an integer, got {value!r}")
-    with write(conn, "cannot save the answer to"):
+    with write(conn, "cannot save the answer to", exclusive=False):
         if conn.execute("SELECT 1 FROM sessions WHERE id = ?", (int(session_id),)).fetchone() is None:
             raise StoreError(f"no session {session_id} in the database; start_session first")
         conn.execute(
@@ -216,14 +218,14 @@ def record_answer(
 
 
 def add_model(
-    conn: sqlite3.Connection, *, kind: str, path: str, sha256: str, config: dict, data: dict, metrics: dict
+    conn: Connection, *, kind: str, path: str, sha256: str, config: dict, data: dict, metrics: dict
 ) -> int:
     """Record a model file (scripted|ppo|gail|gailhf) with how it was made; its id."""
     check_choice(kind, MODEL_KINDS, "model kind")
     with write(conn):
         cur = conn.execute(
             "INSERT INTO models (kind, path, sha256, config, data, metrics, created_at) "
-            "VALUES (?, ?, ?, ?, ?, ?, ?)",
+            "VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id",
             (
                 kind,
                 str(path),
@@ -234,11 +236,11 @@ def add_model(
                 _now(),
             ),
         )
-        return int(cur.lastrowid)
+        return int(cur.fetchone()[0])
 
 
 def add_training_run(
-    conn: sqlite3.Connection,
+    conn: Connection,
     *,
     model_id: int | None,
     method: str,
@@ -250,16 +252,20 @@ def add_training_run(
     with write(conn):
         cur = conn.execute(
             "INSERT INTO training_runs (model_id, method, strategy, seed, config, created_at) "
-            "VALUES (?, ?, ?, ?, ?, ?)",
+            "VALUES (?, ?, ?, ?, ?, ?) RETURNING id",
             (model_id, method, strategy, int(seed), _json(config, "config"), _now()),
         )
-        return int(cur.lastrowid)
+        return int(cur.fetchone()[0])
 
 
-def add_curve_points(conn: sqlite3.Connection, run_id: int, rows: list[tuple[int, float]]) -> None:
+def add_curve_points(conn: Connection, run_id: int, rows: list[tuple[int, float]]) -> None:
     """Add (step, episode_reward) points to a run's learning curve (a step again replaces it)."""
     data = [(int(run_id), int(step), float(reward)) for step, reward in rows]
     with write(conn):
         if conn.execute("SELECT 1 FROM training_runs WHERE id = ?", (int(run_id),)).fetchone() is None:
             raise StoreError(f"no training run {run_id} in the database; add_training_run first")
-        conn.executemany("INSERT OR REPLACE INTO curve_points VALUES (?, ?, ?)", data)
+        conn.executemany(
+            "INSERT INTO curve_points (run_id, step, episode_reward) VALUES (?, ?, ?) "
+            "ON CONFLICT (run_id, step) DO UPDATE SET episode_reward = excluded.episode_reward",
+            data,
+        )

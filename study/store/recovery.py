@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import os
 import socket
-import sqlite3
 
+from study.store.db import Connection, write
 from study.store.db import now as _now
-from study.store.db import write
 
 __all__ = ["process_identity", "process_alive", "recover_interrupted", "stale_rounds"]
 
@@ -64,7 +63,7 @@ def process_alive(pid: int, start: str | None) -> bool:
     return True
 
 
-def stale_rounds(conn: sqlite3.Connection) -> tuple[list[int], list[tuple[int, str]]]:
+def stale_rounds(conn: Connection) -> tuple[list[int], list[tuple[int, str]]]:
     """Running rounds whose writer is gone (ids) and those written on other hosts (id, host)."""
     host = socket.gethostname()
     dead: list[int] = []
@@ -80,7 +79,7 @@ def stale_rounds(conn: sqlite3.Connection) -> tuple[list[int], list[tuple[int, s
     return dead, elsewhere
 
 
-def recover_interrupted(conn: sqlite3.Connection, *, other_hosts: bool = False) -> list[int]:
+def recover_interrupted(conn: Connection, *, other_hosts: bool = False) -> list[int]:
     """Mark ``interrupted`` the running rounds whose writing process on this host is gone; their ids.
 
     The score kept is the last one committed with the round's frames. Rounds written

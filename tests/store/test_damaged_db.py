@@ -115,16 +115,16 @@ def test_a_database_of_a_newer_schema_says_update_haru_not_migrate(healthy, tmp_
 
 
 def test_a_file_is_checked_once_while_this_process_holds_it_open(healthy, tmp_path, monkeypatch):
-    from study.store import db
+    from study.store import db, sqlite
 
     checks: list[str] = []
-    quick_check = db._quick_check
+    quick_check = sqlite._quick_check
 
     def counted(conn):
         checks.append(db.db_path(conn))
         return quick_check(conn)
 
-    monkeypatch.setattr(db, "_quick_check", counted)
+    monkeypatch.setattr(sqlite, "_quick_check", counted)
     path = tmp_path / "copy.db"
     shutil.copy(healthy, path)
     first = open_db(path)
