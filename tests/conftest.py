@@ -9,3 +9,5 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 ROOT = Path(__file__).resolve().parents[1]
+
+from pg_server import pg_url, postgres_server  # noqa: E402,F401  (the tests' PostgreSQL server)

@@ -7,7 +7,6 @@ the commands so that ``haru --help`` answers at once. The report folder (when cr
 
 from __future__ import annotations
 
-import sqlite3
 import time
 from pathlib import Path
 
@@ -22,7 +21,9 @@ def analyze(
     out: Path = typer.Option(
         ..., "--out", help="Folder for table2/fig7/fig8 (or table1/fig6) and report.html."
     ),
-    db: Path | None = typer.Option(None, "--db", help="The study database (e.g. study.db)."),
+    db: str | None = typer.Option(
+        None, "--db", help="The study database: study.db, or postgresql://user@host:port/dbname."
+    ),
     responses: Path | None = typer.Option(
         None, "--responses", help="Exported responses.csv; sessions.csv and rounds.csv beside it are used."
     ),
@@ -58,7 +59,7 @@ def analyze(
     from analysis.design import design_from_file
     from analysis.load import read_curves_csv, read_scores_csv
     from analysis.sources import report_from_db, report_from_files
-    from study.store.db import explain
+    from study.store.db import database_errors, explain
     from study.store.files import private_files
 
     start = time.perf_counter()
@@ -90,7 +91,7 @@ def analyze(
                     design=design,
                     include_incomplete=include_incomplete,
                 )
-        except sqlite3.Error as exc:  # one line, never a traceback (a damaged file is refused on open)
+        except database_errors() as exc:  # one line, never a traceback (a damaged file is refused on open)
             raise explain(exc, str(db), "cannot read") from exc
     path, banner = report.path, "  [SIMULATED DATA]" if report.simulated else ""
     typer.echo(f"wrote {path} ({time.perf_counter() - start:.1f} s){banner}")

@@ -1,4 +1,4 @@
-"""``haru export`` and ``haru db check``: the study database's exports and health check."""
+"""``haru export``, ``haru db check`` and ``haru db copy``: the study database's exports, health and moves."""
 
 from __future__ import annotations
 
@@ -8,13 +8,17 @@ import typer
 
 from study.cli._help import HaruCommand, HaruGroup
 
-__all__ = ["register", "export", "check"]
+__all__ = ["register", "export", "check", "copy"]
 
-db_app = typer.Typer(cls=HaruGroup, help="The study database: check its health.", no_args_is_help=True)
+DB_HELP = "The study database: a SQLite file, or postgresql://user@host:port/dbname (password in ~/.pgpass)."
+
+db_app = typer.Typer(
+    cls=HaruGroup, help="The study database: check its health, copy it to another.", no_args_is_help=True
+)
 
 
 def export(
-    db: Path = typer.Option(Path("study.db"), "--db", help="The study's SQLite database."),
+    db: str = typer.Option("study.db", "--db", help=DB_HELP),
     out: Path = typer.Option(
         Path("export"), "--out", help="Folder to write the CSV files and codebook.md into."
     ),
@@ -40,7 +44,7 @@ def export(
 
 
 def check(
-    db: Path = typer.Option(Path("study.db"), "--db", help="The study's SQLite database."),
+    db: str = typer.Option("study.db", "--db", help=DB_HELP),
     strict: bool = typer.Option(
         False, help="Also fail on interrupted, stalled or capped rounds and on unfinished sessions."
     ),
@@ -68,8 +72,32 @@ def check(
         raise typer.Exit(1)
 
 
+def copy(
+    source: str = typer.Option(..., "--from", help="The study to copy: study.db or a postgresql:// URL."),
+    target: str = typer.Option(
+        ..., "--to", help="An empty database to copy it into: a new .db file or a postgresql:// URL."
+    ),
+) -> None:
+    """Copy a whole study between SQLite and PostgreSQL (either way), checking every table's rows."""
+    from study.store.copy import copy_study
+    from study.store.db import open_db, open_existing
+
+    conn, _ = open_existing(source)
+    try:
+        into = open_db(target)
+        try:
+            report = copy_study(conn, into)
+        finally:
+            into.close()
+    finally:
+        conn.close()
+    for line in report.lines():
+        print(line)
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``export`` and the ``db`` group (``db check``)."""
+    """Add ``export`` and the ``db`` group (``db check``, ``db copy``)."""
     app.command(cls=HaruCommand)(export)
     db_app.command("check", cls=HaruCommand)(check)
+    db_app.command("copy", cls=HaruCommand)(copy)
     app.add_typer(db_app, name="db")

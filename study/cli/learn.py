@@ -20,7 +20,7 @@ experiment_app = typer.Typer(
 
 def _load_data(
     demos: Path | None,
-    db: Path | None,
+    db: str | None,
     participant: str | None,
     conditions: list[str] | None,
     simulate: str | None,
@@ -66,8 +66,10 @@ def train_cmd(
     demos: Path | None = typer.Option(
         None, "--demos", help="a trajectory saved by 'haru play --save' (or a save_npz file)"
     ),
-    db: Path | None = typer.Option(
-        None, "--db", help="study database: read demonstrations/feedback, store the run"
+    db: str | None = typer.Option(
+        None,
+        "--db",
+        help="study database (a file or a postgresql:// URL): read demonstrations/feedback, store the run",
     ),
     participant: str | None = typer.Option(
         None, "--participant", help="with --db: whose rounds to learn from"

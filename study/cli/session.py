@@ -28,7 +28,7 @@ study_app = typer.Typer(
     cls=HaruGroup, help="The state of a study: participants per condition order.", no_args_is_help=True
 )
 
-DB_HELP = "The study database (SQLite file)."
+DB_HELP = "The study database: a SQLite file, or postgresql://user@host:port/dbname (password in ~/.pgpass)."
 
 
 def _stopped(exc: Exception) -> None:
@@ -142,8 +142,9 @@ def resume(
     # (older sessions: absolute), looked up from the database's folder, the working folder and the
     # package root; the sha256 stored beside each must still match.
     from study.definition.protocol import search_roots
+    from study.store.db import is_url
 
-    roots = [Path(db).resolve().parent, *search_roots(None)]
+    roots = [*([] if is_url(db) else [Path(db).resolve().parent]), *search_roots(None)]
     agents = load_agents(
         spec, roots, f"{participant}'s session", registered=registered_agents(conn, session.id)
     )

@@ -56,6 +56,7 @@ __all__ = [
     "integrity",
     "table_names",
     "reopen",
+    "after_copy",
     "sql",
 ]
 
@@ -517,3 +518,12 @@ def open_db(url: str, *, create: bool = True, readonly: bool = False, busy_timeo
         conn.close()
         raise
     return conn
+
+
+def after_copy(conn: Connection, tables: list[str]) -> None:
+    """Move each id column's sequence past the ids copied in, so the next row gets a new one."""
+    for table in tables:
+        conn.execute(
+            f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), COALESCE(MAX(id), 0) + 1, false) "
+            f'FROM "{table}"'
+        )

@@ -54,6 +54,7 @@ __all__ = [
     "integrity",
     "table_names",
     "reopen",
+    "after_copy",
 ]
 
 NAME = "sqlite"
@@ -370,3 +371,7 @@ def open_db(
     if file_id is not None:
         _hold(conn, file_id)
     return conn
+
+
+def after_copy(conn: sqlite3.Connection, tables: list[str]) -> None:
+    """Nothing to do: a new row's id follows the highest one (``INTEGER PRIMARY KEY``)."""
