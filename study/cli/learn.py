@@ -118,7 +118,13 @@ def train_cmd(
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
 ) -> None:
-    """Train Haru by GAIL, GAILHF or self-learned PPO and save the model with its sidecar."""
+    """Train Haru by GAIL, GAILHF or self-learned PPO and save the model with its sidecar.
+
+    GAILHF's human reward: raw feedback (+0.1/-0.1) exists only live, from a simulated
+    evaluator (--feedback/--simulate); stored labels (--db/--demos) reach training through
+    H(s'), which needs 200 of them. Fewer stored labels and no evaluator is refused, never a
+    silent GAIL. The sidecar's metrics.human_reward_rule says which applied.
+    """
     from study.learning.config import IMITATION_PPO, METHODS, TrainConfig
     from study.learning.env import EnvConfig
 

@@ -42,6 +42,7 @@ __all__ = [
     "train",
     "save_model",
     "start_from",
+    "human_reward_rule",
     "record_run",
     "write_curve_csv",
     "quick_eval",
@@ -63,6 +64,35 @@ class TrainResult:
     feedback_labels: int = 0
     bc_accuracy: float | None = None
     diagnostics: dict = field(default_factory=dict)  # see ``reward_diagnostics``
+    human_reward_rule: str | None = None  # gailhf: where its human reward came from (``human_reward_rule``)
+
+
+def human_reward_rule(config: TrainConfig, feedback: Feedback | None) -> str | None:
+    """How GAILHF gets its human reward from these data, in one line; refuses where none would apply.
+
+    Raw feedback (+0.1/-0.1) rewards the very step it judged, so it exists only live: from a
+    simulated evaluator during training. Stored labels judged other states, so offline they
+    reach training only through H(s'), which needs ``config.human.threshold`` (200) labels,
+    as the paper has it. So: stored labels at or above the threshold fit H(s') before the
+    first step; with a simulated evaluator, its raw feedback until the buffer (stored labels
+    included) reaches the threshold, then H(s'); stored labels below the threshold and no
+    evaluator is refused, never a silent GAIL. None for gail and ppo.
+    """
+    if config.method != "gailhf":
+        return None
+    stored, need = (0 if feedback is None else len(feedback.values)), config.human.threshold
+    if config.feedback_strategy is not None:
+        return (
+            f"raw feedback of the simulated evaluator ({config.teacher}) with {stored} stored labels "
+            f"in H's buffer, then H(s') from {need} labels"
+        )
+    if stored >= need:
+        return f"H(s') fitted on {stored} stored labels before training, refitted after each rollout"
+    raise ValueError(
+        f"gailhf from stored feedback needs {need} labels for H(s') and these data hold {stored}: raw "
+        "feedback applies only live, to the state it judged, so training would be plain GAIL; collect "
+        "more labels, add a simulated evaluator (--feedback s1|s2), or train gail"
+    )
 
 
 def behaviour_clone(
@@ -144,6 +174,7 @@ def train(
     torch.set_num_threads(1)
     if config.method in ("gail", "gailhf") and demos is None:
         raise ValueError(f"{config.method} needs demonstrations: give --demos FILE or --db")
+    rule = human_reward_rule(config, feedback)
     demo_pairs = None
     if config.method != "ppo":
         assert demos is not None
@@ -152,7 +183,9 @@ def train(
         config = dataclasses.replace(config, env=dataclasses.replace(config.env, serve=serve_timing(demos)))
     venv = make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, subproc=config.subproc)
     try:  # the env's worker processes end however training ends
-        return _train_on(venv, config, demo_pairs, feedback, progress, list(callbacks or []))
+        result = _train_on(venv, config, demo_pairs, feedback, progress, list(callbacks or []))
+        result.human_reward_rule = rule
+        return result
     finally:
         venv.close()
 
@@ -343,6 +376,7 @@ def save_model(
             "steps_per_s": round(result.steps_per_s, 1),
             "bc_accuracy": result.bc_accuracy,
             "feedback_labels": result.feedback_labels,
+            **({"human_reward_rule": result.human_reward_rule} if result.human_reward_rule else {}),
             "evals": result.evals,
             **({"diagnostics": result.diagnostics} if result.diagnostics else {}),
             **(metrics or {}),

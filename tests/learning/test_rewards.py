@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from study.game.feedback import CreditWindow
@@ -216,3 +217,23 @@ def test_recorded_demonstrators_keep_the_given_skill(monkeypatch):
     skill = ScriptedConfig(reaction_frames=7, noise=0.2, aim_sd=5.0, serve_frames=11, seed=99)
     simulated.record_demonstrations("s2", rounds=2, seed=1, player_config=skill, points=1, max_frames=200)
     assert seen == [dataclasses.replace(skill, seed=1100), dataclasses.replace(skill, seed=1101)]
+
+
+def test_the_human_reward_rule_never_falls_back_to_gail_silently():
+    from study.learning.config import TrainConfig
+    from study.learning.data import Feedback
+    from study.learning.train import human_reward_rule
+
+    def labels(n: int) -> Feedback:
+        return Feedback(np.zeros((n, 7), np.float32), np.full(n, 0.1, np.float32))
+
+    assert human_reward_rule(TrainConfig(method="gail"), labels(3)) is None
+    stored = TrainConfig(method="gailhf", feedback_strategy=None)
+    assert human_reward_rule(stored, labels(200)).startswith("H(s') fitted on 200 stored labels")
+    with pytest.raises(ValueError, match="needs 200 labels for H.s'. and these data hold 199"):
+        human_reward_rule(stored, labels(199))
+    with pytest.raises(ValueError, match="hold 0: raw feedback applies only live"):
+        human_reward_rule(stored, None)
+    live = TrainConfig(method="gailhf", feedback_strategy="s1", teacher="skill")
+    rule = human_reward_rule(live, labels(12))
+    assert "raw feedback of the simulated evaluator (skill) with 12 stored labels" in rule

@@ -68,7 +68,10 @@ def test_train_from_the_store_records_model_run_and_curve(study_db, tmp_path):
     out = tmp_path / "haru_gailhf_sim001.zip"
     args = ["train", "gailhf", "--db", str(study_db), "--participant", "SIM001", "--condition", "strategy_1"]
     args += ["--steps", "384", "--n-envs", "1", "--points", "1", "--out", str(out), "--no-progress"]
-    run = CliRunner().invoke(app, args)
+    refused = CliRunner().invoke(app, args)  # a few stored labels and no evaluator: never a silent GAIL
+    assert refused.exit_code != 0 and "needs 200 labels for H(s')" in str(refused.exception or refused.output)
+    assert not out.exists()
+    run = CliRunner().invoke(app, [*args, "--feedback", "s1"])
     assert run.exit_code == 0, (run.output, run.exception)
     conn = open_db(study_db, create=False)
     models, runs, curves = read.models(conn), read.training_runs(conn), read.curves(conn)
@@ -80,7 +83,9 @@ def test_train_from_the_store_records_model_run_and_curve(study_db, tmp_path):
     assert data["participant"] == "SIM001" and data["rounds"] == 2 and data["simulated"] is True
     assert data["feedback_samples"] > 0 and data["conditions"] == ["strategy_1"]
     assert json.loads(model["config"])["steps"] == 384
-    assert json.loads(model["metrics"])["bc_accuracy"] is not None
+    metrics = json.loads(model["metrics"])
+    assert metrics["bc_accuracy"] is not None
+    assert f"with {data['feedback_samples']} stored labels in H's buffer" in metrics["human_reward_rule"]
     run_row = runs.iloc[0]
     assert run_row["model_id"] == model["model_id"] and run_row["method"] == "gailhf"
     assert run_row["seed"] == 0
