@@ -50,9 +50,13 @@ def _free_port() -> int:
 
 
 class PgServer:
-    """One server: ``url(dbname)`` for the ``haru`` user, ``new_database()``, ``stop()``/``start()``."""
+    """One server: ``url(dbname)`` for the ``haru`` user, ``new_database()``, ``stop()``/``start()``.
 
-    def __init__(self) -> None:
+    ``fsync=True`` keeps the server's default durability (the load benchmark); the tests need none.
+    """
+
+    def __init__(self, *, fsync: bool = False) -> None:
+        self.fsync = fsync
         self.bindir = find_bindir()
         self.root = Path(tempfile.mkdtemp(prefix="haru-pg-"))
         self.data = self.root / "data"
@@ -98,8 +102,8 @@ class PgServer:
     def start(self) -> None:
         """Start (or start again) the server and wait until it accepts connections."""
         options = (
-            f"-p {self.port} -k {self.root} -c listen_addresses=127.0.0.1 -c fsync=off "
-            "-c full_page_writes=off -c max_connections=60"
+            f"-p {self.port} -k {self.root} -c listen_addresses=127.0.0.1 -c max_connections=60"
+            + ("" if self.fsync else " -c fsync=off -c full_page_writes=off")
         )
         self._run(str(self.bindir / "pg_ctl"), "-D", str(self.data), "-l", str(self.root / "log"),
                   "-w", "-o", options, "start")  # fmt: skip
@@ -108,11 +112,11 @@ class PgServer:
         """Stop the server (``fast``: its clients are disconnected)."""
         self._run(str(self.bindir / "pg_ctl"), "-D", str(self.data), "-m", mode, "-w", "stop")
 
-    def admin(self, statement: str, params: tuple = ()) -> None:
-        """Run one statement as the superuser, over the socket."""
+    def admin(self, statement: str, params: tuple = (), dbname: str = "postgres") -> None:
+        """Run one statement as the superuser in ``dbname``, over the socket."""
         import psycopg
 
-        with psycopg.connect(host=str(self.root), port=self.port, user="postgres", dbname="postgres",
+        with psycopg.connect(host=str(self.root), port=self.port, user="postgres", dbname=dbname,
                              autocommit=True) as conn:  # fmt: skip
             conn.execute(statement, params)
 

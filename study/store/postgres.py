@@ -1,8 +1,10 @@
 """The PostgreSQL backend: several lab stations write one study on one server.
 
-``--db postgresql://user@host:port/dbname`` names the study's database; the password never
-goes into it (nor into a protocol or a log): libpq takes it from ``~/.pgpass`` (or
-``PGPASSFILE``) or ``PGPASSWORD``, and a URL that holds one is refused. The database must
+``--db postgresql://user@host:port/dbname`` names the study's database; the parts left out
+come from libpq's environment (``PGHOST``, ``PGPORT``, ``PGUSER``, ``PGDATABASE``: plain
+``--db postgresql://`` takes them all). The password never goes into it (nor into a protocol
+or a log): libpq takes it from ``~/.pgpass`` (or ``PGPASSFILE``) or ``PGPASSWORD``, and a URL
+that holds one is refused. The database must
 exist (``createdb``); ``open_db`` creates the schema in an empty one, or migrates it.
 
 What differs from SQLite is here, never in the callers: the store's SQL is written with
@@ -22,6 +24,7 @@ transaction, so a station whose session paused for a lost server goes on once it
 
 from __future__ import annotations
 
+import os
 import re
 import threading
 from functools import lru_cache
@@ -136,8 +139,8 @@ def check_url(url: str) -> str:
             f"--db {shown} holds a password: never put it in --db (command lines and logs show it); "
             "put it in ~/.pgpass (host:port:dbname:user:password, chmod 600) or PGPASSWORD"
         )
-    if not parts.path.strip("/") and "dbname" not in query:
-        raise StoreError(f"--db {url} names no database; {URL_FORM}")
+    if not parts.path.strip("/") and "dbname" not in query and not os.environ.get("PGDATABASE"):
+        raise StoreError(f"--db {url} names no database; {URL_FORM} (or set PGDATABASE)")
     if port is not None and not 0 < port < 65536:
         raise StoreError(f"--db {url}: port {port} is out of range; {URL_FORM}")
     return url

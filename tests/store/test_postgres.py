@@ -84,3 +84,39 @@ def test_a_lost_server_pauses_the_session_in_one_line_and_it_goes_on_once_the_se
     assert read.session_for(conn, "SIM01")["status"] == "complete"
     assert read.session_steps(conn, session.id).count("briefing") == 1
     conn.close()
+
+
+# The station role of the README's PostgreSQL section, granted by the study's owner (haru here).
+STATION_GRANTS = [
+    "CREATE ROLE station1 LOGIN PASSWORD '{password}'",
+    "GRANT CONNECT ON DATABASE {dbname} TO station1",
+    "GRANT USAGE ON SCHEMA public TO station1",
+    "GRANT SELECT, INSERT, UPDATE ON ALL TABLES IN SCHEMA public TO station1",
+    "GRANT USAGE ON ALL SEQUENCES IN SCHEMA public TO station1",
+]
+
+
+def test_a_station_role_writes_a_session_but_cannot_delete_or_change_the_schema(postgres_server, pg_url):
+    from study.store.records import add_participant, add_protocol, record_answer, start_session
+
+    open_db(pg_url).close()  # the owner creates the schema
+    dbname = pg_url.rsplit("/", 1)[1]
+    for statement in STATION_GRANTS:
+        text = statement.format(password=postgres_server.password, dbname=dbname)
+        postgres_server.admin(text, dbname=dbname)
+    with postgres_server.pgpass.open("a") as fh:
+        fh.write(f"127.0.0.1:{postgres_server.port}:*:station1:{postgres_server.password}\n")
+    station = open_db(pg_url.replace("//haru@", "//station1@"))
+    protocol = add_protocol(station, name="main", yaml_text="x: 1\n")
+    add_participant(station, participant="SIM01", demographics={}, consent_time=None, simulated=True)
+    sid = start_session(station, participant="SIM01", protocol_id=protocol, order=["a", "b"], seed=1,
+                        simulated=True)  # fmt: skip
+    record_answer(station, session_id=sid, condition="a", instrument="q", item="i", value=2)
+    record_answer(station, session_id=sid, condition="a", instrument="q", item="i", value=3)
+    assert read.answers_for(station, sid) == {("a", "i"): 3}
+    for statement in ("DELETE FROM answers", "DROP TABLE answers"):
+        with pytest.raises(StoreError, match="the server's user may not do this"):
+            station.execute(statement)
+    station.close()
+    postgres_server.drop(pg_url)
+    postgres_server.admin("DROP ROLE station1")
