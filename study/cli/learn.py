@@ -117,6 +117,19 @@ def train_cmd(
         None, "--init", help="continue from this model's policy (made by 'haru train', same method)"
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
+    batch: bool = typer.Option(
+        False,
+        "--batch",
+        help="with --db: a model for every participant (or --participant) from their own rounds and "
+        "labels, into the folder --out, each recorded in the store",
+    ),
+    workers: int | None = typer.Option(
+        None, "--workers", help="with --batch: models at once, one-core Ray tasks on a local Ray"
+    ),
+    address: str | None = typer.Option(
+        None, "--address", help="with --batch: join this running Ray cluster (HOST:PORT of its head)"
+    ),
+    retries: int = typer.Option(2, "--retries", help="with --batch: tries again a failed training"),
 ) -> None:
     """Train Haru by GAIL, GAILHF or self-learned PPO and save the model with its sidecar.
 
@@ -148,6 +161,30 @@ def train_cmd(
                 f"--teacher {teacher}: only gailhf takes feedback; drop --teacher or train gailhf"
             )
         check_teacher(teacher)
+    opponents = tuple(opponent) if opponent else (("s1",) if method == "ppo" else ("s1", "s2"))
+    if frame_skip is None:  # a demonstrator's skill needs its frame-by-frame control (models/README.md)
+        frame_skip = 4 if method == "ppo" else 1
+    if batch:
+        given = {"--demos": demos, "--simulate": simulate, "--feedback": feedback, "--teacher": teacher}
+        given["--init"] = init
+        extra = [flag for flag, value in given.items() if value is not None]
+        if db is None or extra:
+            raise ValueError(
+                "--batch trains each participant from the store: give --db and leave out "
+                + (", ".join(extra) if extra else "--demos/--simulate")
+            )
+        batch_config = TrainConfig(
+            method=method,
+            steps=steps,
+            seed=seed,
+            n_envs=n_envs,
+            env=EnvConfig(opponents=opponents, frame_skip=frame_skip, points=points),
+            human=HumanRewardConfig(weight=human_weight),
+            ppo=IMITATION_PPO,
+        )
+        return _train_batch(
+            batch_config, db, out, participant, list(condition or []), workers, address, retries, progress
+        )
     source_db = db if method != "ppo" else None
     demo, fb, note = _load_data(demos, source_db, participant, list(condition or []), simulate, seed)
     if method != "ppo" and demo is None:
@@ -159,9 +196,6 @@ def train_cmd(
         raise ValueError(
             f"--teacher {teacher} judges style by a strategy: give --feedback s1|s2 or --simulate as well"
         )
-    opponents = tuple(opponent) if opponent else (("s1",) if method == "ppo" else ("s1", "s2"))
-    if frame_skip is None:  # a demonstrator's skill needs its frame-by-frame control (models/README.md)
-        frame_skip = 4 if method == "ppo" else 1
     config = TrainConfig(
         method=method,
         steps=steps,
@@ -208,6 +242,40 @@ def train_cmd(
         f"{out}: {result.steps_per_s:.0f} steps/s, {len(result.curve)} episodes, "
         f"last evaluation {result.evals[-1] if result.evals else '-'}; sha256 {meta['sha256'][:12]}"
     )
+
+
+def _train_batch(
+    config,
+    db: str | Path,
+    out: Path,
+    participant: str | None,
+    conditions: list[str],
+    workers: int | None,
+    address: str | None,
+    retries: int,
+    progress: bool,
+) -> None:
+    """``haru train --batch``: one model per participant, printed one line each."""
+    from study.learning.batch import train_participants
+    from study.learning.distributed import Engine
+
+    command = "haru " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else ""
+    runs = train_participants(
+        config,
+        db,
+        out,
+        participants=[participant] if participant else None,
+        conditions=conditions or None,
+        engine=Engine(workers=workers, address=address, retries=retries),
+        progress=progress,
+        command=command,
+        log=typer.echo,
+    )
+    failed = [r for r in runs if r.error]
+    typer.echo(f"{db}: {len(runs) - len(failed)} of {len(runs)} participants' models trained into {out}")
+    if failed:
+        typer.echo("; ".join(f"{r.participant}: {r.error}" for r in failed), err=True)
+        raise typer.Exit(1)
 
 
 def evaluate_cmd(
@@ -268,12 +336,26 @@ def preliminary_cmd(
         "--teacher",
         help="the simulated evaluator's rule: style, skill, mixed, random (null control) or pkg.module:Class",
     ),
+    workers: int | None = typer.Option(
+        None,
+        "--workers",
+        help="runs at once, each a one-core Ray task on a local Ray started for this command "
+        "(needs the cluster extra; default: one after another, no Ray)",
+    ),
+    address: str | None = typer.Option(
+        None, "--address", help="join this running Ray cluster (HOST:PORT of its head) instead"
+    ),
+    retries: int = typer.Option(2, "--retries", help="tries again a run that fails or whose worker dies"),
+    resume: bool = typer.Option(False, "--resume", help="keep the finished runs in OUT; do the rest"),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
 ) -> None:
     """The preliminary study with simulated players (S1, S2, P1..P5): GAIL vs GAILHF vs demonstrations.
 
-    Writes OUT/summary.json (teacher, budgets and seeds, per-player scores and diagnostics, and
-    gailhf_vs_gail: the paired t-test over players), scores.csv, curves.csv and the models.
+    Writes OUT/summary.json (teacher, budgets and seeds, per-player scores and diagnostics,
+    gailhf_vs_gail: the paired t-test over players, and each run's node and status),
+    scores.csv, curves.csv, runs/ (one record per finished run) and the models.
     """
+    from study.learning.distributed import Engine
     from study.learning.experiment import ExperimentConfig, run_preliminary
 
     base = ExperimentConfig.quick() if quick else ExperimentConfig()
@@ -281,12 +363,21 @@ def preliminary_cmd(
     given = {"steps": steps, "seeds": seeds, "test_rounds": rounds, "players": chosen, "teacher": teacher}
     overrides = {k: v for k, v in given.items() if v is not None}
     config = ExperimentConfig(**{**base.as_kwargs(), **overrides})
-    summary = run_preliminary(config, out, log=typer.echo)
+    engine = Engine(workers=workers, address=address, retries=retries)
+    summary = run_preliminary(config, out, engine=engine, resume=resume, progress=progress, log=typer.echo)
     test = summary["gailhf_vs_gail"]
+    mean_diff = "-" if test["mean_diff"] is None else f"{test['mean_diff']:+.2f}"
     typer.echo(
         f"{out / 'summary.json'} (SIMULATED): teacher {summary['teacher']}, GAILHF - GAIL = "
-        f"{test['mean_diff']:+.2f} over {test['n_players']} players, t = {test['t']}, p = {test['p']}"
+        f"{mean_diff} over {test['n_players']} players, t = {test['t']}, p = {test['p']}"
     )
+    if summary["failed"]:
+        typer.echo(
+            f"{len(summary['failed'])} runs failed ({', '.join(summary['failed'])}; errors in summary.json); "
+            "rerun with --resume to do them again",
+            err=True,
+        )
+        raise typer.Exit(1)
 
 
 def register(app: typer.Typer) -> None:

@@ -19,7 +19,10 @@ their mean GAILHF and GAIL scores (``scipy.stats.ttest_rel``, two-sided).
 Outputs in ``out``: ``scores.csv`` (``player,method,round,score``; methods
 ``demonstrations``, ``gail``, ``gailhf``; gail/gailhf rounds are numbered across
 seeds), ``curves.csv`` (``method,strategy,seed,step,episode_reward``; strategy =
-the player), ``summary.json`` and the models under ``models/``.
+the player), ``summary.json``, the models under ``models/`` and one record per finished
+run under ``runs/`` (what ``resume`` reads). Each (player, method, seed) run is one job
+of ``distributed.run_jobs`` (``run_one``: demonstrations, training, evaluation), in this
+process or as a Ray task; ``summary["runs"]`` gives each one's status, node and error.
 """
 
 from __future__ import annotations
@@ -36,12 +39,25 @@ import numpy as np
 from study.game.players import PolicyActor, ScriptedConfig, scripted_class
 from study.learning.config import IMITATION_PPO, BCConfig, TrainConfig
 from study.learning.data import from_trajectories
+from study.learning.distributed import Engine, Job, Outcome, run_jobs, unpack_model
 from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
 from study.learning.simulated import record_demonstrations
 from study.learning.teachers import check_teacher
 
-__all__ = ["SimPlayer", "PLAYERS", "ExperimentConfig", "run_preliminary", "resolve_players", "paired_test"]
+__all__ = [
+    "SimPlayer",
+    "PLAYERS",
+    "METHODS",
+    "ExperimentConfig",
+    "run_preliminary",
+    "run_one",
+    "run_key",
+    "resolve_players",
+    "paired_test",
+]
+
+METHODS: tuple[str, ...] = ("gail", "gailhf")  # the methods each player's demonstrations train
 
 
 @dataclass(frozen=True, slots=True)
@@ -152,98 +168,224 @@ def paired_test(gailhf: list[float], gail: list[float]) -> dict:
     return out
 
 
-def run_preliminary(config: ExperimentConfig, out: str | Path, *, log: Callable[[str], None] = print) -> dict:
-    """Run the study; write ``scores.csv``, ``curves.csv``, ``summary.json``; the summary."""
-    from study.learning.train import save_model, train
+def run_one(config: ExperimentConfig, name: str, method: str, seed: int, one_core: bool = False) -> dict:
+    """One (player, method, seed) run: demonstrations, training, evaluation; its results as plain data.
+
+    Writes nothing: the model comes back as bytes (``model``, ``sidecar``), so a worker on
+    any node can run it. ``one_core`` trains in this process (a worker's one core).
+    """
+    from study.learning.distributed import pack_model
+    from study.learning.train import train
 
     players = resolve_players(config.players)
+    player = players[name]
+    trajs = record_demonstrations(
+        player.strategy,
+        rounds=config.demo_rounds,
+        seed=1 + list(players).index(name),
+        player_config=player.scripted(),
+        points=config.points,
+        max_frames=config.max_frames,
+    )
+    demos = from_trajectories(trajs, source=f"simulated {name}")
+    tc = TrainConfig(
+        method=method,
+        steps=config.steps,
+        seed=seed,
+        n_envs=config.n_envs,
+        subproc=config.subproc and not one_core,
+        env=EnvConfig(opponents=("s1", "s2"), points=config.points, max_frames=config.max_frames),
+        ppo=IMITATION_PPO,
+        bc=BCConfig(),
+        feedback_strategy=player.strategy if method == "gailhf" else None,
+        teacher=config.teacher,
+        feedback_rate=config.feedback_rate,
+        feedback_mistakes=player.mistake_rate,
+        feedback_budget=config.feedback_labels,
+        eval_every=0,
+    )
+    result = train(tc, demos)
+    key = run_key(name, method, seed)
+    model, sidecar = pack_model(
+        result,
+        name=key,
+        data={
+            "player": name,
+            "simulated": True,
+            "demo_rounds": config.demo_rounds,
+            "teacher": config.teacher if method == "gailhf" else None,
+        },
+    )
+    res = evaluate(
+        PolicyActor(result.model, tc.env.frame_skip, serve=result.config.env.serve),
+        "s1",
+        EvalConfig(
+            rounds=config.test_rounds, seed=1000 + seed, points=config.points, max_frames=config.max_frames
+        ),
+    )
+    return {
+        "player": name,
+        "method": method,
+        "seed": seed,
+        "demo_scores": [int(t.final_score[1] - t.final_score[0]) for t in trajs],
+        "scores": [int(s) for s in res.scores],
+        "curve": [[int(step), float(r)] for step, r in result.curve],
+        "fidelity": float(res.strategy_fractions().get(player.strategy, float("nan"))),
+        "diagnostics": _brief(result.diagnostics),
+        "mean_score": float(res.mean_score),
+        "steps_per_s": float(result.steps_per_s),
+        "model": model,
+        "sidecar": sidecar,
+    }
+
+
+def run_key(name: str, method: str, seed: int) -> str:
+    """A run's name: its model's file stem and its record's under ``runs/``."""
+    return f"{name}_{method}_seed{seed}"
+
+
+def _plan(config: ExperimentConfig) -> list[tuple[str, str, int]]:
+    """Every (player, method, seed), in the order the outputs list them."""
+    return [(n, m, s) for n in config.players for m in METHODS for s in range(config.seeds)]
+
+
+def _kept_runs(config: ExperimentConfig, out: Path) -> dict[str, dict]:
+    """The finished runs of this same budget already in ``out/runs`` (what ``resume`` keeps)."""
+    wanted = json.loads(json.dumps(config.as_kwargs()))
+    kept: dict[str, dict] = {}
+    for name, method, seed in _plan(config):
+        key = run_key(name, method, seed)
+        record = out / "runs" / f"{key}.json"
+        if not record.exists() or not (out / "models" / f"{key}.zip").exists():
+            continue
+        run = json.loads(record.read_text())
+        if run.get("config") != wanted:
+            raise ValueError(
+                f"--resume: {record} was run with another budget ({run.get('config')}); "
+                "give the same options or a new --out"
+            )
+        kept[key] = run
+    return kept
+
+
+def run_preliminary(
+    config: ExperimentConfig,
+    out: str | Path,
+    *,
+    engine: Engine | None = None,
+    resume: bool = False,
+    progress: bool = False,
+    log: Callable[[str], None] = print,
+) -> dict:
+    """Run the study; write ``scores.csv``, ``curves.csv``, ``summary.json``; the summary.
+
+    Each run is a job of ``engine`` (default: one after another in this process); this
+    driver alone writes ``out``: each finished run's record (``runs/KEY.json``) and model as
+    it comes back, and the tables, always in the order of ``_plan``, so they are the same
+    whatever the number of workers. A run that failed after its retries is listed with its
+    error in ``summary["runs"]``; ``resume`` keeps the finished runs of ``out`` and does the rest.
+    """
+    engine = engine or Engine()
     out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
     (out / "models").mkdir(parents=True, exist_ok=True)
+    runs = _kept_runs(config, out) if resume else {}
+    status = {key: {"status": "kept", "node": run.get("node")} for key, run in runs.items()}
+    if resume:
+        log(f"resume: {len(runs)} of {len(_plan(config))} runs kept from {out}")
+    stored = json.loads(json.dumps(config.as_kwargs()))
+    t_start = time.perf_counter()
+
+    def done(outcome: Outcome) -> str:
+        if not outcome.ok:
+            status[outcome.key] = {
+                "status": "failed",
+                "error": outcome.error,
+                "seconds": round(outcome.seconds, 1),
+            }
+            _write_tables(config, out, runs)
+            return f"{outcome.key}: FAILED after {engine.retries} retries: {outcome.error}"
+        run = dict(outcome.value)
+        unpack_model(out / "models" / f"{outcome.key}.zip", run.pop("model"), run.pop("sidecar"))
+        run.update(config=stored, node=outcome.node, seconds=round(outcome.seconds, 1))
+        (out / "runs" / f"{outcome.key}.json").write_text(json.dumps(run) + "\n")
+        runs[outcome.key] = run
+        status[outcome.key] = {"status": "done", "node": outcome.node, "seconds": run["seconds"]}
+        _write_tables(config, out, runs)
+        return (
+            f"{run['player']} {run['method']} seed {run['seed']}: mean score {run['mean_score']:+.2f}, "
+            f"fidelity {run['fidelity']:.2f}, {run['steps_per_s']:.0f} steps/s, "
+            f"{time.perf_counter() - t_start:.0f} s so far"
+        )
+
+    one_core = engine.uses_ray
+    jobs = [
+        Job(run_key(n, m, s), run_one, (config, n, m, s, one_core))
+        for n, m, s in _plan(config)
+        if run_key(n, m, s) not in runs
+    ]
+    run_jobs(jobs, engine, on_done=done, progress=progress, log=log)
+    summary = _summary(config, runs)
+    summary["runs"] = {run_key(*k): status.get(run_key(*k), {"status": "missing"}) for k in _plan(config)}
+    summary["failed"] = sorted(k for k, v in status.items() if v["status"] == "failed")
+    summary["engine"] = {"workers": engine.workers, "address": engine.address, "retries": engine.retries}
+    summary["seconds"] = round(time.perf_counter() - t_start, 1)
+    _write_tables(config, out, runs)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _write_tables(config: ExperimentConfig, out: Path, runs: dict[str, dict]) -> None:
+    """``scores.csv`` and ``curves.csv`` from the finished runs, in the plan's order."""
     score_rows = ["player,method,round,score"]
     curve_rows = ["method,strategy,seed,step,episode_reward"]
+    for name in config.players:
+        mine = [runs[k] for k in (run_key(name, m, s) for _, m, s in _plan_of(config, name)) if k in runs]
+        if mine:
+            score_rows += [f"{name},demonstrations,{i + 1},{s}" for i, s in enumerate(mine[0]["demo_scores"])]
+        for method in METHODS:
+            n = 0
+            for seed in range(config.seeds):
+                run = runs.get(run_key(name, method, seed))
+                if run is None:
+                    continue
+                curve_rows += [f"{method},{name},{seed},{step},{r:g}" for step, r in run["curve"]]
+                for s in run["scores"]:
+                    n += 1
+                    score_rows.append(f"{name},{method},{n},{s}")
+    (out / "scores.csv").write_text("\n".join(score_rows) + "\n")
+    (out / "curves.csv").write_text("\n".join(curve_rows) + "\n")
+
+
+def _plan_of(config: ExperimentConfig, name: str) -> list[tuple[str, str, int]]:
+    return [p for p in _plan(config) if p[0] == name]
+
+
+def _summary(config: ExperimentConfig, runs: dict[str, dict]) -> dict:
+    """Per player the means over its finished runs; the paired test over players with both methods."""
     summary: dict = {
         "simulated": True,
         "teacher": config.teacher,
         "config": config.as_kwargs(),
         "players": {},
     }
-    ev_cfg = dict(points=config.points, max_frames=config.max_frames)
-    t_start = time.perf_counter()
+    players = resolve_players(config.players)
     for name in config.players:
-        player = players[name]
-        trajs = record_demonstrations(
-            player.strategy,
-            rounds=config.demo_rounds,
-            seed=1 + list(players).index(name),
-            player_config=player.scripted(),
-            points=config.points,
-            max_frames=config.max_frames,
-        )
-        demo_scores = [t.final_score[1] - t.final_score[0] for t in trajs]
-        for i, s in enumerate(demo_scores):
-            score_rows.append(f"{name},demonstrations,{i + 1},{s}")
-        demos = from_trajectories(trajs, source=f"simulated {name}")
-        entry: dict = {"strategy": player.strategy, "demonstrations": float(np.mean(demo_scores))}
-        for method in ("gail", "gailhf"):
-            scores, fidelity, diagnostics = [], [], []
-            for seed in range(config.seeds):
-                tc = TrainConfig(
-                    method=method,
-                    steps=config.steps,
-                    seed=seed,
-                    n_envs=config.n_envs,
-                    subproc=config.subproc,
-                    env=EnvConfig(opponents=("s1", "s2"), points=config.points, max_frames=config.max_frames),
-                    ppo=IMITATION_PPO,
-                    bc=BCConfig(),
-                    feedback_strategy=player.strategy if method == "gailhf" else None,
-                    teacher=config.teacher,
-                    feedback_rate=config.feedback_rate,
-                    feedback_mistakes=player.mistake_rate,
-                    feedback_budget=config.feedback_labels,
-                    eval_every=0,
-                )
-                result = train(tc, demos)
-                path = out / "models" / f"{name}_{method}_seed{seed}.zip"
-                save_model(
-                    result,
-                    path,
-                    name=path.stem,
-                    data={
-                        "player": name,
-                        "simulated": True,
-                        "demo_rounds": config.demo_rounds,
-                        "teacher": config.teacher if method == "gailhf" else None,
-                    },
-                )
-                diagnostics.append(_brief(result.diagnostics))
-                for step, r in result.curve:
-                    curve_rows.append(f"{method},{name},{seed},{step},{r:g}")
-                res = evaluate(
-                    PolicyActor(result.model, tc.env.frame_skip, serve=result.config.env.serve),
-                    "s1",
-                    EvalConfig(rounds=config.test_rounds, seed=1000 + seed, **ev_cfg),
-                )
-                for s in res.scores:
-                    score_rows.append(f"{name},{method},{len(scores) + 1},{s}")
-                    scores.append(s)
-                fidelity.append(res.strategy_fractions().get(player.strategy, float("nan")))
-                log(
-                    f"{name} {method} seed {seed}: mean score {res.mean_score:+.2f}, "
-                    f"fidelity {fidelity[-1]:.2f}, "
-                    f"{result.steps_per_s:.0f} steps/s, {time.perf_counter() - t_start:.0f} s so far"
-                )
-            entry[method] = float(np.mean(scores))
+        mine = [runs[run_key(*p)] for p in _plan_of(config, name) if run_key(*p) in runs]
+        entry: dict = {
+            "strategy": players[name].strategy,
+            "demonstrations": float(np.mean(mine[0]["demo_scores"])) if mine else None,
+        }
+        for method in METHODS:
+            done = [r for r in mine if r["method"] == method]
+            scores = [s for r in done for s in r["scores"]]
+            entry[method] = float(np.mean(scores)) if scores else None
             entry[f"{method}_sd"] = float(np.std(scores, ddof=1)) if len(scores) > 1 else 0.0
-            entry[f"{method}_fidelity"] = float(np.mean(fidelity))
-            entry[f"{method}_diagnostics"] = diagnostics
+            entry[f"{method}_fidelity"] = float(np.mean([r["fidelity"] for r in done])) if done else None
+            entry[f"{method}_diagnostics"] = [r["diagnostics"] for r in done]
         summary["players"][name] = entry
-        (out / "scores.csv").write_text("\n".join(score_rows) + "\n")  # rewritten after each player
-        (out / "curves.csv").write_text("\n".join(curve_rows) + "\n")
-    entries = summary["players"].values()
-    summary["gailhf_vs_gail"] = paired_test([e["gailhf"] for e in entries], [e["gail"] for e in entries])
-    summary["seconds"] = round(time.perf_counter() - t_start, 1)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    both = [e for e in summary["players"].values() if e["gail"] is not None and e["gailhf"] is not None]
+    summary["gailhf_vs_gail"] = paired_test([e["gailhf"] for e in both], [e["gail"] for e in both])
     return summary
 
 
