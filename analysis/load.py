@@ -239,9 +239,9 @@ def read_db(path: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame,
         ``check_sessions`` and the store's ``rounds`` and ``protocols`` readers.
     """
     from study.store import read
-    from study.store.db import open_db
+    from study.store.db import is_url, open_db
 
-    if not Path(path).is_file():
+    if not is_url(path) and not Path(path).is_file():
         raise ValueError(f"no database at {path}; give --db the study's .db file")
     conn = open_db(path, create=False, readonly=True)
     try:

@@ -63,7 +63,7 @@ def start_round(
                 start,
             ),
         )
-        return int(cur.fetchone()[0])
+        return int(cur.fetchall()[0][0])  # to the end: the statement is done
 
 
 def _winner(score_left: int, score_right: int) -> str:

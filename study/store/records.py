@@ -148,7 +148,7 @@ def start_session(
                 stamp if status in ("complete", "abandoned") else None,
             ),
         )
-        return int(cur.fetchone()[0])
+        return int(cur.fetchall()[0][0])  # to the end: the statement is done
 
 
 def set_session_status(conn: Connection, session_id: int, status: str) -> None:
@@ -236,7 +236,7 @@ def add_model(
                 _now(),
             ),
         )
-        return int(cur.fetchone()[0])
+        return int(cur.fetchall()[0][0])  # to the end: the statement is done
 
 
 def add_training_run(
@@ -255,7 +255,7 @@ def add_training_run(
             "VALUES (?, ?, ?, ?, ?, ?) RETURNING id",
             (model_id, method, strategy, int(seed), _json(config, "config"), _now()),
         )
-        return int(cur.fetchone()[0])
+        return int(cur.fetchall()[0][0])  # to the end: the statement is done
 
 
 def add_curve_points(conn: Connection, run_id: int, rows: list[tuple[int, float]]) -> None:
