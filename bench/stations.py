@@ -23,6 +23,7 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -123,6 +124,7 @@ def main() -> None:
     finally:
         if server is not None:
             server.close()
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _run(db: str, folder: Path, args: argparse.Namespace) -> None:

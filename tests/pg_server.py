@@ -71,12 +71,16 @@ class PgServer:
             os.chown(self.root, owner.pw_uid, owner.pw_gid)
             self._prefix = ["runuser", "-u", "postgres", "--"]
         self._count = 0
-        self._initdb()
-        self.start()
-        self.admin(f"CREATE ROLE {USER} LOGIN CREATEDB PASSWORD '{self.password}'")  # hex: no quoting
         self.pgpass = self.root / "pgpass"
-        self.pgpass.write_text(f"127.0.0.1:{self.port}:*:{USER}:{self.password}\n")
-        self.pgpass.chmod(0o600)
+        try:
+            self._initdb()
+            self.start()
+            self.admin(f"CREATE ROLE {USER} LOGIN CREATEDB PASSWORD '{self.password}'")  # hex: no quoting
+            self.pgpass.write_text(f"127.0.0.1:{self.port}:*:{USER}:{self.password}\n")
+            self.pgpass.chmod(0o600)
+        except BaseException:  # never leave a half-made server running
+            self.close()
+            raise
 
     def _run(self, *args: str) -> None:
         done = subprocess.run([*self._prefix, *args], capture_output=True, text=True, timeout=120)
@@ -136,9 +140,10 @@ class PgServer:
         self.admin(f"DROP DATABASE IF EXISTS {url.rsplit('/', 1)[1]} WITH (FORCE)")
 
     def close(self) -> None:
-        """Stop the server for good and remove its folder."""
+        """Stop the server for good (when it runs) and remove its folder."""
         try:
-            self.stop("immediate")
+            if (self.data / "postmaster.pid").exists():
+                self.stop("immediate")
         finally:
             shutil.rmtree(self.root, ignore_errors=True)
 
