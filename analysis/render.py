@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from analysis import tables
+from analysis import tables, writers
 from study.store.files import private_open
 
 __all__ = ["Block", "TableView", "table_view", "render_report"]
@@ -69,7 +69,7 @@ def _environment():
 def _view(block: Block, out: Path) -> dict[str, object]:
     view: dict[str, object] = {"kind": block.kind, "text": block.text}
     if block.kind == "table" and block.df is not None:
-        view |= {"table": table_view(block.df), "markdown": tables.markdown_table(block.df)}
+        view |= {"table": table_view(block.df), "markdown": writers.markdown_table(block.df)}
     elif block.kind == "img":
         view["image"] = base64.b64encode((out / f"{block.text}.png").read_bytes()).decode("ascii")
     return view

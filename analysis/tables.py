@@ -23,6 +23,7 @@ from analysis.formats import (
     format_stat,
     star_legend,
 )
+from analysis.writers import latex_table, markdown_table
 
 __all__ = [
     "BANNER",
@@ -30,8 +31,6 @@ __all__ = [
     "abbreviations",
     "measure_label",
     "format_p",
-    "markdown_table",
-    "latex_table",
     "table2_display",
     "write_table2",
     "comparisons_display",
@@ -97,38 +96,6 @@ def abbreviations(design: StudyDesign) -> dict[str, str]:
         out["Diff"] = "mean difference, a minus b (the comparison's first and second condition)"
         out.update({design.short(c): design.label(c) for c in design.conditions})
     return {**ABBREVIATIONS, **out}
-
-
-def markdown_table(df: pd.DataFrame) -> str:
-    """A GitHub-flavoured Markdown table of ``df`` (values as they are, as text)."""
-    header = "| " + " | ".join(map(str, df.columns)) + " |"
-    rule = "|" + "|".join("---" for _ in df.columns) + "|"
-    body = ["| " + " | ".join(str(v).replace("|", "\\|") for v in row) + " |" for row in df.to_numpy()]
-    return "\n".join([header, rule, *body]) + "\n"
-
-
-def _tex_escape(text: str) -> str:
-    for a, b in (("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("#", r"\#"), ("_", r"\_")):
-        text = text.replace(a, b)
-    return text.replace("<", "$<$").replace("±", r"$\pm$")
-
-
-def latex_table(df: pd.DataFrame, *, caption: str, label: str) -> str:
-    """A booktabs ``table`` environment of ``df`` (cells escaped for LaTeX)."""
-    cols = "l" + "r" * (len(df.columns) - 1)
-    lines = [
-        r"\begin{table}[t]",
-        r"\centering",
-        rf"\caption{{{_tex_escape(caption)}}}",
-        rf"\label{{{label}}}",
-        rf"\begin{{tabular}}{{{cols}}}",
-        r"\toprule",
-        " & ".join(_tex_escape(str(c)) for c in df.columns) + r" \\",
-        r"\midrule",
-    ]
-    lines += [" & ".join(_tex_escape(str(v)) for v in row) + r" \\" for row in df.to_numpy()]
-    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
-    return "\n".join(lines) + "\n"
 
 
 def table2_display(results: pd.DataFrame, design: StudyDesign) -> pd.DataFrame:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -23,6 +24,12 @@ def run_haru(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
         main()
     out = capsys.readouterr()
     return int(exit_.value.code or 0), out.out, out.err
+
+
+def has_row(md: str, *cells: str) -> bool:
+    """Whether a Markdown table in ``md`` has a row that starts with ``cells`` (padding aside)."""
+    pattern = r"^\| *" + r" *\| *".join(map(re.escape, cells)) + r" *\|"
+    return re.search(pattern, md, flags=re.MULTILINE) is not None
 
 
 def test_write_report_outputs_and_banner(responses, sessions, tmp_path, design):
@@ -47,7 +54,7 @@ def test_write_report_outputs_and_banner(responses, sessions, tmp_path, design):
     html, md = path.read_text(), (out / "report.md").read_text()
     assert BANNER in html and BANNER in md and BANNER in (out / "table2.md").read_text()
     assert "data:image/png;base64," in html and "![fig7](fig7.png)" in md
-    assert "order imitated>self_learned | 9" in md and "paired t-test" in md
+    assert has_row(md, "order imitated>self_learned", "9") and "paired t-test" in md
     assert r"\toprule" in (out / "table2.tex").read_text()
 
 
@@ -70,7 +77,7 @@ def test_report_lists_exclusions_and_replicates(responses, sessions, tmp_path, d
     df = pd.concat([df, df.iloc[:1]])
     write_report(df, sessions, tmp_path, design=design)
     md = (tmp_path / "report.md").read_text()
-    assert "SIM005: q1_humanlike" in md and "complete pairs on every measure | 17" in md
+    assert "SIM005: q1_humanlike" in md and has_row(md, "complete pairs on every measure", "17")
     assert "1 replicate row(s) averaged" in md
 
 
@@ -237,7 +244,7 @@ def test_report_from_db_matches_exported_files(responses, tmp_path, monkeypatch,
     report = report_from_db(db, tmp_path / "from_db")
     assert report.simulated and BANNER in report.path.read_text()
     md = (tmp_path / "from_db" / "report.md").read_text()
-    assert "order imitated>self_learned | 9" in md and "status complete | 18" in md
+    assert has_row(md, "order imitated>self_learned", "9") and has_row(md, "status complete", "18")
     from study.store.db import open_db
     from study.store.export import export
 
@@ -278,14 +285,15 @@ def test_only_complete_sessions_are_analysed_from_the_db_and_the_export(response
         make(out)
         assert _n(out) == {15}, name
         md = (out / "report.md").read_text()
-        assert "excluded (session not complete) | SIM003: abandoned; SIM007: paused; SIM011: running" in md
-        assert "status complete | 15" in md and "status abandoned" not in md
+        left_out = "SIM003: abandoned; SIM007: paused; SIM011: running"
+        assert has_row(md, "excluded (session not complete)", left_out)
+        assert has_row(md, "status complete", "15") and "status abandoned" not in md
         # Paused and running sessions may be kept; an abandoned one never is.
         kept = tmp_path / f"{name}_incomplete"
         make(kept, include_incomplete=True)
         assert _n(kept) == {17}, name
         md = (kept / "report.md").read_text()
-        assert "excluded (session not complete) | SIM003: abandoned |" in md
+        assert has_row(md, "excluded (session not complete)", "SIM003: abandoned")
         assert "SIM007: paused; SIM011: running" in md
 
 

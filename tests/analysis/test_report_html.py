@@ -245,4 +245,6 @@ def test_one_number_format_across_the_report(page, out):
     assert checked > 100
     md = (out / "plain" / "table2.md").read_text(encoding="utf-8")
     table2 = page.table_with("Diff [95% CI]")
-    assert all(f"| {text} |" in md for text, _ in table2.rows[0][1:])  # Markdown: the same strings
+    first = next(line for line in md.splitlines() if line.startswith(f"| {table2.rows[0][0][0]} "))
+    cells = [cell.strip() for cell in first.strip("|").split("|")]
+    assert cells == [text for text, _ in table2.rows[0]]  # Markdown: the same strings
