@@ -19,6 +19,7 @@ Model files travel back as bytes (``pack_model``), so a cluster needs no shared 
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import socket
 import sys
@@ -238,8 +239,9 @@ def _on_ray(jobs: Sequence[Job], engine: Engine, bar: Any, finish: Callable, out
                     error = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0]}"
                     finish(Outcome(job.key, False, None, error, "-", time.perf_counter() - start))
     finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
+        for ref in pending:  # Ctrl-C reaches a local Ray's own processes too: they may be gone already
+            with contextlib.suppress(Exception):
+                ray.cancel(ref, force=True)
         ray.shutdown()
 
 

@@ -246,7 +246,7 @@ def run_key(name: str, method: str, seed: int) -> str:
 
 def _plan(config: ExperimentConfig) -> list[tuple[str, str, int]]:
     """Every (player, method, seed), in the order the outputs list them."""
-    return [(n, m, s) for n in config.players for m in METHODS for s in range(config.seeds)]
+    return [(n, m, s) for n in resolve_players(config.players) for m in METHODS for s in range(config.seeds)]
 
 
 def _kept_runs(config: ExperimentConfig, out: Path) -> dict[str, dict]:
@@ -339,7 +339,7 @@ def _write_tables(config: ExperimentConfig, out: Path, runs: dict[str, dict]) ->
     """``scores.csv`` and ``curves.csv`` from the finished runs, in the plan's order."""
     score_rows = ["player,method,round,score"]
     curve_rows = ["method,strategy,seed,step,episode_reward"]
-    for name in config.players:
+    for name in resolve_players(config.players):
         mine = [runs[k] for k in (run_key(name, m, s) for _, m, s in _plan_of(config, name)) if k in runs]
         if mine:
             score_rows += [f"{name},demonstrations,{i + 1},{s}" for i, s in enumerate(mine[0]["demo_scores"])]
@@ -370,7 +370,7 @@ def _summary(config: ExperimentConfig, runs: dict[str, dict]) -> dict:
         "players": {},
     }
     players = resolve_players(config.players)
-    for name in config.players:
+    for name in players:
         mine = [runs[run_key(*p)] for p in _plan_of(config, name) if run_key(*p) in runs]
         entry: dict = {
             "strategy": players[name].strategy,

@@ -180,9 +180,9 @@ def test_a_failing_run_is_retried_recorded_and_resumed(cluster, tmp_path, monkey
     args = ["experiment", "preliminary", *TINY, "--players", players, "--out", str(out)]
     args += ["--address", cluster["address"], "--workers", "2", "--retries", "1"]
     run = _cli(*args)
-    assert run.exit_code == 1, (run.output, run.exception)
-    assert (faults / "killed").exists()  # one K worker died, and its run was tried again
+    assert isinstance(run.exception, SystemExit) and run.exit_code == 1, (run.output, repr(run.exception))
     summary = json.loads((out / "summary.json").read_text())
+    assert (faults / "killed").exists(), summary["runs"]  # one K worker died; its run was tried again
     runs = summary["runs"]
     assert runs["K_gail_seed0"]["status"] == runs["K_gailhf_seed0"]["status"] == "done"
     assert summary["failed"] == ["B_gail_seed0", "B_gailhf_seed0"]
