@@ -67,7 +67,9 @@ def test_train_gailhf_from_a_played_file_through_the_cli(played, tmp_path):
     out = tmp_path / "haru_gailhf_me.zip"
     args = ["train", "gailhf", "--demos", str(path), "--steps", "256", "--n-envs", "1", "--points", "1"]
     args += ["--out", str(out), "--no-progress"]
-    run = CliRunner().invoke(app, args)
+    refused = CliRunner().invoke(app, args)  # its few labels cannot train H(s'): never a silent GAIL
+    assert refused.exit_code != 0 and "needs 200 labels for H(s')" in str(refused.exception)
+    run = CliRunner().invoke(app, [*args, "--feedback", "s1"])
     assert run.exit_code == 0, (run.output, run.exception)
     side = json.loads(out.with_suffix(".json").read_text())
     data = side["data"]
