@@ -42,7 +42,9 @@ def raw_fps(frames: int, unwrapped: bool) -> float:
     acts = rng.integers(0, 4, (frames, 2))
     start = time.perf_counter()
     for a, b in acts:
-        env.step({"first_0": int(a), "second_0": int(b)})
+        _, _, terms, _, _ = env.step({"first_0": int(a), "second_0": int(b)})
+        if any(terms.values()):  # said on the last frame only; ALE does not emulate an ended game
+            env.reset()
     return frames / (time.perf_counter() - start)
 
 

@@ -4,8 +4,9 @@ Prints, in one run on this machine (everything real: the ROM, the scripted playe
   - the raw emulator, ``pong_v3.parallel_env(...).unwrapped`` with random actions: frames/s,
     and decisions/s at frame skip 4 (each action held 4 frames) and 1; and the emulator alone
     (ALE's C calls on buffers made once, PettingZoo's Python step left out), the ceiling;
-  - ``PongEnv`` (single process, random actions) against Strategy 1/2 at frame skip 4, and its
-    ratio to the raw emulator's decision rate (issue 14's target: at least 0.8);
+  - ``PongEnv`` (single process, random actions) against Strategy 1/2 at frame skip 4 and 1, and
+    its ratio to the raw emulator's decision rate at that frame skip (issue 14's target: at least
+    0.8);
   - ``train`` steps/s for ``ppo`` and ``gailhf`` configured as ``haru train METHOD --simulate s1``
     configures them (ppo: opponent s1, frame skip 4; gailhf: s1/s2, frame skip 1, the simulated
     S1 evaluator, 4 simulated S1 rounds as demonstrations), with ``--n-envs`` envs, each beside
@@ -70,7 +71,13 @@ def load() -> str:
 
 
 def raw_frames_per_s(seconds: float, frame_skip: int = 4) -> tuple[float, float]:
-    """The unwrapped ParallelAtariEnv with random actions, each held ``frame_skip`` frames."""
+    """The unwrapped ParallelAtariEnv with random actions, each held ``frame_skip`` frames.
+
+    A game is reset on the frame it ends: PettingZoo says so only on that frame (its agents
+    are gone after it), and ALE does not emulate an ended game (a step then costs ~1/60 of a
+    live one). Until issue 14's lean path this bench checked once per held action, missed
+    most ends and timed mostly ended frames (10,446 "frames/s" on an idle 2-core machine).
+    """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         from pettingzoo.atari import pong_v3
@@ -86,8 +93,9 @@ def raw_frames_per_s(seconds: float, frame_skip: int = 4) -> tuple[float, float]
             for _ in range(frame_skip):
                 _, _, terms, _, _ = env.step(action)
                 frames += 1
-            if any(terms.values()):
-                env.reset()  # no seed: no ROM reload
+                if any(terms.values()):  # only the game's last frame says so: reset at once
+                    env.reset()  # no seed: no ROM reload
+                    break
         elapsed, used = time.perf_counter() - start, time.process_time() - cpu
     env.close()
     return frames / elapsed, frames / used
@@ -117,8 +125,9 @@ def ale_frames_per_s(seconds: float) -> float:
                 ale_lib.actMulti(ale, actions, rewards)
                 ale_lib.getRAM(ale, ram)
                 frames += 1
-            if ale_lib.game_over(ale):
-                ale_lib.reset_game(ale)
+                if ale_lib.game_over(ale):
+                    ale_lib.reset_game(ale)
+                    break
         elapsed = time.perf_counter() - start
     env.close()
     return frames / elapsed
@@ -213,7 +222,7 @@ def main() -> None:
     print(f"commit {commit()}; {load()} at start")
     demos = from_trajectories(record_demonstrations("s1", rounds=4, seed=0)) if methods else None
     configs = {m: train_config(m, args.n_envs, args.vec == "subproc") for m in methods}
-    envs = {"s1/s2, frame skip 4": EnvConfig(opponents=("s1", "s2"), frame_skip=4)}
+    envs = {f"s1/s2, frame skip {k}": EnvConfig(opponents=("s1", "s2"), frame_skip=k) for k in (4, 1)}
     for m, cfg in configs.items():
         env = cfg.env if m == "ppo" else dataclasses.replace(cfg.env, serve=serve_timing(demos))
         envs.setdefault(f"as {m} trains ({','.join(env.opponents)}, frame skip {env.frame_skip})", env)
