@@ -12,7 +12,7 @@ import sys
 
 import typer
 
-from study.cli import analyze, data, demo, demonstrations, learn, play, session
+from study.cli import analyze, data, demo, demonstrations, learn, model, play, session
 from study.cli._help import HaruGroup
 
 __all__ = ["app", "main"]
@@ -26,7 +26,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-for module in (play, demo, session, data, demonstrations, learn, analyze):
+for module in (play, demo, session, data, demonstrations, learn, model, analyze):
     module.register(app)
 
 

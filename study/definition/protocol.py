@@ -36,11 +36,15 @@ __all__ = [
     "check_agents",
     "search_roots",
     "SCRIPTED_AGENTS",
+    "TAUGHT",
+    "Teaching",
     "portable_agent",
 ]
 
 ID = r"^[a-z][a-z0-9_]*$"
 SCRIPTED_AGENTS = ("s1", "s2", "random")
+# The agent of a teaching session's rounds: Haru's newest version taught in this session.
+TAUGHT = "taught"
 # Prefixes that reveal a method wherever a word starts with them (imitat: imitated, imitation).
 REVEALING = ("gailhf", "gail", "ppo", "imitat", "self-learn", "self learn", "self_learn", "reinforcement")
 # What a participant_id_pattern must never accept: names and contact details.
@@ -103,7 +107,7 @@ class Condition(Strict):
     """One experimental condition: which Haru plays. Its id stays in the data only."""
 
     id: str = Field(pattern=ID)
-    agent: str = Field(min_length=1, description="s1, s2, random or a model .zip path")
+    agent: str = Field(min_length=1, description="s1, s2, random, a model .zip path, or taught")
     note: str = Field(default="", description="for the researcher; never shown to participants")
     label: str = Field(default="", description="its name in the report, never shown to participants")
     short: str = Field(default="", description="its name on a figure's axis (default: the label)")
@@ -111,6 +115,45 @@ class Condition(Strict):
     strategy: Literal["s1", "s2"] | None = Field(
         default=None, description="what simulated participants play here (default: their own strategy)"
     )
+    role: Literal["play", "teach", "test"] = Field(
+        default="play",
+        description="play: against a fixed agent; teach: the rounds and P/N labels teach Haru live; "
+        "test: against the taught Haru, learning stopped",
+    )
+    rounds: int | None = Field(default=None, ge=1, le=20, description="default: rounds_per_condition")
+
+
+class Teaching(Strict):
+    """How Haru learns live in a teaching session: a learner process beside the game loop.
+
+    The learner trains by ``method`` from the session's stored teach rounds and labels, in
+    chunks of ``chunk`` steps, each saved as a new model version; Haru plays the newest one.
+    ``steps`` caps the training; the training envs play ``opponents`` (scripted players) at
+    ``frame_skip`` and ``points`` per episode, with ``n_envs`` envs in one process. Labels
+    are raw feedback until ``threshold`` of them exist, then H(s') predicts them.
+    """
+
+    method: Literal["gailhf", "gail"] = "gailhf"
+    steps: int = Field(default=200_000, ge=256)
+    chunk: int = Field(default=2048, ge=256)
+    n_envs: int = Field(default=2, ge=1, le=8)
+    opponents: tuple[str, ...] = Field(default=("s1", "s2"), min_length=1)
+    frame_skip: int = Field(default=1, ge=1, le=16)
+    points: int = Field(default=5, ge=1, le=21)
+    threshold: int = Field(
+        default=200, ge=1, description="labels before H(s') predicts them (200 in the paper)"
+    )
+    version_wait: float = Field(
+        default=10.0, ge=0, le=60, description="seconds to wait for the final version before the test rounds"
+    )
+
+    @field_validator("opponents")
+    @classmethod
+    def _scripted(cls, opponents: tuple[str, ...]) -> tuple[str, ...]:
+        unknown = [o for o in opponents if o not in SCRIPTED_AGENTS]
+        if unknown:
+            raise ValueError(f"teaching.opponents {unknown}: the training envs play {SCRIPTED_AGENTS}")
+        return opponents
 
 
 class Counterbalance(Strict):
@@ -149,6 +192,7 @@ class Protocol(Strict):
     )
     debriefing: str = Field(min_length=1)
     instrument: Instrument | None = None
+    teaching: Teaching | None = None
     simulation: ResponseModel = ResponseModel()
     participant_id_pattern: str = Field(
         default=PARTICIPANT_ID_PATTERN,
@@ -204,6 +248,7 @@ class Protocol(Strict):
         ids = [d.id for d in self.demographics]
         if len(set(ids)) != len(ids):
             raise ValueError(f"demographic ids {ids} repeat; give each its own id")
+        self._teaching_consistent()
         known = {c.id for c in self.conditions}
         for cond, items in self.simulation.effects.items():
             if cond not in known:
@@ -222,6 +267,34 @@ class Protocol(Strict):
                     "neutral labels ({haru}), never condition ids, models or methods"
                 )
         return self
+
+    def _teaching_consistent(self) -> None:
+        """Taught agents, teach/test roles and the teaching block come together."""
+        for cond in self.conditions:
+            live = cond.role in ("teach", "test")
+            if live != (cond.agent == TAUGHT):
+                raise ValueError(
+                    f"condition {cond.id!r}: agent {TAUGHT!r} goes with role teach or test and back; "
+                    f"it has agent {cond.agent!r} and role {cond.role!r}"
+                )
+        roles = [c.role for c in self.conditions]
+        if self.teaching is None and "teach" in roles:
+            raise ValueError("teach conditions need a 'teaching' block: how Haru learns (method, steps)")
+        if self.teaching is not None and "teach" not in roles:
+            raise ValueError("a 'teaching' block needs at least one condition with role: teach")
+        if self.teaching is not None and not self.feedback:
+            raise ValueError("a teaching session takes P/N labels: set feedback: true")
+        if "test" in roles and roles.index("test") < roles.index("teach"):
+            raise ValueError("test conditions come after the teach conditions they test")
+
+    @property
+    def teaches(self) -> bool:
+        """True for a teaching session (Haru learns live)."""
+        return self.teaching is not None
+
+    def rounds(self, condition_id: str) -> int:
+        """The rounds of a condition: its own ``rounds`` or the protocol's ``rounds_per_condition``."""
+        return self.condition(condition_id).rounds or self.rounds_per_condition
 
     def participant_texts(self) -> list[tuple[str, str]]:
         """(field, text) of everything the participant reads."""
@@ -252,7 +325,7 @@ class Protocol(Strict):
         names: set[str] = set()
         for cond in self.conditions:
             names.add(cond.id)
-            if cond.agent not in SCRIPTED_AGENTS:
+            if cond.agent not in (*SCRIPTED_AGENTS, TAUGHT):
                 names.add(Path(cond.agent).stem.lower())
         words = {
             variant for name in names for variant in (name, name.replace("_", " "), name.replace("_", "-"))
@@ -280,11 +353,11 @@ class Protocol(Strict):
         """The neutral label of the condition played in ``position`` (0-based) of a session's order."""
         return self.labels[position]
 
-    def fill(self, text: str, *, label: str = "") -> str:
+    def fill(self, text: str, *, label: str = "", rounds: int | None = None) -> str:
         """A participant-facing text with its placeholders filled."""
         return (
             text.replace("{haru}", label)
-            .replace("{rounds}", str(self.rounds_per_condition))
+            .replace("{rounds}", str(rounds or self.rounds_per_condition))
             .replace("{points}", str(self.points))
         )
 
@@ -319,7 +392,7 @@ def _find(relative: str, roots: list[Path]) -> Path | None:
 
 def resolve_agent(spec: str, roots: list[Path]) -> str:
     """A player spec, a model path made absolute; ``ValueError`` if the model or its sidecar is missing."""
-    if spec in SCRIPTED_AGENTS:
+    if spec in (*SCRIPTED_AGENTS, TAUGHT):
         return spec
     path = _find(spec, roots)
     if path is None:
@@ -344,7 +417,7 @@ def portable_agent(spec: str, resolved: str, roots: list[Path]) -> str:
     scripted player keeps its name. ``resolve_agent`` finds the stored path again from the
     same roots (``haru session resume``: the working folder, then the package's root).
     """
-    if spec in SCRIPTED_AGENTS:
+    if spec in (*SCRIPTED_AGENTS, TAUGHT):
         return spec
     path = Path(resolved)
     for root in roots:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable
 
 import numpy as np
 
@@ -124,6 +125,7 @@ class GameWindow:
         fullscreen: bool = False,
         draw: bool = True,
         feedback: bool = True,
+        status: Callable[[], str] | None = None,
     ) -> None:
         pygame.display.init()
         pygame.font.init()
@@ -132,6 +134,7 @@ class GameWindow:
         self.draw_enabled = draw
         self.feedback = feedback  # P/N keys give feedback (shown, taken and acknowledged)
         self.caption = caption
+        self.status = status  # a line under the field, e.g. a teaching session's labels so far
         size = (160 * SCALE + PANEL_W, 210 * SCALE + TOP_BAR)
         flags = pygame.FULLSCREEN | pygame.SCALED if fullscreen else 0
         self.screen = pygame.display.set_mode(size, flags)
@@ -247,6 +250,9 @@ class GameWindow:
             text = self._text(self.heading, WHITE)
             screen.blit(text, ((160 * SCALE - text.get_width()) // 2, TOP_BAR + 105 * SCALE - 44))
         grey = (160, 160, 170)
+        if self.status is not None:
+            line = self._text(self.status(), WHITE, small=True)
+            screen.blit(line, ((160 * SCALE - line.get_width()) // 2, TOP_BAR + 210 * SCALE - 30))
         keys = "P +0.1   N -0.1   Esc ends" if self.feedback else "Esc ends"
         for n, line in enumerate(("Up/Down or W/S: move", "Space: serve", keys)):
             screen.blit(self._text(line, grey, small=True), (panel.left, 210 * SCALE + TOP_BAR - 82 + 26 * n))
@@ -301,19 +307,23 @@ def play_in_window(
     robot_backends: tuple = (),
     feedback: bool = True,
     start_prompt: bool = False,
+    status: Callable[[], str] | None = None,
 ) -> Trajectory:
     """Play one round in a real window, paced at 60 Hz; the window's keys give feedback.
 
     ``feedback=False``: no feedback at all (no key hint, no window feedback, no
     ``feedback_sources``). ``start_prompt``: wait for Space before the match begins; Esc
     there returns an interrupted round of no frames (the listeners hear only ``on_end``).
+    ``status``: a line to show under the field, asked each frame.
     """
     cfg = config or MatchConfig(paced=True)
     game = PongGame(seed=cfg.seed, render=True)
     window = None
     try:
         face = FaceState()
-        window = GameWindow(game, face=face, caption=caption, fullscreen=fullscreen, feedback=feedback)
+        window = GameWindow(
+            game, face=face, caption=caption, fullscreen=fullscreen, feedback=feedback, status=status
+        )
         robot = Robot((face, *robot_backends))
         human = KeyboardPlayer(window) if right == "human" else right
         if isinstance(human, str):

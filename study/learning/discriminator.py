@@ -87,19 +87,26 @@ class DiscriminatorTrainer:
         self, demo_obs: np.ndarray, demo_actions: np.ndarray, config: DiscConfig | None = None
     ) -> None:
         self.config = config or DiscConfig()
-        if len(demo_obs) == 0:
-            raise ValueError("the discriminator needs at least one demonstrated pair")
         torch.manual_seed(self.config.seed)
         self.rng = np.random.default_rng(self.config.seed)
         self.net = Discriminator(self.config.hidden)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
+        self.set_demonstrations(demo_obs, demo_actions)
+        self.last_stats: dict[str, float] = {}
+
+    def set_demonstrations(self, demo_obs: np.ndarray, demo_actions: np.ndarray) -> None:
+        """The demonstrated pairs D learns from (the last ``holdout`` share kept out to measure D on).
+
+        Live teaching calls it again as rounds come in; D's weights stay as they are.
+        """
+        if len(demo_obs) == 0:
+            raise ValueError("the discriminator needs at least one demonstrated pair")
         n_held = int(len(demo_obs) * self.config.holdout) if len(demo_obs) >= 20 else 0
         cut = len(demo_obs) - n_held
         self.demo_obs = torch.as_tensor(demo_obs[:cut], dtype=torch.float32)
         self.demo_act = one_hot(demo_actions[:cut])
         self.held_obs = np.asarray(demo_obs[cut:], np.float32)
         self.held_act = np.asarray(demo_actions[cut:])
-        self.last_stats: dict[str, float] = {}
 
     def update(
         self, gen_obs: np.ndarray, gen_actions: np.ndarray, steps: int | None = None

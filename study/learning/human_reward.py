@@ -7,6 +7,11 @@ samples (200 in the paper) the raw feedback given at a step is the human reward 
 that step; from then on H's prediction is, at every step. ``weight`` scales the human
 reward against D's (``r = r_D + weight * r_h``; 1 in the paper, where r_h is simply added).
 
+Live teaching's labels judge states of the rounds in the window, not the training envs'
+steps, so before the switch they are applied as raw feedback to the steps they judged by
+``match_radius``: a step whose features lie within that distance of a labelled s' gets
+that label's value (the nearest one's), every other step 0.
+
 ``heldout`` measures H on labels it was not fitted on: contiguous folds of the buffer
 (labels close in time are alike), a fresh H fitted on the rest with the same schedule.
 """
@@ -35,6 +40,7 @@ class HumanRewardConfig:
     batch_size: int = 64
     steps_per_fit: int = 50  # mini-batch updates each time H is fitted
     weight: float = 1.0  # the human reward's weight relative to D's reward (r = r_D + weight * r_h)
+    match_radius: float | None = None  # before the switch: a step this close to a labelled s' gets its value
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -42,6 +48,8 @@ class HumanRewardConfig:
             raise ValueError(f"threshold={self.threshold} must be at least 1 sample")
         if not self.weight >= 0:
             raise ValueError(f"human reward weight={self.weight} must be >= 0 (1: the paper's plain sum)")
+        if self.match_radius is not None and not self.match_radius > 0:
+            raise ValueError(f"match_radius={self.match_radius} must be a positive feature distance")
 
 
 class HumanRewardNet(nn.Module):
@@ -71,6 +79,7 @@ class HumanReward:
         self.fits = 0
         self.fit_steps = 0  # mini-batch updates taken in all
         self.fitted_at = 0  # buffer size at the last fit
+        self._label_obs: np.ndarray | None = None  # the labelled states' features (``matched``)
 
     def __len__(self) -> int:
         return len(self.values)
@@ -88,6 +97,7 @@ class HumanReward:
             raise ValueError(f"{len(s)} feedback states but {len(v)} values")
         self.states = np.concatenate([self.states, s])
         self.values = np.concatenate([self.values, v])
+        self._label_obs = None
 
     def fit(self, steps: int | None = None) -> float:
         """Mini-batch MSE updates of H on the buffer (eq. 1); the mean loss (nan if empty)."""
@@ -149,9 +159,28 @@ class HumanReward:
             "majority": max(positive, 1.0 - positive),
         }
 
+    def matched(self, states: np.ndarray) -> np.ndarray:
+        """The value of the nearest labelled s' within ``match_radius`` of each state's features, else 0."""
+        out = np.zeros(len(np.asarray(states).reshape(-1, STATE_DIM)), np.float32)
+        if self.config.match_radius is None or len(self) == 0:
+            return out
+        if self._label_obs is None:
+            self._label_obs = observation(self.states)
+        obs = observation(np.asarray(states, np.float32).reshape(-1, STATE_DIM))
+        dist = np.linalg.norm(obs[:, None, :] - self._label_obs[None, :, :], axis=-1)
+        nearest = dist.argmin(axis=1)
+        close = dist[np.arange(len(obs)), nearest] <= self.config.match_radius
+        out[close] = self.values[nearest[close]]
+        return out
+
     def reward(self, states: np.ndarray, raw: np.ndarray) -> np.ndarray:
-        """The human reward per step: the raw feedback (0 where none) before the switch, H(s') after."""
+        """The human reward per step: the raw feedback (0 where none) before the switch, H(s') after.
+
+        With ``match_radius``, a step with no feedback of its own takes a matching label's (``matched``).
+        """
         raw = np.asarray(raw, np.float32).reshape(-1)
         if self.predicting:
             return self.predict(states)
+        if self.config.match_radius is not None:
+            return np.where(raw != 0, raw, self.matched(states)).astype(np.float32)
         return raw

@@ -38,6 +38,8 @@ from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
 
 __all__ = [
     "TrainResult",
+    "Trainer",
+    "build_trainer",
     "behaviour_clone",
     "train",
     "save_model",
@@ -190,6 +192,34 @@ def train(
         venv.close()
 
 
+@dataclass
+class Trainer:
+    """PPO on an open vec env with its learned rewards, ready to ``learn`` (``build_trainer``)."""
+
+    model: PPO
+    result: TrainResult
+    callbacks: list[BaseCallback]
+    reward_env: LearnedRewardVecEnv | None = None
+    adversarial: AdversarialCallback | None = None
+
+    def learn(self, steps: int) -> None:
+        """``steps`` more env steps (continuing the step count), timed into ``result``."""
+        t0 = time.perf_counter()
+        first = self.model.num_timesteps == 0
+        self.model.learn(
+            total_timesteps=steps, callback=CallbackList(self.callbacks), reset_num_timesteps=first
+        )
+        self.result.seconds += time.perf_counter() - t0
+        self.result.steps_per_s = self.model.num_timesteps / max(self.result.seconds, 1e-9)
+
+    def finish(self) -> TrainResult:
+        """The result with its labels and reward diagnostics filled in."""
+        if self.reward_env is not None and self.adversarial is not None:
+            self.result.feedback_labels = self.reward_env.labels_given
+            self.result.diagnostics = reward_diagnostics(self.reward_env, self.adversarial.history)
+        return self.result
+
+
 def _train_on(
     venv,
     config: TrainConfig,
@@ -198,9 +228,23 @@ def _train_on(
     progress: object | None,
     extra: list[BaseCallback],
 ) -> TrainResult:
-    """``train`` on an open vec env (``train`` closes it): reward wrappers, warm start, PPO."""
-    reward_env = None
-    callbacks = []
+    """``train`` on an open vec env (``train`` closes it)."""
+    trainer = build_trainer(venv, config, demo_pairs, feedback, progress, extra)
+    trainer.learn(config.steps)
+    return trainer.finish()
+
+
+def build_trainer(
+    venv,
+    config: TrainConfig,
+    demo_pairs: tuple[np.ndarray, np.ndarray] | None,
+    feedback: Feedback | None,
+    progress: object | None = None,
+    extra: list[BaseCallback] | None = None,
+) -> Trainer:
+    """PPO on an open vec env: reward wrappers, the warm start (``init`` or behaviour cloning)."""
+    reward_env = adversarial = None
+    callbacks: list[BaseCallback] = []
     if demo_pairs is not None:
         disc = DiscriminatorTrainer(demo_pairs[0], demo_pairs[1], config.disc)
         human = sources = None
@@ -277,15 +321,8 @@ def _train_on(
         )
         result.bc_seconds = time.perf_counter() - t0
     callbacks.append(_CurveCallback(result, progress))
-    callbacks.extend(extra)
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=config.steps, callback=CallbackList(callbacks))
-    result.seconds = time.perf_counter() - t0
-    result.steps_per_s = model.num_timesteps / max(result.seconds, 1e-9)
-    if reward_env is not None:
-        result.feedback_labels = reward_env.labels_given
-        result.diagnostics = reward_diagnostics(reward_env, adversarial.history)
-    return result
+    callbacks.extend(extra or [])
+    return Trainer(model, result, callbacks, reward_env, adversarial)
 
 
 def reward_diagnostics(reward_env: LearnedRewardVecEnv, history: list[dict]) -> dict:

@@ -10,6 +10,7 @@ which ``Console`` inherits. Ctrl-C asks whether to continue, pause or abandon th
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from typing import Any, TextIO
 
 from study.definition.instrument import shown, whole_number
@@ -157,6 +158,7 @@ class Console(QuestionnairePrompt):
         caption: str,
         condition: Condition,
         round_index: int,
+        status: Callable[[], str] | None = None,
     ) -> Any:
         try:
             from study.game.window import play_in_window
@@ -174,6 +176,7 @@ class Console(QuestionnairePrompt):
                 fullscreen=self.fullscreen,
                 feedback=self.feedback,
                 start_prompt=True,
+                status=status,
             )
         except KeyboardInterrupt:
             return None

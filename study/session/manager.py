@@ -23,6 +23,7 @@ from typing import Protocol as TypingProtocol
 
 from study.definition.instrument import Instrument, Section
 from study.definition.protocol import (
+    TAUGHT,
     Condition,
     Demographic,
     Protocol,
@@ -72,7 +73,7 @@ class Step:
         """A neutral description for the console (never the condition id)."""
         label = protocol.label(self.position) if self.position >= 0 else ""
         if self.kind == "round":
-            return f"round {self.round_index} of {protocol.rounds_per_condition} with {label}"
+            return f"round {self.round_index} of {protocol.rounds(self.condition)} with {label}"
         if self.kind == "questionnaire":
             return f"questionnaire part '{self.section}' for {label}"
         if self.kind == "intro":
@@ -146,7 +147,11 @@ class Frontend(TypingProtocol):
         condition: Condition,
         round_index: int,
     ) -> Any:
-        """Play one round against ``haru`` at once; the trajectory, or None if it was cut."""
+        """Play one round against ``haru`` at once; the trajectory, or None if it was cut.
+
+        In a teaching session it also gets ``status``: a callable giving the line the window
+        shows of where the participant is (labels given, rounds left).
+        """
 
     def replay_interrupted(self, description: str) -> bool:
         """A round was cut: True to play it again now, False to pause (a stalled round: to go on)."""
@@ -164,6 +169,25 @@ class Frontend(TypingProtocol):
         """Answer a section's items, calling ``commit(item, value)`` for every answer given."""
 
 
+class LabelCounter:
+    """A match listener counting the P/N labels of a round, on top of those stored before it."""
+
+    def __init__(self, before: int = 0) -> None:
+        self.count = int(before)
+
+    def on_frame(self, frame: Any) -> None:
+        pass
+
+    def on_point(self, scorer: str, score_left: int, score_right: int) -> None:
+        pass
+
+    def on_feedback(self, event: Any) -> None:
+        self.count += 1
+
+    def on_end(self, trajectory: Any) -> None:
+        pass
+
+
 def plan(protocol: Protocol, order: tuple[str, ...] | list[str]) -> list[Step]:
     """All steps of a session with this condition order."""
     steps = [Step("briefing", "briefing")]
@@ -171,7 +195,7 @@ def plan(protocol: Protocol, order: tuple[str, ...] | list[str]) -> list[Step]:
         protocol.condition(cid)
         stem = f"{k + 1}:{cid}"
         steps.append(Step(f"{stem}:intro", "intro", k, cid))
-        for r in range(1, protocol.rounds_per_condition + 1):
+        for r in range(1, protocol.rounds(cid) + 1):
             steps.append(Step(f"{stem}:round:{r}", "round", k, cid, r))
         if protocol.instrument is not None:
             for section in protocol.instrument.sections:
@@ -216,6 +240,12 @@ class SessionRunner:
         self.frontend = frontend
         self.agents = agents
         self.steps = plan(protocol, session.order)
+        self.teaching = None
+        if protocol.teaches:
+            from study.session.teaching import LiveTeaching
+            from study.store.db import db_path
+
+            self.teaching = LiveTeaching(conn, session, protocol, db_path(conn))
         self._check_models()
 
     def _check_models(self) -> None:
@@ -225,14 +255,14 @@ class SessionRunner:
 
         for cid, stored in (registered_agents(self.conn, self.session.id) or {}).items():
             agent = self.agents.get(cid)
-            if agent is not None:
+            if agent is not None and agent.spec != TAUGHT:
                 name = f"condition '{cid}': the agent {agent.path or agent.spec}"
                 check_sha256(
                     name, agent.sha256, stored.get("sha256"), since="the session was registered", fix=RESTORE
                 )
         for condition, played in round_models(self.conn, self.session.id):
             agent = self.agents.get(condition)
-            if agent is not None:
+            if agent is not None and agent.spec != TAUGHT:  # taught rounds play each newest version
                 name = f"the model {agent.spec}"
                 check_sha256(name, agent.sha256, played, since="this session began", fix=RESTORE)
 
@@ -281,6 +311,9 @@ class SessionRunner:
                 records.set_session_status(self.conn, self.session.id, "paused")
             finally:
                 raise
+        finally:
+            if self.teaching is not None:
+                self.teaching.close()
 
     def _do(self, step: Step) -> None:
         from study.store import records
@@ -292,10 +325,11 @@ class SessionRunner:
             self.frontend.show("Thank you", p.fill(p.debriefing))
         elif step.kind == "intro":
             label = p.label(step.position)
-            text = p.fill(p.condition_briefing, label=label)
+            rounds = p.rounds(step.condition)
+            text = p.fill(p.condition_briefing, label=label, rounds=rounds)
             instruction = p.condition(step.condition).instruction
             if instruction:
-                text = p.fill(instruction, label=label).rstrip() + "\n\n" + text
+                text = p.fill(instruction, label=label, rounds=rounds).rstrip() + "\n\n" + text
             self.frontend.show(label, text)
         elif step.kind == "round":
             self._round(step)
@@ -310,14 +344,17 @@ class SessionRunner:
         from study.game.match import MatchConfig
         from study.store import records
 
-        agent = self.agents[step.condition]
+        condition = self.protocol.condition(step.condition)
         config = MatchConfig(points=self.protocol.points, paced=True, seed=self._round_seed(step))
         label = self.protocol.label(step.position)
-        caption = f"{label} - round {step.round_index} of {self.protocol.rounds_per_condition}"
+        caption = f"{label} - round {step.round_index} of {self.protocol.rounds(step.condition)}"
         while True:
             # Readiness is asked before the round is stored: pausing at that prompt leaves no
             # empty interrupted round behind.
             self.frontend.ready(caption)
+            agent, extra = self.agents[step.condition], {}
+            if self.teaching is not None and condition.role != "play":
+                agent, extra = self._taught(condition, step)
             round_id = records.start_round(
                 self.conn,
                 session_id=self.session.id,
@@ -335,10 +372,11 @@ class SessionRunner:
                 trajectory = self.frontend.play_round(
                     agent.player,
                     config=config,
-                    listeners=(recorder,),
+                    listeners=(recorder, *extra.pop("listeners", ())),
                     caption=caption,
-                    condition=self.protocol.condition(step.condition),
+                    condition=condition,
                     round_index=step.round_index,
+                    **extra,
                 )
             finally:
                 stored = self._close_round(round_id, recorder)
@@ -350,6 +388,27 @@ class SessionRunner:
                     return  # go on: the round stays stalled
             elif not self.frontend.replay_interrupted(step.describe(self.protocol)):
                 raise SessionPaused("the round was cut")
+
+    def _taught(self, condition: Condition, step: Step) -> tuple[Agent, dict[str, Any]]:
+        """Haru's newest taught version for this round, and the window's status line of the teaching."""
+        assert self.teaching is not None
+        player, sha256, path = self.teaching.haru(condition.role)
+        agent = Agent(player, TAUGHT, sha256, path)
+        if condition.role != "teach":
+            return agent, {}
+        counter = LabelCounter(self.teaching.labels())
+        need = self.teaching.teaching.threshold
+        version = self.teaching.version_of(sha256)
+        rounds = self.protocol.rounds(step.condition)
+
+        def status() -> str:
+            given = counter.count
+            labels = (
+                f"labels {given} of {need}" if given < need else f"{given} labels: Haru predicts the rest"
+            )
+            return f"{labels} | round {step.round_index} of {rounds} | Haru version {version}"
+
+        return agent, {"listeners": (counter,), "status": status}
 
     def _close_round(self, round_id: int, recorder: Any) -> str:
         """Mark a round that did not end properly interrupted, never left running; its stored status."""

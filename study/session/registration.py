@@ -15,6 +15,7 @@ from pathlib import Path
 from study.definition.ids import check_participant_id
 from study.definition.protocol import (
     SCRIPTED_AGENTS,
+    TAUGHT,
     Protocol,
     check_agents,
     portable_agent,
@@ -206,6 +207,9 @@ def load_agents(
     for cond in protocol.conditions:
         spec = resolved[cond.id]
         stored_path = portable_agent(lookup.condition(cond.id).agent, spec, roots)
+        if spec == TAUGHT:  # the teaching session's newest version, chosen round by round
+            agents[cond.id] = Agent(None, TAUGHT, None, TAUGHT)
+            continue
         stored = registered.get(cond.id, {}).get("sha256")
         if stored is not None and spec not in SCRIPTED_AGENTS:
             try:

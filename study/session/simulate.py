@@ -97,6 +97,7 @@ class SimulatedParticipant:
         caption: str,
         condition: Condition,
         round_index: int,
+        status: Callable[[], str] | None = None,
     ) -> Any:
         from study.game.match import play_match
         from study.game.players import make_player
@@ -105,10 +106,11 @@ class SimulatedParticipant:
         round_seed = self.round_seed(condition.id, round_index, config.seed or 0)
         human = make_player(strategy, config=dataclasses.replace(self.skill, seed=round_seed))
         sources = self._evaluator(strategy, round_seed) if self.protocol.feedback else ()
+        # A teaching session is played in real time: Haru learns while the rounds go on.
         trajectory = play_match(
             haru,
             human,
-            config=dataclasses.replace(config, paced=False),
+            config=config if self.protocol.teaches else dataclasses.replace(config, paced=False),
             listeners=listeners,
             feedback_sources=sources,
         )
@@ -187,7 +189,7 @@ def simulate_study(
     """Run ``participants`` simulated sessions through the session manager; their ids."""
     if participants < 1:
         raise ValueError(f"--participants {participants}: simulate at least one participant")
-    rounds = len(protocol.conditions) * protocol.rounds_per_condition
+    rounds = sum(protocol.rounds(c) for c in protocol.condition_ids)
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())

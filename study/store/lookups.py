@@ -23,12 +23,11 @@ __all__ = [
     "round_state",
     "model_id_for",
     "session_outcomes",
+    "taught_versions",
 ]
 
 
-def taken_orders(
-    conn: Connection, protocol_name: str, statuses: tuple[str, ...]
-) -> list[tuple[str, ...]]:
+def taken_orders(conn: Connection, protocol_name: str, statuses: tuple[str, ...]) -> list[tuple[str, ...]]:
     """Condition orders of the protocol's sessions whose status is one of ``statuses``, oldest first."""
     rows = conn.execute(
         "SELECT s.condition_order FROM sessions s JOIN protocols p ON p.id = s.protocol_id "
@@ -113,3 +112,34 @@ def session_outcomes(conn: Connection) -> list[dict[str, Any]]:
         }
         for r in rows
     ]
+
+
+def taught_versions(
+    conn: Connection, *, session_id: int | None = None, participant: str | None = None
+) -> list[dict]:
+    """The model versions taught live in a session (or in any session of ``participant``), oldest first.
+
+    Each: ``model_id``, ``path``, ``sha256``, ``created_at`` and the model's ``teaching`` data
+    (session, participant, version, rounds, labels). A taught model is one whose data holds a
+    ``teaching`` entry (``study.learning.live``).
+    """
+    rows = conn.execute("SELECT id, path, sha256, data, created_at FROM models ORDER BY id")
+    out = []
+    for model_id, path, sha256, data, created in rows:
+        teaching = json.loads(data or "{}").get("teaching")
+        if not isinstance(teaching, dict):
+            continue
+        if session_id is not None and teaching.get("session") != int(session_id):
+            continue
+        if participant is not None and teaching.get("participant") != participant:
+            continue
+        out.append(
+            {
+                "model_id": int(model_id),
+                "path": str(path),
+                "sha256": str(sha256),
+                "created_at": created,
+                "teaching": teaching,
+            }
+        )
+    return out

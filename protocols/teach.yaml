@@ -1,0 +1,66 @@
+# A teaching session (issue 10): a person teaches Haru live by GAILHF. They play
+# demonstration rounds against Haru and press P (good) or N (bad) on what Haru does;
+# a learner process beside the game trains Haru from the stored rounds and labels,
+# and Haru plays its newest version in each round. Raw labels are rewards until 200
+# exist, then the human reward network H(s') predicts them (the paper's Section II).
+# The session ends with test rounds against the taught Haru, learning stopped.
+# Export the taught model for a later study: haru model export --db DB --participant P07 --out p07.zip
+name: teach
+title: Teaching Haru to play Pong, live
+version: 1
+conditions:
+  - id: demonstration
+    agent: taught
+    role: teach
+    rounds: 4
+    note: demonstration rounds; the person's P/N labels judge Haru's newest version
+    instruction: |
+      Play in your own way: Haru watches how you play and learns from it. Tell Haru
+      how it is doing while you play: press P when Haru does something good and N
+      when it does something bad. The line under the field shows how many labels you
+      have given.
+  - id: final_test
+    agent: taught
+    role: test
+    rounds: 2
+    note: test rounds against the taught Haru, learning stopped
+    instruction: |
+      Haru has now learned from you. Play two more rounds against it.
+labels: [Haru (learning), Haru (taught)]
+rounds_per_condition: 4
+points: 5
+feedback: true
+teaching:
+  method: gailhf
+  steps: 200000
+  chunk: 2048
+  n_envs: 2
+  opponents: [s1, s2]
+  frame_skip: 1
+  points: 5
+  threshold: 200
+  version_wait: 10
+counterbalance:
+  scheme: fixed
+  seed: 1
+participant_id_pattern: "[A-Z]{1,4}[0-9]{1,4}"
+demographics:
+  - id: age
+    prompt: Age in years
+    kind: int
+    min: 16
+    max: 99
+consent: |
+  You are invited to teach the robot Haru to play the video game Pong. It takes
+  about 15 minutes. Your game play and the feedback you give are stored under a
+  code, never with your name. You may stop at any time.
+briefing: |
+  Welcome, and thank you for teaching Haru!
+  You play the green paddle on the right with the Up and Down arrow keys (or W
+  and S) and serve with the Space bar; Haru plays the orange paddle on the left.
+  The first to {points} points wins a round. Haru learns from the way you play
+  while you play, and from what you tell it: P = good, N = bad.
+condition_briefing: |
+  Next you will play {rounds} rounds with {haru}. The game window opens next.
+debriefing: |
+  Thank you! You have taught Haru to play your way.

@@ -1,0 +1,346 @@
+"""Live teaching's learner: GAILHF from a session's rounds and labels as they are stored.
+
+``run_learner`` runs in its own process beside the game loop (``study.session.teaching``
+starts it). It waits for the session's first finished teach round, warm-starts the policy
+from it by behaviour cloning (or, on resume, from the newest stored version), then loops:
+learn ``chunk`` steps, save the policy as the next model version (zip and sidecar, then
+the store's ``models`` row, so a version in the store is always a whole file), read the
+rounds and labels stored since, and go on. Labels come in at once, from rounds still
+being played too: before ``threshold`` (200) they are raw feedback on the training steps
+that match the states they judged (``HumanRewardConfig.match_radius``), from then on
+H(s') predicts them, as the paper has it. It stops when asked, when ``steps`` are spent,
+or when the session's process is gone; a stop saves the last version first.
+Everything the learner knows comes from the store, so a new learner after a crash goes on
+from the newest version and all that was stored.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["LearnerSpec", "run_learner", "export_taught", "MATCH_RADIUS"]
+
+MATCH_RADIUS = 0.5  # feature distance (paddle heights, 4-pixel moves) within which a label judges a step
+
+
+@dataclass(frozen=True, slots=True)
+class LearnerSpec:
+    """What the learner process needs: where the data are, what to learn, where versions go."""
+
+    db: str
+    session_id: int
+    participant: str
+    conditions: tuple[str, ...]  # the teach conditions, whose rounds and labels are learned from
+    out_dir: str
+    method: str = "gailhf"
+    steps: int = 200_000
+    chunk: int = 2048
+    n_envs: int = 2
+    opponents: tuple[str, ...] = ("s1", "s2")
+    frame_skip: int = 1
+    points: int = 5
+    threshold: int = 200  # labels before H(s') predicts them
+    seed: int = 0
+    simulated: bool = False
+    command: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)  # recorded with each version (e.g. the protocol)
+
+    def config(self, init: str | None = None):
+        """The training config: the CLI's imitation settings, the envs in this process."""
+        from study.learning.config import IMITATION_PPO, TrainConfig
+        from study.learning.env import EnvConfig
+        from study.learning.human_reward import HumanRewardConfig
+
+        return TrainConfig(
+            method=self.method,
+            steps=self.steps,
+            seed=self.seed,
+            n_envs=self.n_envs,
+            subproc=False,  # one process: the game loop keeps the other core
+            env=EnvConfig(opponents=self.opponents, frame_skip=self.frame_skip, points=self.points),
+            human=HumanRewardConfig(threshold=self.threshold, match_radius=MATCH_RADIUS),
+            ppo=IMITATION_PPO,
+            eval_every=0,
+            init=init,
+        )
+
+
+def _stop_callback(should_stop):
+    """An SB3 callback that ends ``learn`` as soon as the learner should stop."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Stop(BaseCallback):
+        def _on_step(self) -> bool:
+            return not should_stop()
+
+    return Stop()
+
+
+def _data(spec: LearnerSpec):
+    """(demonstrations of the finished teach rounds or None, their round ids, label states, values)."""
+    from study.learning.data import Demonstrations
+    from study.store.db import open_db
+    from study.store.read import demonstrations, feedback, rounds
+
+    conn = open_db(spec.db, create=False)
+    try:
+        table = rounds(conn)
+        table = table[
+            (table["session_id"] == spec.session_id) & table["condition"].isin(list(spec.conditions))
+        ]
+        done = table[(table["status"] != "running") & (table["frames"] > 0)]
+        ids = [int(i) for i in done["round_id"]]
+        parts = [demonstrations(conn, round_ids=[i]) for i in ids]
+        states, values = feedback(conn, round_ids=[int(i) for i in table["round_id"]])
+    finally:
+        conn.close()
+    demos = None
+    if parts:
+        starts = np.cumsum([0] + [len(a) for _, a in parts[:-1]])
+        demos = Demonstrations(
+            np.concatenate([s for s, _ in parts]).astype(np.float32),
+            np.concatenate([a for _, a in parts]).astype(np.int64),
+            starts,
+            simulated=spec.simulated,
+            source=f"{spec.db} session {spec.session_id} rounds {ids}",
+        )
+    return demos, ids, np.asarray(states, np.float32), np.asarray(values, np.float32)
+
+
+def _newest(spec: LearnerSpec) -> dict | None:
+    from study.store.db import open_db
+    from study.store.lookups import taught_versions
+
+    conn = open_db(spec.db, create=False)
+    try:
+        versions = taught_versions(conn, session_id=spec.session_id)
+    finally:
+        conn.close()
+    return versions[-1] if versions else None
+
+
+def run_learner(spec: LearnerSpec, stop=None, parent_pid: int | None = None, poll_s: float = 0.5) -> int:
+    """Teach until stopped (``stop.is_set()``), ``spec.steps`` are spent or ``parent_pid`` is gone.
+
+    A learner stopped before its first version saves the warm start as version 1, so the
+    test rounds play what was learned from the rounds so far. An error is one line on stderr
+    (the traceback in ``learner.log`` beside the versions); the session goes on with the
+    newest stored version. Returns the number of versions this call saved.
+    """
+    import sys
+    import traceback
+
+    try:
+        return _teach(spec, stop, parent_pid, poll_s)
+    except Exception as exc:
+        out = Path(spec.out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "learner.log").write_text(traceback.format_exc())
+        print(
+            f"haru learner: error: {exc}; Haru keeps its newest version (details in {out / 'learner.log'})",
+            file=sys.stderr,
+        )
+        return 0
+
+
+def _teach(spec: LearnerSpec, stop, parent_pid: int | None, poll_s: float) -> int:
+    import torch
+
+    torch.set_num_threads(1)
+
+    def orphaned() -> bool:
+        return parent_pid is not None and os.getppid() != parent_pid
+
+    def should_stop() -> bool:
+        return bool(stop is not None and stop.is_set()) or orphaned()
+
+    while True:  # the first finished teach round
+        stopping = should_stop()
+        demos, ids, states, values = _data(spec)
+        if demos is not None:
+            break
+        if stopping:
+            return 0
+        time.sleep(poll_s)
+    newest = _newest(spec)
+    learner = _Learner(spec, demos, init=newest["path"] if newest else None)
+    version = newest["teaching"]["version"] if newest else 0
+    saved = 0
+    learner.update(demos, ids, states, values)
+    while not should_stop() and learner.steps < spec.steps:
+        before = learner.steps
+        learner.learn(min(spec.chunk, spec.steps - learner.steps), should_stop)
+        if learner.steps == before:
+            break
+        version += 1
+        learner.save(version)
+        saved += 1
+        demos, ids, states, values = _data(spec)
+        learner.update(demos, ids, states, values)
+    if version == 0 and not orphaned():  # stopped before any version: the warm start is version 1
+        learner.save(1)
+        saved += 1
+    return saved
+
+
+class _Learner:
+    """The policy, D and H of one teaching session, trained in chunks."""
+
+    def __init__(self, spec: LearnerSpec, demos, init: str | None) -> None:
+        from study.learning.data import decision_observations, serve_timing
+        from study.learning.env import make_vec_env
+        from study.learning.train import build_trainer
+
+        self.spec = spec
+        config = spec.config(init)
+        config = dataclasses.replace(config, env=dataclasses.replace(config.env, serve=serve_timing(demos)))
+        pairs = decision_observations(demos, config.env.frame_skip)
+        self.venv = make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, subproc=False)
+        self.trainer = build_trainer(self.venv, config, pairs, None)
+        self.base_steps = 0
+        if init is not None:
+            import json
+
+            meta = json.loads(Path(init).with_suffix(".json").read_text())
+            self.base_steps = int(meta.get("data", {}).get("teaching", {}).get("steps", 0))
+        self.round_ids: list[int] = []
+        self.labels = 0
+        self.demos = demos
+
+    @property
+    def steps(self) -> int:
+        return self.base_steps + int(self.trainer.model.num_timesteps)
+
+    def update(self, demos, ids: list[int], states: np.ndarray, values: np.ndarray) -> None:
+        """Take in the rounds and labels stored since the last call."""
+        from study.learning.data import decision_observations
+
+        if demos is not None and ids != self.round_ids:
+            pairs = decision_observations(demos, self.spec.frame_skip)
+            self.trainer.reward_env.discriminator.set_demonstrations(*pairs)
+            self.trainer.adversarial.anchor = pairs
+            self.round_ids, self.demos = list(ids), demos
+        human = self.trainer.reward_env.human
+        if human is not None and len(values) > self.labels:
+            human.add(states[self.labels :], values[self.labels :])
+            self.labels = len(values)
+
+    def learn(self, steps: int, should_stop) -> None:
+        self.trainer.callbacks.append(_stop_callback(should_stop))
+        try:
+            self.trainer.learn(steps)
+        finally:
+            self.trainer.callbacks.pop()
+
+    def save(self, version: int) -> None:
+        """The policy as version ``version``: files first (renamed into place), then the store's row."""
+        from study.learning.data import serve_timing
+        from study.learning.train import save_model
+        from study.store.db import open_db
+        from study.store.records import add_model
+
+        result = self.trainer.result
+        config = result.config
+        result.config = dataclasses.replace(
+            config, env=dataclasses.replace(config.env, serve=serve_timing(self.demos))
+        )
+        human = self.trainer.reward_env.human
+        teaching = {
+            "session": self.spec.session_id,
+            "participant": self.spec.participant,
+            "version": version,
+            "rounds": self.round_ids,
+            "labels": self.labels,
+            "human_reward": "H(s')" if human is not None and human.predicting else "raw",
+            "steps": self.steps,
+            "seed": self.spec.seed,
+            "simulated": self.spec.simulated,
+        }
+        out = Path(self.spec.out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        final = out / f"v{version:04d}.zip"
+        tmp = out / f".v{version:04d}.tmp.zip"
+        result.feedback_labels = self.labels
+        meta = save_model(
+            result,
+            tmp,
+            name=f"{self.spec.participant} taught v{version}",
+            data={"teaching": teaching, **self.spec.extra},
+            command=self.spec.command,
+        )
+        os.replace(tmp.with_suffix(".json"), final.with_suffix(".json"))
+        os.replace(tmp, final)
+        conn = open_db(self.spec.db, create=False)
+        try:
+            add_model(
+                conn,
+                kind=meta["kind"],
+                path=str(final),
+                sha256=meta["sha256"],
+                config=meta["config"],
+                data=meta["data"],
+                metrics=meta["metrics"],
+            )
+        finally:
+            conn.close()
+
+
+def export_taught(db: str, participant: str, out: str | Path) -> dict:
+    """Copy the newest model taught to ``participant`` to ``out`` (a .zip) with its sidecar; the sidecar.
+
+    The file must still be the one the store recorded (sha256); the sidecar gains the whole
+    provenance: the database, every version's number, sha256 and labels, and the export's
+    time. ``ValueError`` (one line) when the participant has no taught model.
+    """
+    import json
+    import shutil
+
+    from study.game.model_check import verify_file
+    from study.store.db import open_existing
+    from study.store.lookups import taught_versions
+
+    out = Path(out)
+    if out.suffix != ".zip":
+        raise ValueError(f"--out {out} must end in .zip")
+    conn, _ = open_existing(db)
+    try:
+        versions = taught_versions(conn, participant=participant)
+    finally:
+        conn.close()
+    if not versions:
+        raise ValueError(
+            f"{participant} has no taught model in {db}; run a teaching session first "
+            f"(haru session run --protocol protocols/teach.yaml --participant {participant})"
+        )
+    newest = versions[-1]
+    source = Path(newest["path"])
+    if not source.is_file() or not source.with_suffix(".json").is_file():
+        raise ValueError(
+            f"taught model {source} (or its sidecar) is missing; restore the folder it was written to"
+        )
+    verify_file(source, newest["sha256"], since="the learner stored it", fix="restore it from a backup")
+    meta = json.loads(source.with_suffix(".json").read_text())
+    meta["data"]["teaching"]["exported"] = {
+        "db": db,
+        "from": str(source),
+        "at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "versions": [
+            {
+                "version": v["teaching"]["version"],
+                "sha256": v["sha256"],
+                "labels": v["teaching"].get("labels"),
+            }
+            for v in versions
+        ],
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(source, out)
+    out.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    return meta

@@ -1,0 +1,154 @@
+"""A teaching session's learner, seen from the session: start it, ask it for Haru, stop it.
+
+``LiveTeaching`` runs ``study.learning.live.run_learner`` in its own process (spawned, one
+torch thread), so the 60 Hz game loop never waits for training. Haru's rounds in a teach
+condition play the newest model version stored for the session (the random player
+before the first); the test conditions first stop the learner (waiting up to
+``teaching.version_wait`` seconds for its last version), then play the newest version.
+The process ends however the session ends: ``close`` stops it, and the learner ends itself
+when the session's process is gone (a ``kill -9``).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import shlex
+from pathlib import Path
+from typing import Any
+
+from study.definition.protocol import Protocol
+
+__all__ = ["LiveTeaching", "models_dir"]
+
+
+def models_dir(db: str, participant: str) -> Path:
+    """Where a session's taught versions are written: beside a SQLite file, else ``./taught_models``."""
+    if "://" in db:
+        return Path("taught_models") / participant
+    path = Path(db)
+    return path.with_name(f"{path.stem}_taught") / participant
+
+
+class LiveTeaching:
+    """The learner process of one teaching session and Haru's newest taught version."""
+
+    def __init__(self, conn: Any, session: Any, protocol: Protocol, db: str) -> None:
+        assert protocol.teaching is not None
+        self.conn = conn
+        self.session = session
+        self.protocol = protocol
+        self.teaching = protocol.teaching
+        self.db = db
+        self.process: multiprocessing.process.BaseProcess | None = None
+        self.stop = None
+        self.frozen: Any = None  # the version the test rounds play, once the learner has stopped
+
+    def spec(self):
+        from study.learning.live import LearnerSpec
+
+        t = self.teaching
+        teach = tuple(c.id for c in self.protocol.conditions if c.role == "teach")
+        who = self.session.participant
+        return LearnerSpec(
+            db=self.db,
+            session_id=self.session.id,
+            participant=who,
+            conditions=teach,
+            out_dir=str(models_dir(self.db, who).resolve()),
+            method=t.method,
+            steps=t.steps,
+            chunk=t.chunk,
+            n_envs=t.n_envs,
+            opponents=t.opponents,
+            frame_skip=t.frame_skip,
+            points=t.points,
+            threshold=t.threshold,
+            seed=self.session.seed % (2**31),
+            simulated=self.session.simulated,
+            command=f"haru session run --protocol {self.protocol.name} --participant {who} "
+            f"--db {shlex.quote(self.db)}",
+            extra={"protocol": self.protocol.name, "protocol_version": self.protocol.version},
+        )
+
+    def start(self) -> None:
+        """Start the learner process (once; again after it ended only if not stopped on purpose)."""
+        if self.stop is not None and self.stop.is_set():
+            return
+        if self.process is not None and self.process.is_alive():
+            return
+        from study.learning.live import run_learner
+
+        ctx = multiprocessing.get_context("spawn")
+        self.stop = ctx.Event()
+        self.process = ctx.Process(
+            target=run_learner, args=(self.spec(), self.stop, os.getpid()), name="haru-learner", daemon=True
+        )
+        self.process.start()
+
+    def versions(self) -> list[dict]:
+        from study.store.lookups import taught_versions
+
+        return taught_versions(self.conn, session_id=self.session.id)
+
+    def version_of(self, sha256: str | None) -> int:
+        """The version number of the model with this sha256 (0: the random player before the first)."""
+        return next((v["teaching"]["version"] for v in self.versions() if v["sha256"] == sha256), 0)
+
+    def labels(self) -> int:
+        """Labels stored so far in the session's teach rounds."""
+        from study.store.read import rounds
+
+        table = rounds(self.conn)
+        teach = [c.id for c in self.protocol.conditions if c.role == "teach"]
+        table = table[(table["session_id"] == self.session.id) & table["condition"].isin(teach)]
+        return int(table["feedback"].sum())
+
+    def haru(self, role: str) -> tuple[Any, str | None, str]:
+        """(player, sha256, path) of Haru for a ``role`` round: the newest version, or random before one."""
+        from study.game.players import PolicyPlayer, make_player
+
+        if role == "test":
+            if self.frozen is None:
+                self.finish()
+                versions = self.versions()
+                self.frozen = versions[-1] if versions else None
+            newest = self.frozen
+        else:
+            self.start()
+            versions = self.versions()
+            newest = versions[-1] if versions else None
+        if newest is None:
+            return make_player("random", seed=self.session.seed), None, "random"
+        from study.game.model_check import check_sha256
+
+        player = PolicyPlayer(newest["path"])
+        name = f"taught version {newest['teaching']['version']} ({newest['path']})"
+        check_sha256(
+            name, player.sha256, newest["sha256"], since="the learner stored it", fix="resume the session"
+        )
+        return player, newest["sha256"], newest["path"]
+
+    def finish(self) -> None:
+        """Ask the learner to save its last version and stop; wait up to ``version_wait`` seconds."""
+        if self.stop is not None:
+            self.stop.set()
+        if self.process is not None:
+            self.process.join(self.teaching.version_wait)
+        self.close()
+
+    def close(self) -> None:
+        """Stop the learner process now, if it still runs (whatever ends the session)."""
+        if self.stop is not None:
+            self.stop.set()
+        process, self.process = self.process, None
+        if process is None:
+            return
+        if process.is_alive():
+            process.join(2.0)
+        if process.is_alive():
+            process.terminate()
+            process.join(5.0)
+        if process.is_alive():
+            process.kill()
+            process.join()
