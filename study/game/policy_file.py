@@ -5,6 +5,11 @@ member; ``PPO.load`` runs it. ``load_policy`` never reads ``data``, the optimize
 ``pytorch_variables.pth``: it takes the tensors of ``policy.pth`` through
 ``torch.load(weights_only=True)`` and rebuilds the network from the JSON sidecar.
 The file's sha256 against the sidecar is its caller's check (``PolicyPlayer``).
+
+The policy it returns answers a single deterministic ``predict`` with a numpy forward of
+its actor (tens of microseconds, against about a millisecond through SB3), so the 60 Hz
+loop keeps its frame; where the two best actions' logits lie within ``TIE`` of each other
+it asks SB3 instead, so every action is the one SB3 would choose.
 """
 
 from __future__ import annotations
@@ -23,12 +28,47 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from study.game.players import ModelFileError
 from study.game.pong import OBS_DIM
 
-__all__ = ["load_policy", "PolicyFileError", "OBSERVATION_SPACE", "ACTION_SPACE", "WEIGHTS_MEMBER"]
+__all__ = [
+    "load_policy",
+    "LoadedPolicy",
+    "PolicyFileError",
+    "OBSERVATION_SPACE",
+    "ACTION_SPACE",
+    "WEIGHTS_MEMBER",
+]
 
 OBSERVATION_SPACE = gym.spaces.Box(-4.0, 4.0, shape=(OBS_DIM,), dtype=np.float32)  # as PongEnv's
 ACTION_SPACE = gym.spaces.Discrete(4)
 WEIGHTS_MEMBER = "policy.pth"
 FIX = "retrain it with 'haru train' or restore it from its source"
+TIE = 1e-4  # logits closer than this: SB3 decides (float32 sums in another order could swap them)
+
+
+class LoadedPolicy(ActorCriticPolicy):
+    """A loaded, frozen policy whose single deterministic ``predict`` runs its actor in numpy."""
+
+    _layers: list[tuple[np.ndarray, np.ndarray]] | None = None
+
+    def freeze(self) -> None:
+        """Copy the actor's weights to numpy (after the weights are loaded; they never change after)."""
+        sd = {k: v.detach().numpy() for k, v in self.state_dict().items()}
+        n = sum(1 for k in sd if k.startswith("mlp_extractor.policy_net.") and k.endswith(".weight"))
+        names = [f"mlp_extractor.policy_net.{2 * i}" for i in range(n)] + ["action_net"]
+        self._layers = [(sd[f"{m}.weight"].T.copy(), sd[f"{m}.bias"].copy()) for m in names]
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
+        obs = np.asarray(observation, np.float32)
+        if not deterministic or self._layers is None or obs.ndim != 1:
+            return super().predict(observation, state, episode_start, deterministic)
+        h = obs
+        for w, b in self._layers[:-1]:
+            h = np.tanh(h @ w + b)
+        w, b = self._layers[-1]
+        logits = h @ w + b
+        top2 = np.partition(logits, -2)[-2:]
+        if top2[1] - top2[0] < TIE:
+            return super().predict(observation, state, episode_start, deterministic)
+        return np.int64(logits.argmax()), None
 
 
 class PolicyFileError(ModelFileError):
@@ -79,7 +119,7 @@ def load_policy(path: str | Path, meta: dict[str, Any]) -> ActorCriticPolicy:
             f"it was trained on an observation of {first.shape[1]} features and this version observes "
             f"{OBS_DIM} features (study.game.pong.observation); retrain it with 'haru train'",
         )
-    policy = ActorCriticPolicy(OBSERVATION_SPACE, ACTION_SPACE, lambda _: 0.0, net_arch=list(arch))
+    policy = LoadedPolicy(OBSERVATION_SPACE, ACTION_SPACE, lambda _: 0.0, net_arch=list(arch))
     try:
         policy.load_state_dict(state, strict=True)
     except Exception as exc:
@@ -87,4 +127,5 @@ def load_policy(path: str | Path, meta: dict[str, Any]) -> ActorCriticPolicy:
             path, f"its weights do not fit net_arch {arch} from the sidecar ({_one_line(exc)}); {FIX}"
         ) from None
     policy.set_training_mode(False)
+    policy.freeze()
     return policy

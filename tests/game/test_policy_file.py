@@ -183,3 +183,22 @@ def test_shipped_models_act_as_stable_baselines3_loaded_them(name):
     assert np.array_equal(policy.predict(obs, deterministic=True)[0], old.predict(obs, deterministic=True)[0])
     for o in obs[::50]:  # one observation at a time, as PolicyActor asks
         assert int(policy.predict(o, deterministic=True)[0]) == int(old.predict(o, deterministic=True)[0])
+
+
+@pytest.mark.parametrize("model", ["haru_gailhf_s1.zip", "haru_ppo.zip"])
+def test_the_numpy_actor_chooses_what_sb3_chooses(model: str):
+    """The loaded policy's fast deterministic predict gives SB3's action, on random features and in a
+    whole match (the same frames as SB3's own predict)."""
+    path = Path(__file__).resolve().parents[2] / "models" / model
+    fast = PolicyPlayer(path)
+    obs = np.random.default_rng(3).uniform(-4, 4, (1000, 12)).astype(np.float32)
+    policy = fast.model
+    mine = [int(policy.predict(o, deterministic=True)[0]) for o in obs]
+    sb3 = [int(ActorCriticPolicy.predict(policy, o, deterministic=True)[0]) for o in obs]
+    assert mine == sb3
+    slow = PolicyPlayer(path)
+    slow.model._layers = None  # SB3's predict for every decision
+    cfg = MatchConfig(points=2, seed=11, max_frames=6000)
+    a = play_match(fast, Strategy1(ScriptedConfig(seed=2)), config=cfg)
+    b = play_match(slow, Strategy1(ScriptedConfig(seed=2)), config=cfg)
+    assert len(a) > 500 and np.array_equal(a.action_left, b.action_left)
