@@ -26,7 +26,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from study.game.pong import COAST_FRAMES, HOME_Y, PADDLE_HEIGHT, Action, intercept_y, observation
+from study.game.pong import COAST_FRAMES, HOME_Y, PADDLE_HEIGHT, Action, intercept_one, observation
 from study.game.serve import SERVE_LIMIT_FRAMES, ServeTiming, Serving
 
 __all__ = [
@@ -90,9 +90,16 @@ class ScriptedConfig:
             raise ValueError(f"patience={self.patience} must be a positive number of hits, or None")
 
 
+_NOOP, _FIRE, _UP, _DOWN = (int(a) for a in Action)
+
+
+def _sign(x: float) -> int:
+    return (x > 0) - (x < 0)
+
+
 def predict_intercept(state: np.ndarray) -> float:
-    """Where (ball y) the ball will cross the own paddle's face (``pong.intercept_y``)."""
-    return float(intercept_y(state))
+    """Where (ball y) the ball will cross the own paddle's face (``pong.intercept_y`` of one state)."""
+    return intercept_one(*np.asarray(state, dtype=np.float64)[:4].tolist())
 
 
 class ScriptedPlayer:
@@ -122,7 +129,7 @@ class ScriptedPlayer:
 
     def reset(self) -> None:
         self.rng = np.random.default_rng(self.config.seed)
-        self.delay: collections.deque[np.ndarray] = collections.deque(
+        self.delay: collections.deque[list[float]] = collections.deque(  # the states seen, as lists
             maxlen=max(self.config.reaction_frames + 1, 3)
         )
         self.waiting = 0
@@ -134,38 +141,39 @@ class ScriptedPlayer:
         raise NotImplementedError
 
     def act(self, state: np.ndarray) -> int:
-        self.delay.append(np.asarray(state))
-        lag = min(len(self.delay) - 1, self.config.reaction_frames)
+        now = np.asarray(state).tolist()
+        delay = self.delay
+        delay.append(now)
         # The ball is seen with the reaction delay; one's own paddle is felt at once.
-        seen = np.array(state, dtype=np.float32, copy=True)
-        seen[[0, 1, 2, 3, 6]] = self.delay[-1 - lag][[0, 1, 2, 3, 6]]
-        before = self.delay[-3] if len(self.delay) >= 3 else state
-        if seen[6] < 0.5:  # no ball: serve after a human-like pause
+        old = delay[-1 - min(len(delay) - 1, self.config.reaction_frames)]
+        seen = np.array((old[0], old[1], old[2], old[3], now[4], now[5], old[6]), dtype=np.float32)
+        _, _, dx, _, own, _, ball_in = seen.tolist()
+        if ball_in < 0.5:  # no ball: serve after a human-like pause
             self.waiting += 1
             if self.waiting >= self.config.serve_frames:
                 self.waiting = 0
-                return int(Action.FIRE)
+                return _FIRE
             self.hits = 0
-            return int(Action.NOOP)
+            return _NOOP
         self.waiting = 0
-        if np.sign(seen[2]) != np.sign(self.last_dx):
+        if _sign(dx) != _sign(self.last_dx):
             self.aim = float(self.rng.normal(0.0, self.config.aim_sd))
             self.hits += 1
             patience = self.config.patience
             if patience is not None and self.hits > patience:  # tired of it: hit with an edge
                 self.aim = float(self.rng.choice((-1.0, 1.0))) * (PADDLE_HEIGHT / 2 - 2)
-        self.last_dx = float(seen[2])
+        self.last_dx = dx
         goal = self.target(seen)
         if goal is None:
-            return int(Action.NOOP)
+            return _NOOP
         # The paddle coasts after a key is let go: steer where it will stop, not where it is.
-        speed = (float(seen[4]) - float(before[4])) / 2.0
-        gap = goal + self.aim - (float(seen[4]) + COAST_FRAMES * speed)
+        speed = (own - (delay[-3] if len(delay) >= 3 else now)[4]) / 2.0
+        gap = goal + self.aim - (own + COAST_FRAMES * speed)
         if self.rng.random() < self.config.noise:  # a slip while steering
             return int(self.rng.choice((Action.NOOP, Action.UP, Action.DOWN)))
         if abs(gap) <= PADDLE_HEIGHT / 4:
-            return int(Action.NOOP)
-        return int(Action.DOWN if gap > 0 else Action.UP)
+            return _NOOP
+        return _DOWN if gap > 0 else _UP
 
 
 class Strategy1(ScriptedPlayer):

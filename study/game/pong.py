@@ -61,6 +61,7 @@ __all__ = [
     "mirror_state",
     "observation",
     "intercept_y",
+    "intercept_one",
     "PADDLE_FACE_X",
     "COAST_FRAMES",
     "rom_folder",
@@ -177,7 +178,8 @@ def mirror_state(state: np.ndarray) -> np.ndarray:
 def intercept_y(state: np.ndarray) -> np.ndarray:
     """Where (ball y) the ball will cross the own paddle's face, bouncing off the walls.
 
-    A ball moving away (or none in play) gives its y now. Works on one state or an array.
+    A ball moving away (or none in play) gives its y now. Works on one state or an array
+    (``intercept_one`` is the same for one state, in Python floats).
     """
     s = np.asarray(state, dtype=np.float64)
     bx, by, dx, dy = s[..., 0], s[..., 1], s[..., 2], s[..., 3]
@@ -186,6 +188,14 @@ def intercept_y(state: np.ndarray) -> np.ndarray:
     y = np.mod(by + dy * np.maximum(t, 0.0), 2 * PLAY_HEIGHT)
     y = np.where(y > PLAY_HEIGHT, 2 * PLAY_HEIGHT - y, y)
     return np.where(coming, y, by)
+
+
+def intercept_one(bx: float, by: float, dx: float, dy: float) -> float:
+    """``intercept_y`` of one state's ball (x, y, dx, dy): the same float64 steps, no arrays."""
+    if not dx < 0:
+        return by
+    y = (by + dy * max((bx - PADDLE_FACE_X) / -dx, 0.0)) % (2 * PLAY_HEIGHT)
+    return 2 * PLAY_HEIGHT - y if y > PLAY_HEIGHT else y
 
 
 def observation(
@@ -209,6 +219,8 @@ def observation(
     s = np.asarray(state, dtype=np.float32)
     p1 = s if prev is None else np.asarray(prev, dtype=np.float32)
     p2 = p1 if prev2 is None else np.asarray(prev2, dtype=np.float32)
+    if s.ndim == 1 and p1.ndim == 1 and p2.ndim == 1:
+        return _observation_one(s, p1, p2)
     own = s[..., 4]
     own_dy = own - p1[..., 4]
     stop = own + COAST_FRAMES * own_dy
@@ -233,6 +245,40 @@ def observation(
         axis=-1,
     )
     return np.concatenate([motion, offsets], axis=-1).astype(np.float32)
+
+
+def _observation_one(s: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+    """``observation`` of one state (float32 arrays) on scalars, every step in the array version's
+    precision: float32 for the state's arithmetic, float64 for the crossing point and the offsets.
+    The env and ``PolicyActor`` call it every decision; it is some 20 times faster than the arrays.
+    """
+    own, own_before = s[4], p1[4]  # numpy float32 scalars: float32 arithmetic, as on arrays
+    own_dy = own - own_before
+    stop = own + COAST_FRAMES * own_dy
+    if s[6] >= 0.5:
+        ball, meet = s[1], intercept_one(*s[:4].tolist())
+    else:
+        ball, meet = np.float32(HOME_Y), HOME_Y
+    offsets = (
+        float(ball - own),
+        float(ball - stop),
+        meet - float(own),
+        meet - float(stop),
+        float(HOME_Y - own),
+        float(HOME_Y - stop),
+    )
+    return np.array(
+        (
+            (s[0] - SCREEN_WIDTH / 2) / (SCREEN_WIDTH / 2),
+            s[2] / 4.0,
+            s[3] / 4.0,
+            s[6],
+            own_dy / 4.0,
+            (own_before - p2[4]) / 4.0,
+            *(min(max(x / PADDLE_HEIGHT, -4.0), 4.0) for x in offsets),
+        ),
+        dtype=np.float32,
+    )
 
 
 class StepResult(NamedTuple):
