@@ -229,7 +229,11 @@ def simulate(
     points: int | None = typer.Option(None, min=1, max=21, help="Override the points to win (faster)."),
     progress: bool = typer.Option(True, help="Show a progress bar."),
 ) -> None:
-    """Run simulated participants (ids SIM..) through the real session manager, headless."""
+    """Run simulated participants (ids SIM..) through the real session manager, headless.
+
+    Rounds run as fast as the machine allows; a teaching protocol (protocols/teach.yaml) plays
+    them in real time, with the learner beside them, as a person's session would.
+    """
     from study.definition.protocol import load_protocol, search_roots
     from study.session.registration import load_agents
     from study.session.simulate import simulate_study
