@@ -182,3 +182,34 @@ def test_kill_9_mid_training_then_resume_goes_on_from_the_last_version(tmp_path:
     assert len(after) > len(killed)
     resumed = after[len(killed)]["teaching"]
     assert resumed["steps"] > killed[-1]["teaching"]["steps"]  # trained on from the last version
+
+
+def test_the_learner_stops_when_the_session_is_paused(tmp_path: Path):
+    """Ctrl-C at the second round's prompt pauses the session, and the learner process is gone."""
+    from study.session.manager import SessionPaused, SessionRunner
+    from study.session.registration import register
+    from study.session.simulate import SimulatedParticipant
+
+    protocol = load_protocol(tiny_teach(tmp_path, rounds=3, steps=100_000))
+    protocol = protocol.model_copy(update={"points": 1})
+    agents = load_agents(protocol)
+    conn = open_db(tmp_path / "p.db")
+
+    class Leaves(SimulatedParticipant):
+        readies = 0
+
+        def ready(self, caption: str) -> None:
+            self.readies += 1
+            if self.readies == 2:
+                time.sleep(8)  # the learner is up and training on round 1
+                assert [p.name for p in multiprocessing.active_children()] == ["haru-learner"]
+                raise KeyboardInterrupt
+
+    person = Leaves(protocol, 1)
+    session = register(conn, protocol, person, "SIM01", seed=1, agents=agents)
+    runner = SessionRunner(conn, session, protocol, person, agents)
+    with pytest.raises(SessionPaused, match="session resume SIM01"):
+        runner.run()
+    assert multiprocessing.active_children() == []
+    assert list(read.sessions(conn)["status"]) == ["paused"]
+    conn.close()
