@@ -214,7 +214,8 @@ def observation(
     clipped to +-4; motions in 4-pixel units. Relative features make a cloned policy meet
     rallies its demonstrations never showed (a Strategy 1 clone scored +4.6 against
     Strategy 2 instead of +1.3 with absolute positions, 16 rounds each). One definition
-    for every learner.
+    for every learner: one state (the env's and ``PolicyActor``'s case) is computed on scalars,
+    bit for bit as on arrays (``tests/game/test_lean_path.py``).
     """
     s = np.asarray(state, dtype=np.float32)
     p1 = s if prev is None else np.asarray(prev, dtype=np.float32)
@@ -250,7 +251,7 @@ def observation(
 def _observation_one(s: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
     """``observation`` of one state (float32 arrays) on scalars, every step in the array version's
     precision: float32 for the state's arithmetic, float64 for the crossing point and the offsets.
-    The env and ``PolicyActor`` call it every decision; it is some 20 times faster than the arrays.
+    The env and ``PolicyActor`` call it every decision; it is some 15 times faster than the arrays.
     """
     own, own_before = s[4], p1[4]  # numpy float32 scalars: float32 arithmetic, as on arrays
     own_dy = own - own_before
@@ -259,14 +260,7 @@ def _observation_one(s: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarra
         ball, meet = s[1], intercept_one(*s[:4].tolist())
     else:
         ball, meet = np.float32(HOME_Y), HOME_Y
-    offsets = (
-        float(ball - own),
-        float(ball - stop),
-        meet - float(own),
-        meet - float(stop),
-        float(HOME_Y - own),
-        float(HOME_Y - stop),
-    )
+    own64, stop64 = float(own), float(stop)
     return np.array(
         (
             (s[0] - SCREEN_WIDTH / 2) / (SCREEN_WIDTH / 2),
@@ -275,10 +269,21 @@ def _observation_one(s: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarra
             s[6],
             own_dy / 4.0,
             (own_before - p2[4]) / 4.0,
-            *(min(max(x / PADDLE_HEIGHT, -4.0), 4.0) for x in offsets),
+            _offset(float(ball - own)),
+            _offset(float(ball - stop)),
+            _offset(meet - own64),
+            _offset(meet - stop64),
+            _offset(float(HOME_Y - own)),
+            _offset(float(HOME_Y - stop)),
         ),
         dtype=np.float32,
     )
+
+
+def _offset(pixels: float) -> float:
+    """Pixels in paddle heights, clipped to +-4 (as ``np.clip``: NaN stays NaN)."""
+    x = pixels / PADDLE_HEIGHT
+    return -4.0 if x < -4.0 else 4.0 if x > 4.0 else x
 
 
 class StepResult(NamedTuple):

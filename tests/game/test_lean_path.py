@@ -118,7 +118,11 @@ def test_observation_of_one_state_is_the_batch_row():
     states = np.concatenate([t.state_left, t.state_right])
     rng = np.random.default_rng(0)
     states = np.concatenate([states, (states + rng.normal(0, 3, states.shape)).astype(np.float32)])
+    states[::13, 6] = 0.0  # no ball in play
     batch = observation(states[2:], states[1:-1], states[:-2])
+    alone, after_one = observation(states), observation(states[1:], states[:-1])
     for i in range(0, len(batch), 7):
         one = observation(states[i + 2], states[i + 1], states[i])
         assert one.dtype == np.float32 and one.tobytes() == batch[i].tobytes(), i
+        assert observation(states[i]).tobytes() == alone[i].tobytes(), i
+        assert observation(states[i + 1], states[i]).tobytes() == after_one[i].tobytes(), i
