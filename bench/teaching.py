@@ -226,7 +226,8 @@ def realtime_bench(args) -> None:
         conn.close()
         spec = LearnerSpec(
             db=str(db), session_id=1, participant=who, conditions=("demonstration",),
-            out_dir=str(tmp / "versions"), steps=10**9, chunk=2048, seed=1, simulated=True,
+            label_conditions=("watching",), out_dir=str(tmp / "versions"), steps=10**9, chunk=2048, seed=1,
+            simulated=True,
         )  # fmt: skip
         rows = {"without": [], "with": []}
         late = {"without": 0, "with": 0}

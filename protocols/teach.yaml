@@ -1,24 +1,33 @@
-# A teaching session (issue 10): a person teaches Haru live by GAILHF. They play
-# demonstration rounds against Haru and press P (good) or N (bad) on what Haru does;
-# a learner process beside the game trains Haru from the stored rounds and labels,
-# and Haru plays its newest version in each round. Raw labels are rewards until 200
-# exist, then the human reward network H(s') predicts them (the paper's Section II).
-# The session ends with test rounds against the taught Haru, learning stopped.
-# Export the taught model for a later study: haru model export --db DB --participant P07 --out p07.zip
+# A teaching session (issue 10): a person teaches Haru live by GAILHF. Rounds take turns:
+# the person plays a demonstration round against a skilled Haru (the self-learned model,
+# so that the person has balls to return), then watches Haru's newest taught version play
+# Strategy 1 and presses P (good) or N (bad) on what it does. A learner process beside the
+# game trains Haru from the stored demonstration rounds and labels all the while. Raw
+# labels are rewards until 200 exist, then the human reward network H(s') predicts them
+# (the paper's Section II). The session ends with test rounds against the taught Haru,
+# learning stopped. Export the taught model for a later study:
+#   haru model export --db DB --participant P07 --out p07.zip
 name: teach
 title: Teaching Haru to play Pong, live
 version: 1
 conditions:
   - id: demonstration
-    agent: taught
+    agent: models/haru_ppo.zip
     role: teach
     rounds: 4
-    note: demonstration rounds; the person's P/N labels judge Haru's newest version
+    note: the person demonstrates against the self-learned Haru; these rounds are what Haru learns from
     instruction: |
-      Play in your own way: Haru watches how you play and learns from it. Tell Haru
-      how it is doing while you play: press P when Haru does something good and N
-      when it does something bad. The line under the field shows how many labels you
-      have given.
+      Play in your own way: Haru watches how you play and learns from it.
+  - id: watching
+    agent: taught
+    role: watch
+    opponent: s1
+    rounds: 4
+    note: the newest taught Haru plays Strategy 1; the person labels it with P/N
+    instruction: |
+      After each of your rounds, watch Haru play what it has learned so far (the orange
+      paddle, on the left). Press P when Haru does something good and N when it does
+      something bad. The line under the field shows how many labels you have given.
   - id: final_test
     agent: taught
     role: test
@@ -26,7 +35,7 @@ conditions:
     note: test rounds against the taught Haru, learning stopped
     instruction: |
       Haru has now learned from you. Play two more rounds against it.
-labels: [Haru (learning), Haru (taught)]
+labels: [Haru (partner), Haru (learning), Haru (taught)]
 rounds_per_condition: 4
 points: 5
 feedback: true
@@ -58,8 +67,8 @@ briefing: |
   Welcome, and thank you for teaching Haru!
   You play the green paddle on the right with the Up and Down arrow keys (or W
   and S) and serve with the Space bar; Haru plays the orange paddle on the left.
-  The first to {points} points wins a round. Haru learns from the way you play
-  while you play, and from what you tell it: P = good, N = bad.
+  The first to {points} points wins a round. You take turns: you play a round, then
+  you watch Haru play what it has learned and tell it how it does: P = good, N = bad.
 condition_briefing: |
   Next you will play {rounds} rounds with {haru}. The game window opens next.
 debriefing: |

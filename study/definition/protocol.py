@@ -115,12 +115,16 @@ class Condition(Strict):
     strategy: Literal["s1", "s2"] | None = Field(
         default=None, description="what simulated participants play here (default: their own strategy)"
     )
-    role: Literal["play", "teach", "test"] = Field(
+    role: Literal["play", "teach", "watch", "test"] = Field(
         default="play",
-        description="play: against a fixed agent; teach: the rounds and P/N labels teach Haru live; "
-        "test: against the taught Haru, learning stopped",
+        description="play: against a fixed agent; teach: the person's rounds teach Haru live (their "
+        "demonstrations); watch: the person watches the newest taught Haru play 'opponent' and labels it "
+        "with P/N (its rounds go between the teach rounds); test: against the taught Haru, learning stopped",
     )
     rounds: int | None = Field(default=None, ge=1, le=20, description="default: rounds_per_condition")
+    opponent: str | None = Field(
+        default=None, description="watch rounds: the scripted player Haru plays (s1, s2, random)"
+    )
 
 
 class Teaching(Strict):
@@ -269,21 +273,45 @@ class Protocol(Strict):
         return self
 
     def _teaching_consistent(self) -> None:
-        """Taught agents, teach/test roles and the teaching block come together."""
+        """Taught agents, the teach/watch/test roles and the teaching block come together."""
         for cond in self.conditions:
-            live = cond.role in ("teach", "test")
-            if live != (cond.agent == TAUGHT):
+            taught = cond.role in ("watch", "test")
+            if taught != (cond.agent == TAUGHT):
                 raise ValueError(
-                    f"condition {cond.id!r}: agent {TAUGHT!r} goes with role teach or test and back; "
+                    f"condition {cond.id!r}: agent {TAUGHT!r} goes with role watch or test and back; "
                     f"it has agent {cond.agent!r} and role {cond.role!r}"
                 )
+            if (cond.opponent is not None) != (cond.role == "watch"):
+                raise ValueError(
+                    f"condition {cond.id!r}: 'opponent' goes with role watch, and watch needs one"
+                )
+            if cond.opponent is not None and cond.opponent not in SCRIPTED_AGENTS:
+                raise ValueError(
+                    f"condition {cond.id!r}: opponent {cond.opponent!r} is not one of {SCRIPTED_AGENTS}"
+                )
         roles = [c.role for c in self.conditions]
-        if self.teaching is None and "teach" in roles:
-            raise ValueError("teach conditions need a 'teaching' block: how Haru learns (method, steps)")
-        if self.teaching is not None and "teach" not in roles:
+        live = [r for r in roles if r != "play"]
+        if self.teaching is None and live:
+            raise ValueError(f"{live[0]} conditions need a 'teaching' block: how Haru learns (method, steps)")
+        if self.teaching is None:
+            return
+        if "teach" not in roles:
             raise ValueError("a 'teaching' block needs at least one condition with role: teach")
-        if self.teaching is not None and not self.feedback:
-            raise ValueError("a teaching session takes P/N labels: set feedback: true")
+        if self.counterbalance.scheme != "fixed":
+            raise ValueError(
+                "a teaching session's conditions come in their order: counterbalance scheme: fixed"
+            )
+        if "watch" in roles and not self.feedback:
+            raise ValueError("watch rounds take P/N labels: set feedback: true")
+        for k, cond in enumerate(self.conditions):
+            before = self.conditions[k - 1] if k else None
+            if cond.role == "watch" and (
+                before is None or before.role != "teach" or self.rounds(before.id) != self.rounds(cond.id)
+            ):
+                raise ValueError(
+                    f"watch condition {cond.id!r} goes right after a teach condition with as many rounds "
+                    "(their rounds take turns)"
+                )
         if "test" in roles and roles.index("test") < roles.index("teach"):
             raise ValueError("test conditions come after the teach conditions they test")
 

@@ -37,8 +37,9 @@ class LearnerSpec:
     db: str
     session_id: int
     participant: str
-    conditions: tuple[str, ...]  # the teach conditions, whose rounds and labels are learned from
+    conditions: tuple[str, ...]  # the teach conditions: their rounds are the demonstrations
     out_dir: str
+    label_conditions: tuple[str, ...] = ()  # the watch conditions: their labels judged Haru's versions
     method: str = "gailhf"
     steps: int = 200_000
     chunk: int = 2048
@@ -84,7 +85,10 @@ def _stop_callback(should_stop):
 
 
 def _data(spec: LearnerSpec):
-    """(demonstrations of the finished teach rounds or None, their round ids, label states, values)."""
+    """(demonstrations of the finished teach rounds or None, their round ids, label states, values).
+
+    Labels are read from every round of the label conditions, those still being played too.
+    """
     from study.learning.data import Demonstrations
     from study.store.db import open_db
     from study.store.read import demonstrations, feedback, rounds
@@ -92,13 +96,13 @@ def _data(spec: LearnerSpec):
     conn = open_db(spec.db, create=False)
     try:
         table = rounds(conn)
-        table = table[
-            (table["session_id"] == spec.session_id) & table["condition"].isin(list(spec.conditions))
-        ]
-        done = table[(table["status"] != "running") & (table["frames"] > 0)]
+        table = table[table["session_id"] == spec.session_id]
+        teach = table[table["condition"].isin(list(spec.conditions))]
+        done = teach[(teach["status"] != "running") & (teach["frames"] > 0)]
         ids = [int(i) for i in done["round_id"]]
         parts = [demonstrations(conn, round_ids=[i]) for i in ids]
-        states, values = feedback(conn, round_ids=[int(i) for i in table["round_id"]])
+        judged = table[table["condition"].isin(list(spec.label_conditions))]
+        states, values = feedback(conn, round_ids=[int(i) for i in judged["round_id"]])
     finally:
         conn.close()
     demos = None

@@ -159,6 +159,8 @@ class Console(QuestionnairePrompt):
         condition: Condition,
         round_index: int,
         status: Callable[[], str] | None = None,
+        opponent: Any = None,
+        feedback: bool | None = None,
     ) -> Any:
         try:
             from study.game.window import play_in_window
@@ -169,12 +171,12 @@ class Console(QuestionnairePrompt):
         try:
             trajectory = play_in_window(
                 haru,
-                "human",
+                "human" if opponent is None else opponent,
                 config=config,
                 listeners=listeners,
                 caption=caption,
                 fullscreen=self.fullscreen,
-                feedback=self.feedback,
+                feedback=self.feedback if feedback is None else feedback,
                 start_prompt=True,
                 status=status,
             )

@@ -149,8 +149,10 @@ class Frontend(TypingProtocol):
     ) -> Any:
         """Play one round against ``haru`` at once; the trajectory, or None if it was cut.
 
-        In a teaching session it also gets ``status``: a callable giving the line the window
-        shows of where the participant is (labels given, rounds left).
+        In a teaching session it also gets ``status`` (a callable giving the line the window
+        shows of where the participant is: labels given, round), ``feedback`` (whether P/N
+        label this round) and, for a watch round, ``opponent``: the player of the right paddle,
+        whom Haru plays while the person watches.
         """
 
     def replay_interrupted(self, description: str) -> bool:
@@ -189,14 +191,23 @@ class LabelCounter:
 
 
 def plan(protocol: Protocol, order: tuple[str, ...] | list[str]) -> list[Step]:
-    """All steps of a session with this condition order."""
+    """All steps of a session with this condition order.
+
+    A watch condition's rounds take turns with those of the teach condition before it (its
+    introduction comes after the teach condition's): teach 1, watch 1, teach 2, watch 2, ...
+    """
     steps = [Step("briefing", "briefing")]
     for k, cid in enumerate(order):
-        protocol.condition(cid)
         stem = f"{k + 1}:{cid}"
-        steps.append(Step(f"{stem}:intro", "intro", k, cid))
-        for r in range(1, protocol.rounds(cid) + 1):
-            steps.append(Step(f"{stem}:round:{r}", "round", k, cid, r))
+        intro = Step(f"{stem}:intro", "intro", k, cid)
+        rounds = [Step(f"{stem}:round:{r}", "round", k, cid, r) for r in range(1, protocol.rounds(cid) + 1)]
+        if protocol.condition(cid).role == "watch":  # take turns with the teach condition before it
+            teach = [s for s in steps if s.position == k - 1]
+            steps.insert(steps.index(teach[0]) + 1, intro)
+            for taught, watched in zip([s for s in teach if s.kind == "round"], rounds, strict=True):
+                steps.insert(steps.index(taught) + 1, watched)
+        else:
+            steps += [intro, *rounds]
         if protocol.instrument is not None:
             for section in protocol.instrument.sections:
                 steps.append(
@@ -390,25 +401,44 @@ class SessionRunner:
                 raise SessionPaused("the round was cut")
 
     def _taught(self, condition: Condition, step: Step) -> tuple[Agent, dict[str, Any]]:
-        """Haru's newest taught version for this round, and the window's status line of the teaching."""
+        """Haru and the round's teaching extras for a teach, watch or test round.
+
+        Teach: the condition's own agent, the person demonstrates (no labels), the learner runs.
+        Watch: the newest taught version plays ``condition.opponent``; the person labels it.
+        Test: the learner's last version, learning stopped, no labels. The window's status line
+        says where the teaching is (labels given, round, version).
+        """
         assert self.teaching is not None
-        player, sha256, path = self.teaching.haru(condition.role)
-        agent = Agent(player, TAUGHT, sha256, path)
-        if condition.role != "teach":
-            return agent, {}
+        from study.game.players import make_player
+
+        rounds = self.protocol.rounds(step.condition)
+        if condition.role == "teach":
+            self.teaching.start()
+            agent = self.agents[step.condition]
+        else:
+            player, sha256, path = self.teaching.haru(condition.role)
+            agent = Agent(player, TAUGHT, sha256, path)
+        if condition.role == "test":
+            return agent, {"feedback": False}
         counter = LabelCounter(self.teaching.labels())
         need = self.teaching.teaching.threshold
-        version = self.teaching.version_of(sha256)
-        rounds = self.protocol.rounds(step.condition)
+        version = self.teaching.version_of(agent.sha256) if condition.role == "watch" else None
 
         def status() -> str:
             given = counter.count
             labels = (
                 f"labels {given} of {need}" if given < need else f"{given} labels: Haru predicts the rest"
             )
-            return f"{labels} | round {step.round_index} of {rounds} | Haru version {version}"
+            shown = f" | Haru version {version}" if version is not None else " | you show Haru how"
+            return f"{labels} | round {step.round_index} of {rounds}{shown}"
 
-        return agent, {"listeners": (counter,), "status": status}
+        extra: dict[str, Any] = {"status": status, "feedback": condition.role == "watch"}
+        if condition.role == "watch":
+            assert condition.opponent is not None  # the protocol's rule
+            extra.update(
+                opponent=make_player(condition.opponent, seed=self._round_seed(step)), listeners=(counter,)
+            )
+        return agent, extra
 
     def _close_round(self, round_id: int, recorder: Any) -> str:
         """Mark a round that did not end properly interrupted, never left running; its stored status."""

@@ -98,6 +98,8 @@ class SimulatedParticipant:
         condition: Condition,
         round_index: int,
         status: Callable[[], str] | None = None,
+        opponent: Any = None,
+        feedback: bool | None = None,
     ) -> Any:
         from study.game.match import play_match
         from study.game.players import make_player
@@ -105,7 +107,10 @@ class SimulatedParticipant:
         strategy = condition.strategy or self.strategy
         round_seed = self.round_seed(condition.id, round_index, config.seed or 0)
         human = make_player(strategy, config=dataclasses.replace(self.skill, seed=round_seed))
-        sources = self._evaluator(strategy, round_seed) if self.protocol.feedback else ()
+        if opponent is not None:  # a watch round: Haru plays the opponent, the person judges Haru
+            human = opponent
+        labels = self.protocol.feedback if feedback is None else feedback
+        sources = self._evaluator(strategy, round_seed) if labels else ()
         # A teaching session is played in real time: Haru learns while the rounds go on.
         trajectory = play_match(
             haru,

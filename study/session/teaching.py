@@ -1,9 +1,10 @@
 """A teaching session's learner, seen from the session: start it, ask it for Haru, stop it.
 
 ``LiveTeaching`` runs ``study.learning.live.run_learner`` in its own process (spawned, one
-torch thread), so the 60 Hz game loop never waits for training. Haru's rounds in a teach
-condition play the newest model version stored for the session (the random player
-before the first); the test conditions first stop the learner (waiting up to
+torch thread), so the 60 Hz game loop never waits for training; it starts with the first
+teach round, whose rounds are the demonstrations. Haru's watch rounds play the newest
+model version stored for the session (the random player before the first), and their
+labels judge it; the test conditions first stop the learner (waiting up to
 ``teaching.version_wait`` seconds for its last version), then play the newest version.
 The process ends however the session ends: ``close`` stops it, and the learner ends itself
 when the session's process is gone (a ``kill -9``).
@@ -14,6 +15,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import shlex
+import time
 from pathlib import Path
 from typing import Any
 
@@ -49,12 +51,14 @@ class LiveTeaching:
 
         t = self.teaching
         teach = tuple(c.id for c in self.protocol.conditions if c.role == "teach")
+        watch = tuple(c.id for c in self.protocol.conditions if c.role == "watch")
         who = self.session.participant
         return LearnerSpec(
             db=self.db,
             session_id=self.session.id,
             participant=who,
             conditions=teach,
+            label_conditions=watch,
             out_dir=str(models_dir(self.db, who).resolve()),
             method=t.method,
             steps=t.steps,
@@ -96,12 +100,12 @@ class LiveTeaching:
         return next((v["teaching"]["version"] for v in self.versions() if v["sha256"] == sha256), 0)
 
     def labels(self) -> int:
-        """Labels stored so far in the session's teach rounds."""
+        """Labels stored so far in the session's watch rounds."""
         from study.store.read import rounds
 
         table = rounds(self.conn)
-        teach = [c.id for c in self.protocol.conditions if c.role == "teach"]
-        table = table[(table["session_id"] == self.session.id) & table["condition"].isin(teach)]
+        watch = [c.id for c in self.protocol.conditions if c.role == "watch"]
+        table = table[(table["session_id"] == self.session.id) & table["condition"].isin(watch)]
         return int(table["feedback"].sum())
 
     def haru(self, role: str) -> tuple[Any, str | None, str]:
@@ -117,6 +121,10 @@ class LiveTeaching:
         else:
             self.start()
             versions = self.versions()
+            waited = time.monotonic() + self.teaching.version_wait
+            while not versions and self.process is not None and time.monotonic() < waited:
+                time.sleep(0.25)  # the first version comes soon after the first demonstration round
+                versions = self.versions()
             newest = versions[-1] if versions else None
         if newest is None:
             return make_player("random", seed=self.session.seed), None, "random"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -22,6 +23,7 @@ from session_helpers import ROOT
 
 from study.definition.protocol import load_protocol
 from study.definition.schema import SpecError
+from study.session.manager import plan
 from study.session.registration import load_agents
 from study.session.simulate import simulate_study
 from study.store import read
@@ -32,10 +34,11 @@ from study.store.lookups import taught_versions
 def tiny_teach(
     folder: Path, *, rounds: int = 2, test_rounds: int = 1, steps: int = 768, chunk: int = 256
 ) -> Path:
-    """protocols/teach.yaml at a tiny budget."""
+    """protocols/teach.yaml at a tiny budget; the partner Haru is random (short rounds, no model load)."""
     data = yaml.safe_load((ROOT / "protocols" / "teach.yaml").read_text())
-    data["conditions"][0]["rounds"] = rounds
-    data["conditions"][1]["rounds"] = test_rounds
+    data["conditions"][0].update(rounds=rounds, agent="random")
+    data["conditions"][1]["rounds"] = rounds
+    data["conditions"][2]["rounds"] = test_rounds
     data["teaching"].update(steps=steps, chunk=chunk, version_wait=60)
     path = folder / "teach_tiny.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
@@ -66,12 +69,19 @@ def _alive(pid: int) -> bool:
 @pytest.mark.parametrize(
     "change, says",
     [
-        (lambda d: d["conditions"][0].update(agent="s1"), "agent 'taught' goes with role teach or test"),
-        (lambda d: d["conditions"][1].update(role="play"), "agent 'taught' goes with role teach or test"),
+        (lambda d: d["conditions"][0].update(agent="taught"), "agent 'taught' goes with role watch or test"),
+        (lambda d: d["conditions"][2].update(role="play"), "agent 'taught' goes with role watch or test"),
         (lambda d: d.pop("teaching"), "teach conditions need a 'teaching' block"),
-        (lambda d: d.update(feedback=False), "a teaching session takes P/N labels"),
-        (lambda d: d.update(conditions=d["conditions"][::-1]), "test conditions come after the teach"),
+        (lambda d: d.update(feedback=False), "watch rounds take P/N labels"),
+        (lambda d: d["conditions"][1].pop("opponent"), "'opponent' goes with role watch"),
+        (lambda d: d["conditions"][1].update(opponent="human"), "opponent 'human' is not one of"),
+        (lambda d: d["conditions"][1].update(rounds=3), "goes right after a teach condition with as many"),
+        (
+            lambda d: d.update(conditions=d["conditions"][2:] + d["conditions"][:2]),
+            "test conditions come after",
+        ),
         (lambda d: d["teaching"].update(opponents=["s3"]), "teaching.opponents ['s3']"),
+        (lambda d: d["counterbalance"].update(scheme="permuted_blocks"), "counterbalance scheme: fixed"),
     ],
 )
 def test_a_teaching_protocol_is_checked_on_load(tmp_path: Path, change, says: str):
@@ -79,14 +89,22 @@ def test_a_teaching_protocol_is_checked_on_load(tmp_path: Path, change, says: st
     change(data)
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
-    with pytest.raises(SpecError, match=says.replace("(", r"\(").replace("[", r"\[")):
+    with pytest.raises(SpecError, match=re.escape(says)):
         load_protocol(path)
 
 
+def test_teach_and_watch_rounds_take_turns():
+    protocol = load_protocol(ROOT / "protocols" / "teach.yaml")
+    keys = [s.key for s in plan(protocol, protocol.condition_ids) if s.kind == "round"]
+    turns = [k for r in range(1, 5) for k in (f"1:demonstration:round:{r}", f"2:watching:round:{r}")]
+    assert keys == [*turns, "3:final_test:round:1", "3:final_test:round:2"]
+
+
 def test_a_simulated_teaching_session_end_to_end(tmp_path: Path):
-    """Versions come from the learner, every label's round names the version it judged, the test
-    rounds play the last version, the learner process is gone, and the model exports."""
-    protocol = load_protocol(tiny_teach(tmp_path, rounds=3, steps=1024))
+    """Versions come from the learner; watch rounds play them and every label's round names the
+    version it judged; the test rounds play the last version; the learner process is gone; the
+    model exports."""
+    protocol = load_protocol(tiny_teach(tmp_path, rounds=2, steps=1024))
     db = tmp_path / "t.db"
     conn = open_db(db)
     protocol = protocol.model_copy(update={"points": 2})
@@ -100,20 +118,19 @@ def test_a_simulated_teaching_session_end_to_end(tmp_path: Path):
     assert numbers == list(range(1, len(numbers) + 1))
     assert all(Path(v["path"]).is_file() and v["teaching"]["simulated"] for v in versions)
     rounds = read.rounds(conn)
-    teach, test = rounds[rounds["condition"] == "demonstration"], rounds[rounds["condition"] == "final_test"]
-    assert len(teach) == 3 and len(test) == 1 and (rounds["status"] == "complete").all()
+    assert list(rounds["condition"]) == ["demonstration", "watching"] * 2 + ["final_test"]
+    assert (rounds["status"] == "complete").all()
+    teach, watch = rounds[rounds["condition"] == "demonstration"], rounds[rounds["condition"] == "watching"]
+    assert teach["model_id"].map(pd_none).all() and (teach["agent"] == "random").all()  # the partner
     by_id = {v["model_id"]: v for v in versions}
-    assert pd_none(teach["model_id"].iloc[0])  # before any version: the random Haru
-    for row in teach.itertuples():  # each round played a version stored before it began
-        if not pd_none(row.model_id):
-            assert by_id[int(row.model_id)]["created_at"] <= row.started_at
-    assert int(test["model_id"].iloc[0]) == versions[-1]["model_id"]
+    for row in watch.itertuples():  # each watch round played a version stored before it began
+        assert by_id[int(row.model_id)]["created_at"] <= row.started_at
+    assert int(rounds["model_id"].iloc[-1]) == versions[-1]["model_id"]  # the test round: the last
     labels = read.feedback_events(conn)
     assert len(labels) > 0 and labels["simulated"].all()
+    assert set(labels["round_id"]) <= set(watch["round_id"])  # labels judge the taught versions only
     stored_with = dict(zip(rounds["round_id"], rounds["model_id"], strict=True))
-    for round_id in labels["round_id"]:  # a label's version: the one its round played (None: random)
-        model_id = stored_with[round_id]
-        assert pd_none(model_id) or int(model_id) in by_id
+    assert all(int(stored_with[r]) in by_id for r in labels["round_id"])
     last = versions[-1]["teaching"]
     assert last["rounds"] and set(last["rounds"]) <= set(int(i) for i in teach["round_id"])
     conn.close()
