@@ -34,7 +34,7 @@ conditions:
     rounds: 2
     note: test rounds against the taught Haru, learning stopped
     instruction: |
-      Haru has now learned from you. Play two more rounds against it.
+      Haru has now learned from you. Play {rounds} more rounds against it.
 labels: [Haru (partner), Haru (learning), Haru (taught)]
 rounds_per_condition: 4
 points: 5

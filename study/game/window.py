@@ -126,6 +126,7 @@ class GameWindow:
         draw: bool = True,
         feedback: bool = True,
         status: Callable[[], str] | None = None,
+        watching: bool = False,
     ) -> None:
         pygame.display.init()
         pygame.font.init()
@@ -134,7 +135,8 @@ class GameWindow:
         self.draw_enabled = draw
         self.feedback = feedback  # P/N keys give feedback (shown, taken and acknowledged)
         self.caption = caption
-        self.status = status  # a line under the field, e.g. a teaching session's labels so far
+        self.status = status  # lines in the panel ("a | b"), e.g. a teaching session's labels so far
+        self.watching = watching  # the person watches Haru play another player (and labels it)
         size = (160 * SCALE + PANEL_W, 210 * SCALE + TOP_BAR)
         flags = pygame.FULLSCREEN | pygame.SCALED if fullscreen else 0
         self.screen = pygame.display.set_mode(size, flags)
@@ -174,7 +176,7 @@ class GameWindow:
     # listener -----------------------------------------------------------------
     def on_frame(self, frame: Frame) -> None:
         self.scores = (frame.score_left, frame.score_right)
-        self.your_serve = self.last_scorer == "right" and frame.state_right[6] < 0.5
+        self.your_serve = not self.watching and self.last_scorer == "right" and frame.state_right[6] < 0.5
         if self.ack is not None and frame.index - self.ack[1] > ACK_FRAMES:
             self.ack = None
         if self.draw_enabled:
@@ -230,7 +232,11 @@ class GameWindow:
         rgb = self.game.rgb()
         frame = pygame.image.frombuffer(rgb.tobytes(), (rgb.shape[1], rgb.shape[0]), "RGB")
         screen.blit(pygame.transform.scale(frame, (160 * SCALE, 210 * SCALE)), (0, TOP_BAR))
-        haru, you = self._text(f"Haru {self.scores[0]}", ORANGE), self._text(f"You {self.scores[1]}", GREEN)
+        right = "Opponent" if self.watching else "You"
+        haru, you = (
+            self._text(f"Haru {self.scores[0]}", ORANGE),
+            self._text(f"{right} {self.scores[1]}", GREEN),
+        )
         screen.blit(haru, (16, 8))
         screen.blit(you, (160 * SCALE - you.get_width() - 16, 8))
         panel = pygame.Rect(160 * SCALE + 20, TOP_BAR + 20, PANEL_W - 40, PANEL_W - 40)
@@ -250,11 +256,16 @@ class GameWindow:
             text = self._text(self.heading, WHITE)
             screen.blit(text, ((160 * SCALE - text.get_width()) // 2, TOP_BAR + 105 * SCALE - 44))
         grey = (160, 160, 170)
-        if self.status is not None:
-            line = self._text(self.status(), WHITE, small=True)
-            screen.blit(line, ((160 * SCALE - line.get_width()) // 2, TOP_BAR + 210 * SCALE - 30))
+        if self.status is not None:  # one line per " | " part, in the panel under the face
+            for n, part in enumerate(self.status().split(" | ")):
+                screen.blit(self._text(part, WHITE, small=True), (panel.left, panel.bottom + 100 + 26 * n))
         keys = "P +0.1   N -0.1   Esc ends" if self.feedback else "Esc ends"
-        for n, line in enumerate(("Up/Down or W/S: move", "Space: serve", keys)):
+        hints = (
+            ("Watch Haru (orange)", "and judge it:", keys)
+            if self.watching
+            else ("Up/Down or W/S: move", "Space: serve", keys)
+        )
+        for n, line in enumerate(hints):
             screen.blit(self._text(line, grey, small=True), (panel.left, 210 * SCALE + TOP_BAR - 82 + 26 * n))
         pygame.display.flip()
 
@@ -314,7 +325,8 @@ def play_in_window(
     ``feedback=False``: no feedback at all (no key hint, no window feedback, no
     ``feedback_sources``). ``start_prompt``: wait for Space before the match begins; Esc
     there returns an interrupted round of no frames (the listeners hear only ``on_end``).
-    ``status``: a line to show under the field, asked each frame.
+    ``status``: lines for the panel ("a | b"), asked each frame. With a ``right`` player other than
+    "human" the person watches: the right side is "Opponent" and the hints say to judge Haru.
     """
     cfg = config or MatchConfig(paced=True)
     game = PongGame(seed=cfg.seed, render=True)
@@ -322,7 +334,13 @@ def play_in_window(
     try:
         face = FaceState()
         window = GameWindow(
-            game, face=face, caption=caption, fullscreen=fullscreen, feedback=feedback, status=status
+            game,
+            face=face,
+            caption=caption,
+            fullscreen=fullscreen,
+            feedback=feedback,
+            status=status,
+            watching=right != "human",
         )
         robot = Robot((face, *robot_backends))
         human = KeyboardPlayer(window) if right == "human" else right
