@@ -48,7 +48,7 @@ teaching:
   frame_skip: 1
   points: 5
   threshold: 200
-  version_wait: 10
+  version_wait: 8
 counterbalance:
   scheme: fixed
   seed: 1

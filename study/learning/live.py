@@ -133,8 +133,8 @@ def _newest(spec: LearnerSpec) -> dict | None:
 def run_learner(spec: LearnerSpec, stop=None, parent_pid: int | None = None, poll_s: float = 0.5) -> int:
     """Teach until stopped (``stop.is_set()``), ``spec.steps`` are spent or ``parent_pid`` is gone.
 
-    A learner stopped before its first version saves the warm start as version 1, so the
-    test rounds play what was learned from the rounds so far. An error is one line on stderr
+    The warm start is saved as version 1 as soon as it is made, so Haru plays what it has
+    learned from the first round within seconds. An error is one line on stderr
     (the traceback in ``learner.log`` beside the versions); the session goes on with the
     newest stored version. Returns the number of versions this call saved.
     """
@@ -178,6 +178,9 @@ def _teach(spec: LearnerSpec, stop, parent_pid: int | None, poll_s: float) -> in
     version = newest["teaching"]["version"] if newest else 0
     saved = 0
     learner.update(demos, ids, states, values)
+    if version == 0:  # the warm start (behaviour cloning of the first round) is version 1 at once
+        version = saved = 1
+        learner.save(1)
     while not should_stop() and learner.steps < spec.steps:
         before = learner.steps
         learner.learn(min(spec.chunk, spec.steps - learner.steps), should_stop)
@@ -188,9 +191,6 @@ def _teach(spec: LearnerSpec, stop, parent_pid: int | None, poll_s: float) -> in
         saved += 1
         demos, ids, states, values = _data(spec)
         learner.update(demos, ids, states, values)
-    if version == 0 and not orphaned():  # stopped before any version: the warm start is version 1
-        learner.save(1)
-        saved += 1
     return saved
 
 

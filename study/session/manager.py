@@ -294,6 +294,8 @@ class SessionRunner:
         resume = f"haru session resume {who} --db {shlex.quote(db_path(self.conn))}"
         try:
             records.set_session_status(self.conn, self.session.id, "running")
+            if self.teaching is not None:  # its imports are done by the time the first round ends
+                self.teaching.prepare(self.remaining())
             for step in self.remaining():
                 self._do(step)
             records.set_session_status(self.conn, self.session.id, "complete")

@@ -90,6 +90,12 @@ class LiveTeaching:
         )
         self.process.start()
 
+    def prepare(self, steps: list) -> None:
+        """Start the learner ahead of a teach or watch round to come (it waits for the first round)."""
+        roles = {self.protocol.condition(s.condition).role for s in steps if s.kind == "round"}
+        if roles & {"teach", "watch"}:
+            self.start()
+
     def versions(self) -> list[dict]:
         from study.store.lookups import taught_versions
 
