@@ -251,7 +251,7 @@ def main() -> None:
         target = " (target >= 0.8)" if name.startswith("s1/s2") else ""
         print(
             f"PongEnv {name:40s}: {rate:8.0f} decisions/s = {ratio:.2f}x raw{target}; "
-            f"per CPU second {ratio_cpu:.2f}x"
+            f"per CPU second {ratio_cpu:.2f}x; {rate * cfg.frame_skip / np.mean(alone):.2f}x ALE alone"
         )
 
     for m, cfg in configs.items():
