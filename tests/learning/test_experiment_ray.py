@@ -61,6 +61,9 @@ def _wait_gone(seconds: float, mark: str = MARK) -> list[int]:
 def _env(faults: Path, mark: str = MARK) -> dict[str, str]:
     path = os.pathsep.join([str(PLUGINS), str(ROOT), os.environ.get("PYTHONPATH", "")])
     marks = {"HARU_FAULTS_DIR": str(faults), "HARU_TEST_MARK": mark, "RAY_worker_niceness": "0"}
+    # On SIGTERM a `ray start --block` first drains its node for up to 30 s (a Serve feature) by
+    # asking the GCS, which the same SIGTERM has stopped: the call waits out its timeout. No drain.
+    marks["RAY_GRACEFUL_SHUTDOWN_DRAIN_TIMEOUT_S"] = "0"
     return {**os.environ, "PYTHONPATH": path, **marks}
 
 
@@ -68,31 +71,49 @@ def _env(faults: Path, mark: str = MARK) -> dict[str, str]:
 def cluster(tmp_path_factory):
     """A head and a second worker node on 127.0.0.1, one CPU each; the head's address."""
     faults = tmp_path_factory.mktemp("faults")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
     ray = str(Path(sys.executable).with_name("ray"))
     common = ["--block", "--node-ip-address=127.0.0.1", "--num-cpus=1", "--disable-usage-stats"]
-    log = open(faults / "ray.log", "w")  # noqa: SIM115 - closed in the finally below
     nodes: list[subprocess.Popen] = []
-    try:
-        head = [ray, "start", "--head", f"--port={port}", "--include-dashboard=false", *common]
-        worker = [ray, "start", f"--address=127.0.0.1:{port}", *common]
-        for argv in (head, worker):
-            nodes.append(
-                subprocess.Popen(
-                    argv, env=_env(faults), stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-                )
+
+    def start(name: str, argv: list[str], attempt: int) -> tuple[subprocess.Popen, Path]:
+        log = faults / f"ray-{name}-{attempt}.log"
+        with open(log, "w") as out:
+            proc = subprocess.Popen(
+                argv, env=_env(faults), stdout=out, stderr=subprocess.STDOUT, start_new_session=True
             )
-            if argv is head:
-                _wait_port(port, 180)
+        nodes.append(proc)
+        return proc, log
+
+    try:
+        for attempt in range(3):  # a new port each try: another process may have taken the last one
+            port = _free_port()
+            argv = [ray, "start", "--head", f"--port={port}", "--include-dashboard=false", *common]
+            head, log = start("head", argv, attempt)
+            if _wait_port(port, head, 180):
+                break
+            with _quiet():
+                os.killpg(head.pid, signal.SIGKILL)
+        else:
+            raise RuntimeError(f"the Ray head did not start in 3 tries: {log.read_text()[-3000:]}")
+        # The worker joins as soon as the head's GCS listens, while the head starts the rest.
+        # Ray gives a node's raylet 30 s to register; on a loaded machine it may miss that and exit:
+        # then what it left is stopped and it is started again.
+        for attempt in range(3):
+            worker, log = start("worker", [ray, "start", f"--address=127.0.0.1:{port}", *common], attempt)
+            if _started(worker, log, 180):
+                break
+            with _quiet():
+                os.killpg(worker.pid, signal.SIGKILL)
+        else:
+            raise RuntimeError(f"the Ray worker node did not start in 3 tries: {log.read_text()[-3000:]}")
         _wait_nodes(f"127.0.0.1:{port}", 2, 180)
         yield {"address": f"127.0.0.1:{port}", "faults": faults}
     finally:
-        for proc in nodes:
+        # The worker node first, while the head's GCS is still there for its shutdown (with the
+        # head gone first, its `ray start` took 25 s to exit; in this order both exit in 2-5 s).
+        for proc in reversed(nodes):
             with _quiet():
                 os.killpg(proc.pid, signal.SIGTERM)
-        for proc in nodes:
             try:
                 proc.wait(30)
             except subprocess.TimeoutExpired:
@@ -101,7 +122,6 @@ def cluster(tmp_path_factory):
         for pid in _wait_gone(20):
             with _quiet():
                 os.kill(pid, signal.SIGKILL)
-        log.close()
 
 
 class _quiet:
@@ -112,15 +132,36 @@ class _quiet:
         return kind is not None and issubclass(kind, ProcessLookupError | PermissionError)
 
 
-def _wait_port(port: int, seconds: float) -> None:
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait_port(port: int, proc: subprocess.Popen, seconds: float) -> bool:
+    """Whether the head's GCS listens on ``port`` (True) or its ``ray start`` exited first (False)."""
     deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
+    while time.monotonic() < deadline and proc.poll() is None:
         try:
             socket.create_connection(("127.0.0.1", port), timeout=1).close()
-            return
+            return True
         except OSError:
             time.sleep(0.5)
+    if proc.poll() is not None:
+        return False
     raise RuntimeError(f"the Ray head on port {port} did not start in {seconds} s")
+
+
+def _started(proc: subprocess.Popen, log: Path, seconds: float) -> bool:
+    """Whether a ``ray start --block`` came up (True) or exited (False); it prints when it is up."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if "Ray runtime started." in log.read_text(errors="replace"):
+            return True
+        if proc.poll() is not None:
+            return False
+        time.sleep(0.5)
+    raise RuntimeError(f"ray start neither came up nor exited in {seconds} s: {log.read_text()[-3000:]}")
 
 
 def _wait_nodes(address: str, count: int, seconds: float) -> None:
