@@ -28,6 +28,7 @@ import numpy as np
 __all__ = ["LearnerSpec", "run_learner", "export_taught", "MATCH_RADIUS"]
 
 MATCH_RADIUS = 0.5  # feature distance (paddle heights, 4-pixel moves) within which a label judges a step
+WARM_START_EPOCHS = 20  # behaviour cloning of the first round: version 1 within seconds (offline: 60)
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,7 +56,7 @@ class LearnerSpec:
 
     def config(self, init: str | None = None):
         """The training config: the CLI's imitation settings, the envs in this process."""
-        from study.learning.config import IMITATION_PPO, TrainConfig
+        from study.learning.config import IMITATION_PPO, BCConfig, TrainConfig
         from study.learning.env import EnvConfig
         from study.learning.human_reward import HumanRewardConfig
 
@@ -68,9 +69,26 @@ class LearnerSpec:
             env=EnvConfig(opponents=self.opponents, frame_skip=self.frame_skip, points=self.points),
             human=HumanRewardConfig(threshold=self.threshold, match_radius=MATCH_RADIUS),
             ppo=IMITATION_PPO,
+            bc=BCConfig(epochs=WARM_START_EPOCHS),
             eval_every=0,
             init=init,
         )
+
+
+def _warm_imports() -> None:
+    """Import what building the learner needs (some 10 s on a busy machine) before it is needed.
+
+    The first optimizer imports torch's compiler stack (5-6 s here), so one is made and dropped.
+    """
+    import stable_baselines3  # noqa: F401
+    import torch
+    from pettingzoo.atari import pong_v3  # noqa: F401
+    from stable_baselines3.common import monitor, vec_env  # noqa: F401
+
+    import study.learning.train  # noqa: F401
+    import study.learning.vec  # noqa: F401
+
+    torch.optim.Adam(torch.nn.Linear(1, 1).parameters())
 
 
 def _stop_callback(should_stop):
@@ -158,6 +176,7 @@ def _teach(spec: LearnerSpec, stop, parent_pid: int | None, poll_s: float) -> in
     import torch
 
     torch.set_num_threads(1)
+    _warm_imports()  # while the first round is played, not after it
 
     def orphaned() -> bool:
         return parent_pid is not None and os.getppid() != parent_pid
