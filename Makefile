@@ -22,9 +22,12 @@ $(STAMP): pyproject.toml $(BIN)/python
 demo: $(STAMP)
 	$(BIN)/haru demo
 
+# The suite on every core (pytest-xdist; tests/conftest.py says how it is split). One process:
+# make test TEST_WORKERS=0, or plain pytest.
+TEST_WORKERS ?= auto
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -74,7 +74,7 @@ class PgServer:
         self.pgpass = self.root / "pgpass"
         try:
             self._initdb()
-            self.start()
+            self._first_start()
             self.admin(f"CREATE ROLE {USER} LOGIN CREATEDB PASSWORD '{self.password}'")  # hex: no quoting
             self.pgpass.write_text(f"127.0.0.1:{self.port}:*:{USER}:{self.password}\n")
             self.pgpass.chmod(0o600)
@@ -82,11 +82,26 @@ class PgServer:
             self.close()
             raise
 
-    def _run(self, *args: str) -> None:
+    def _run(self, *args: str, check: bool = True) -> bool:
         done = subprocess.run([*self._prefix, *args], capture_output=True, text=True, timeout=120)
-        if done.returncode != 0:
-            log = (self.root / "log").read_text() if (self.root / "log").exists() else ""
-            pytest.fail(f"{' '.join(args[:2])} failed: {done.stderr.strip()} {log[-2000:]}", pytrace=False)
+        if done.returncode != 0 and check:
+            log = self._log()[-2000:]
+            pytest.fail(f"{' '.join(args[:2])} failed: {done.stderr.strip()} {log}", pytrace=False)
+        return done.returncode == 0
+
+    def _log(self) -> str:
+        return (self.root / "log").read_text() if (self.root / "log").exists() else ""
+
+    def _first_start(self, tries: int = 5) -> None:
+        """Start on the free port; if another process took it meanwhile (parallel test workers), another."""
+        for _ in range(tries - 1):
+            if self._start(check=False):
+                return
+            if "already in use" not in self._log():
+                break
+            (self.root / "log").unlink()
+            self.port = _free_port()
+        self.start()
 
     def _initdb(self) -> None:
         self._run(
@@ -105,12 +120,15 @@ class PgServer:
 
     def start(self) -> None:
         """Start (or start again) the server and wait until it accepts connections."""
+        self._start(check=True)
+
+    def _start(self, *, check: bool) -> bool:
         options = (
             f"-p {self.port} -k {self.root} -c listen_addresses=127.0.0.1 -c max_connections=60"
             + ("" if self.fsync else " -c fsync=off -c full_page_writes=off")
         )
-        self._run(str(self.bindir / "pg_ctl"), "-D", str(self.data), "-l", str(self.root / "log"),
-                  "-w", "-o", options, "start")  # fmt: skip
+        return self._run(str(self.bindir / "pg_ctl"), "-D", str(self.data), "-l", str(self.root / "log"),
+                         "-w", "-o", options, "start", check=check)  # fmt: skip
 
     def stop(self, mode: str = "fast") -> None:
         """Stop the server (``fast``: its clients are disconnected)."""
