@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from study.game.match import MatchConfig, Serve, play_match
-from study.game.players import Strategy1
+from study.game.players import ScriptedConfig, Strategy1
 from study.store import read
 from study.store.check import check_db
 from study.store.db import SCHEMA_VERSION, StoreError, migrate, open_db
@@ -45,6 +45,8 @@ class NoServe(Strategy1):
 
 
 # Haru wins a point at frame 253, serves once (frame ~320), wins again and then never serves.
+# Its player is seeded: an unseeded one drew its own reaction and serve delays, and once in a
+# parallel run of the suite served no ball at all.
 STALL = MatchConfig(points=3, seed=0, serve_stall_frames=120, point_stall_frames=600)
 
 
@@ -63,12 +65,13 @@ def _round(conn, session_id, index=1) -> int:
 @pytest.fixture(scope="module")
 def stalled():
     """A real stalled match (headless Pong), played once for the module."""
-    return play_match(NoServe(), Never(), config=STALL)
+    return play_match(NoServe(ScriptedConfig(seed=0)), Never(), config=STALL)
 
 
 def test_a_stalled_match_is_stored_stalled_with_its_serves(conn, session_id):
     round_id = _round(conn, session_id)
-    trajectory = play_match(NoServe(), Never(), config=STALL, listeners=(RoundRecorder(conn, round_id),))
+    haru = NoServe(ScriptedConfig(seed=0))
+    trajectory = play_match(haru, Never(), config=STALL, listeners=(RoundRecorder(conn, round_id),))
     assert trajectory.status == "stalled" and len(trajectory.serves) == 1 and trajectory.final_score == (2, 0)
     row = read.rounds(conn).iloc[0]
     assert row["status"] == "stalled" and row["frames"] == len(trajectory)
