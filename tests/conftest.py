@@ -9,7 +9,10 @@ tests share nothing but the machine. Two rules keep the parallel run cheap:
   fixture is made once (the Ray cluster, a simulated study, a recorded reference session);
   the tests that use the PostgreSQL server run on one worker, so one server is started;
 * the longest tests are sent first (``SLOW_FIRST``, from ``pytest --durations``), so no worker
-  is left with a long test at the end while the other idles.
+  is left with a long test at the end while the other idles; but the Ray tests last
+  (``LAST``): they use both cores themselves (two nodes, two runs at once), and run beside
+  them, the demo and the resume tests ran past their timeouts of 300 s and 120 s on a
+  loaded machine (load 7-9, this run at nice 10).
 """
 
 import os
@@ -29,7 +32,6 @@ from pg_server import pg_url, postgres_server  # noqa: E402,F401  (the tests' Po
 # The longest tests or modules, longest first (``pytest --durations=40``, 2 cores). Only the
 # order in which xdist hands them out; a name that no longer exists is ignored.
 SLOW_FIRST = (
-    "tests/learning/test_experiment_ray.py",
     "tests/session/test_resume.py",
     "tests/test_demo.py",
     "tests/store/test_kill.py",
@@ -40,6 +42,7 @@ SLOW_FIRST = (
     "tests/game/test_policy_file.py",
     "tests/analysis/test_analysis_report.py",
 )
+LAST = ("tests/learning/test_experiment_ray.py",)
 
 
 def _group(item: pytest.Item) -> str | None:
@@ -67,6 +70,6 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         for i, prefix in enumerate(SLOW_FIRST):
             if item.nodeid.startswith(prefix):
                 return i
-        return len(SLOW_FIRST)
+        return len(SLOW_FIRST) + item.nodeid.startswith(LAST)
 
     items.sort(key=rank)  # stable: within a rank, the collection order
