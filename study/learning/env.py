@@ -152,20 +152,25 @@ def _env_fn(config: EnvConfig, seed: int) -> Callable[[], gym.Env]:
 
 
 def make_vec_env(
-    config: EnvConfig, *, n_envs: int = 2, seed: int = 0, subproc: bool = True, workers: int | None = None
+    config: EnvConfig,
+    *,
+    n_envs: int = 2,
+    seed: int = 0,
+    subproc: bool = True,
+    workers: int | None = None,
+    local: bool = True,
 ):
-    """``n_envs`` monitored ``PongEnv`` copies; with ``subproc``, in ``workers`` processes (default:
-    one per CPU core, at most ``n_envs``), several envs per process (``vec.WorkerVecEnv``).
+    """``n_envs`` monitored ``PongEnv`` copies; with ``subproc``, in ``workers`` shares (default:
+    one per CPU core, at most ``n_envs``), several envs per share (``vec.WorkerVecEnv``); with
+    ``local`` the first share steps in this process, the others in forked processes.
 
-    The envs, their seeds and so what is learned are the same in-process or in any number of workers.
+    The envs, their seeds and so what is learned are the same in-process or in any layout of workers.
     """
     import os
 
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from study.learning.vec import WorkerVecEnv
+    from study.learning.vec import LeanDummyVecEnv, WorkerVecEnv
 
     fns: Sequence[Callable[[], gym.Env]] = [_env_fn(config, seed + 7919 * i) for i in range(n_envs)]
     if subproc and n_envs > 1:
-        return WorkerVecEnv(fns, workers=min(n_envs, workers or os.cpu_count() or 1))
-    return DummyVecEnv(list(fns))
+        return WorkerVecEnv(fns, workers=min(n_envs, workers or os.cpu_count() or 1), local=local)
+    return LeanDummyVecEnv(list(fns))

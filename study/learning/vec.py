@@ -1,26 +1,70 @@
-"""Training envs in a few worker processes, several per process, for one batched policy forward.
+"""Training envs over a few processes for one batched policy forward, and the learner's lean path.
 
 SB3's ``SubprocVecEnv`` runs one env per process; on 2 cores, 8 envs would be 8 processes
-contending for 2 cores. ``WorkerVecEnv`` splits ``n_envs`` envs over ``workers`` forked
-processes; each runs its share as a ``DummyVecEnv`` (SB3's own auto-reset, infos,
-``terminal_observation`` and seeding), so training sees exactly what ``DummyVecEnv`` over the
-same env functions gives, while the envs step on every core and the learner makes one policy
-forward for all of them (on a small MLP, the forward of 8 observations costs what one costs).
+contending for 2 cores. ``WorkerVecEnv`` splits ``n_envs`` envs over ``workers`` shares, each a
+``LeanDummyVecEnv`` (SB3's ``DummyVecEnv``: its auto-reset, infos, ``terminal_observation`` and
+seeding, without its deep copies), so training sees exactly what ``DummyVecEnv`` over the same
+env functions gives, while the envs step on every core and the learner makes one policy forward
+for all of them (on a small MLP, the forward of 8 observations costs what one costs).
+
+With ``local`` (the default) the first share steps in the learner's own process, the others in
+forked processes: the learner sends the others their actions, steps its own envs while they
+step theirs, then collects. With 2 shares on 2 cores there are 2 busy processes, not 3 of which
+one mostly waits, and half the envs pay no pipe round trip (a woken worker on a loaded machine
+can wait a time slice for a core). Without ``local`` every share has its own process.
+
+``LeanPolicy`` is SB3's ``MlpPolicy`` with the per-step forward of ``collect_rollouts`` made
+lean, and ``lean_forward`` runs a small ``Sequential`` without module calls: the same numbers
+bit for bit and the same random draws, in a fraction of the time. ``NumpyActor`` answers a
+training model's deterministic ``predict`` (``train.quick_eval``) in numpy with SB3's actions.
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 import multiprocessing as mp
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
+from stable_baselines3.common.distributions import CategoricalDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper
+from torch import nn
+from torch.distributions import Categorical
 
-__all__ = ["WorkerVecEnv", "split"]
+from study.game.policy_file import TIE
+
+__all__ = ["WorkerVecEnv", "LeanDummyVecEnv", "LeanPolicy", "NumpyActor", "lean_forward", "split"]
+
+
+class LeanDummyVecEnv(DummyVecEnv):
+    """SB3's ``DummyVecEnv`` whose ``step_wait`` returns the same values without deep copies.
+
+    SB3 deep-copies the observation buffer and every info dict each step (some 100 us an env on
+    this machine, more than the policy's forward). The observation here is a plain copy of the
+    buffer; the info dicts are the envs' own, which are new every step (``PongEnv`` and
+    ``Monitor`` build a fresh dict, with fresh state arrays) and never touched again here, so a
+    caller may keep or change them as it could SB3's copies.
+    """
+
+    def step_wait(self):
+        for i in range(self.num_envs):
+            obs, self.buf_rews[i], terminated, truncated, info = self.envs[i].step(self.actions[i])
+            self.buf_dones[i] = terminated or truncated
+            info["TimeLimit.truncated"] = truncated and not terminated
+            if self.buf_dones[i]:
+                info["terminal_observation"] = obs
+                obs, self.reset_infos[i] = self.envs[i].reset()
+            self.buf_infos[i] = info
+            self._save_obs(i, obs)
+        obs = self.buf_obs[None].copy() if self.keys == [None] else self._obs_from_buf()
+        return obs, np.copy(self.buf_rews), np.copy(self.buf_dones), list(self.buf_infos)
 
 
 def split(n_envs: int, workers: int) -> list[range]:
@@ -35,7 +79,7 @@ def split(n_envs: int, workers: int) -> list[range]:
 def _serve(remote, parent_remote, fns: CloudpickleWrapper) -> None:
     """A worker: its envs as one ``DummyVecEnv``, driven by (command, data) messages."""
     parent_remote.close()
-    venv = DummyVecEnv(fns.var)
+    venv = LeanDummyVecEnv(fns.var)
     try:
         while True:
             try:
@@ -67,13 +111,18 @@ def _serve(remote, parent_remote, fns: CloudpickleWrapper) -> None:
 
 
 class WorkerVecEnv(VecEnv):
-    """``len(env_fns)`` envs in ``workers`` processes (``fork``); the VecEnv API of SB3."""
+    """``len(env_fns)`` envs in ``workers`` shares (``local``: the first in this process, the
+    others in forked processes); the VecEnv API of SB3."""
 
-    def __init__(self, env_fns: Sequence[Callable[[], gym.Env]], *, workers: int = 2) -> None:
+    def __init__(
+        self, env_fns: Sequence[Callable[[], gym.Env]], *, workers: int = 2, local: bool = True
+    ) -> None:
         self.shares = split(len(env_fns), workers)
         ctx = mp.get_context("fork")
         self.remotes, self.processes = [], []
-        for share in self.shares:
+        self.local: LeanDummyVecEnv | None = None
+        self._local_actions: np.ndarray | None = None
+        for share in self.shares[1:] if local else self.shares:
             remote, work_remote = ctx.Pipe()
             fns = CloudpickleWrapper([env_fns[i] for i in share])
             proc = ctx.Process(target=_serve, args=(work_remote, remote, fns), daemon=True)
@@ -82,14 +131,26 @@ class WorkerVecEnv(VecEnv):
             self.remotes.append(remote)
             self.processes.append(proc)
         self.waiting = self.closed = False
-        self.remotes[0].send(("get_attr", ("observation_space", [0])))
-        observation_space = self.remotes[0].recv()[0]
-        self.remotes[0].send(("get_attr", ("action_space", [0])))
-        action_space = self.remotes[0].recv()[0]
+        if local:  # after the fork: the workers hold no copy of this process's envs
+            try:
+                self.local = LeanDummyVecEnv([env_fns[i] for i in self.shares[0]])
+            except BaseException:
+                self.close()
+                raise
+            observation_space, action_space = self.local.observation_space, self.local.action_space
+        else:
+            self.remotes[0].send(("get_attr", ("observation_space", [0])))
+            observation_space = self.remotes[0].recv()[0]
+            self.remotes[0].send(("get_attr", ("action_space", [0])))
+            action_space = self.remotes[0].recv()[0]
         super().__init__(len(env_fns), observation_space, action_space)
 
+    @property
+    def _remote_shares(self) -> list[range]:
+        return self.shares[1:] if self.local is not None else self.shares
+
     def _local(self, indices) -> list[tuple[int, list[int]]]:
-        """(worker, its local env indices) for global ``indices`` (None: all)."""
+        """(share, its own env indices) for global ``indices`` (None: all)."""
         wanted = set(self._get_indices(indices))
         out = []
         for w, share in enumerate(self.shares):
@@ -99,12 +160,18 @@ class WorkerVecEnv(VecEnv):
         return out
 
     def step_async(self, actions: np.ndarray) -> None:
-        for remote, share in zip(self.remotes, self.shares, strict=True):
+        for remote, share in zip(self.remotes, self._remote_shares, strict=True):
             remote.send(("step", actions[share.start : share.stop]))
+        if self.local is not None:
+            self._local_actions = actions[: self.shares[0].stop]
         self.waiting = True
 
     def step_wait(self):
-        results = [remote.recv() for remote in self.remotes]
+        results = []
+        if self.local is not None:  # this share steps while the workers step theirs
+            obs, rewards, dones, infos = self.local.step(self._local_actions)
+            results.append((obs, rewards, dones, infos, self.local.reset_infos))
+        results += [remote.recv() for remote in self.remotes]
         self.waiting = False
         obs, rewards, dones, infos, resets = zip(*results, strict=True)
         self.reset_infos = [i for part in resets for i in part]
@@ -112,33 +179,60 @@ class WorkerVecEnv(VecEnv):
         return np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones), flat
 
     def reset(self):
-        for remote, share in zip(self.remotes, self.shares, strict=True):
+        for remote, share in zip(self.remotes, self._remote_shares, strict=True):
             remote.send(("reset", ([self._seeds[i] for i in share], [self._options[i] for i in share])))
-        results = [remote.recv() for remote in self.remotes]
+        results = []
+        if self.local is not None:
+            share = self.shares[0]
+            self.local._seeds = [self._seeds[i] for i in share]
+            self.local._options = [self._options[i] for i in share]
+            results.append((self.local.reset(), self.local.reset_infos))
+        results += [remote.recv() for remote in self.remotes]
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = [i for _, part in results for i in part]
         return np.concatenate([obs for obs, _ in results])
 
-    def _ask(self, cmd: str, make: Callable[[list[int]], Any], indices) -> list:
+    def _ask(self, cmd: str, make: Callable[[list[int]], Any], here: Callable, indices) -> list:
+        """``cmd`` to each share holding some of ``indices``; ``here(own indices)`` for the local one."""
         parts = self._local(indices)
-        for w, local in parts:
-            self.remotes[w].send((cmd, make(local)))
-        return [x for w, _ in parts for x in self.remotes[w].recv()]
+        offset = 1 if self.local is not None else 0
+        for s, own in parts:
+            if s >= offset:
+                self.remotes[s - offset].send((cmd, make(own)))
+        out = []
+        for s, own in parts:
+            out += (here(own) if s < offset else self.remotes[s - offset].recv()) or []  # set_attr: None
+        return out
 
     def get_attr(self, attr_name: str, indices=None) -> list:
-        return self._ask("get_attr", lambda local: (attr_name, local), indices)
+        return self._ask(
+            "get_attr", lambda own: (attr_name, own), lambda own: self.local.get_attr(attr_name, own), indices
+        )
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        self._ask("set_attr", lambda local: (attr_name, value, local), indices)
+        self._ask(
+            "set_attr",
+            lambda own: (attr_name, value, own),
+            lambda own: self.local.set_attr(attr_name, value, own),
+            indices,
+        )
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
         return self._ask(
-            "env_method", lambda local: (method_name, method_args, method_kwargs, local), indices
+            "env_method",
+            lambda own: (method_name, method_args, method_kwargs, own),
+            lambda own: self.local.env_method(method_name, *method_args, indices=own, **method_kwargs),
+            indices,
         )
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices=None) -> list[bool]:
-        return self._ask("is_wrapped", lambda local: (wrapper_class, local), indices)
+        return self._ask(
+            "is_wrapped",
+            lambda own: (wrapper_class, own),
+            lambda own: self.local.env_is_wrapped(wrapper_class, own),
+            indices,
+        )
 
     def close(self) -> None:
         if self.closed:
@@ -153,4 +247,184 @@ class WorkerVecEnv(VecEnv):
             proc.join(timeout=5)
             if proc.is_alive():
                 proc.kill()
+        if self.local is not None:
+            self.local.close()
         self.closed = True
+
+
+def lean_forward(sequence: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``sequence(x)`` bit for bit, with Linear and Tanh run as the functions their ``forward``
+    calls (``F.linear``, ``torch.tanh``): on a handful of rows the module calls cost more than
+    the arithmetic."""
+    for m in sequence:
+        if type(m) is nn.Linear:
+            x = nn.functional.linear(x, m.weight, m.bias)
+        elif type(m) is nn.Tanh:
+            x = torch.tanh(x)
+        else:
+            x = m(x)
+    return x
+
+
+class LeanPolicy(ActorCriticPolicy):
+    """SB3's ``MlpPolicy`` (``ActorCriticPolicy``) with a lean forward for discrete actions.
+
+    ``collect_rollouts`` calls ``forward`` once per env step on all envs' observations; SB3's
+    goes through some 15 module calls and a ``Categorical`` that validates its arguments, about
+    1 ms on this project's 2-core machine for a 64x64 net. Here the same torch operations run in
+    the same order (``obs.float()``, the flatten, each ``Linear`` as ``F.linear`` and ``Tanh`` as
+    ``torch.tanh``, then ``Categorical(logits)``'s own arithmetic written out: its normalisation,
+    its ``sample``'s one ``multinomial`` draw per row from the softmax, its ``log_prob``'s
+    gather), so actions, values and log-probabilities are SB3's bit for bit and the torch random
+    stream moves as it did. Other ``Categorical``s (``evaluate_actions``, ``predict``) are
+    built without argument validation (its checks only raise on bad input, which these logits
+    never are). Anything else (a deterministic forward, another action space or extractor) is
+    SB3's own.
+
+    Opt-in (``numpy_rollouts``, ``TrainConfig.numpy_rollouts``): the rollout forward in numpy on
+    views of the same weights, the action drawn from a numpy stream of its own. Some 15 torch
+    calls of tens of microseconds each become a few numpy calls of a few: learning goes the same
+    way (the same policy, values and log-probabilities to float32 rounding, PPO's update in
+    torch as before) but not bit for bit, since numpy sums in its own order and the draws come
+    from another stream.
+    """
+
+    _rng: np.random.Generator | None = None
+    _numpy: tuple[int, list[tuple[np.ndarray, np.ndarray]]] | None = None  # (weights' version, layers)
+    _tensors: list[torch.Tensor] | None = None
+
+    def numpy_rollouts(self, seed: int) -> None:
+        """Run the rollout forward in numpy from now on, its draws from a stream seeded by ``seed``."""
+        pi, vf = list(self.mlp_extractor.policy_net), list(self.mlp_extractor.value_net)
+        if (
+            not isinstance(self.action_dist, CategoricalDistribution)
+            or [type(m) for m in pi] != [type(m) for m in vf]
+            or any(type(m) is not (nn.Linear if i % 2 == 0 else nn.Tanh) for i, m in enumerate(pi))
+        ):
+            raise ValueError(
+                "numpy rollouts need discrete actions and SB3's MlpPolicy (Linear/Tanh, the same depth "
+                "for actor and critic); leave TrainConfig.numpy_rollouts off for this policy"
+            )
+        self._rng = np.random.default_rng([int(seed), 0x4E50])
+
+    def _linear(self, split: bool = False):
+        pi = [m for m in self.mlp_extractor.policy_net if type(m) is nn.Linear] + [self.action_net]
+        vf = [m for m in self.mlp_extractor.value_net if type(m) is nn.Linear] + [self.value_net]
+        return (pi, vf) if split else pi + vf
+
+    def _numpy_layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Actor and critic as one MLP: the first layers stacked, the others and the heads block-
+        diagonal, so each layer is one matmul; rebuilt when any weight has changed (its version)."""
+        if self._tensors is None:
+            self._tensors = [t for m in self._linear() for t in (m.weight, m.bias)]
+        version = sum(t._version for t in self._tensors)
+        if self._numpy is None or self._numpy[0] != version:
+            pi, vf = self._linear(split=True)
+            layers = []
+            for k, (a, c) in enumerate(zip(pi, vf, strict=True)):
+                wa, wc = a.weight.detach().numpy(), c.weight.detach().numpy()
+                if k == 0:
+                    w = np.concatenate([wa, wc]).T
+                else:
+                    w = np.zeros((wa.shape[1] + wc.shape[1], wa.shape[0] + wc.shape[0]), np.float32)
+                    w[: wa.shape[1], : wa.shape[0]], w[wa.shape[1] :, wa.shape[0] :] = wa.T, wc.T
+                b = np.concatenate([a.bias.detach().numpy(), c.bias.detach().numpy()])
+                layers.append((np.ascontiguousarray(w), b))
+            self._numpy = (version, layers)
+        return self._numpy[1]
+
+    def _numpy_forward(self, obs: torch.Tensor):
+        """The rollout forward in numpy (see the class docstring): actions, values, log-probabilities."""
+        layers = self._numpy_layers()
+        h = obs.detach().numpy().reshape(len(obs), -1)
+        for w, b in layers[:-1]:
+            h = np.tanh(h @ w + b)
+        w, b = layers[-1]
+        out = (h @ w + b).tolist()  # per row: the action logits, then the value
+        draws = self._rng.random(len(out)).tolist()
+        actions, log_probs = [], []
+        for row, u in zip(out, draws, strict=True):
+            logits = row[:-1]
+            top = max(logits)
+            weights = [math.exp(x - top) for x in logits]
+            total, cum, a = sum(weights), 0.0, len(weights) - 1
+            for i, x in enumerate(weights):
+                cum += x
+                if u * total < cum:
+                    a = i
+                    break
+            actions.append(a)
+            log_probs.append(logits[a] - top - math.log(total))
+        values = np.array([row[-1:] for row in out], np.float32)
+        return (
+            torch.from_numpy(np.array(actions, np.int64)).reshape((-1, *self.action_space.shape)),
+            torch.from_numpy(values),
+            torch.from_numpy(np.array(log_probs, np.float32)),
+        )
+
+    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor):
+        if isinstance(self.action_dist, CategoricalDistribution):
+            logits = self.action_net(latent_pi)
+            self.action_dist.distribution = Categorical(logits=logits, validate_args=False)
+            return self.action_dist
+        return super()._get_action_dist_from_latent(latent_pi)
+
+    def forward(self, obs: torch.Tensor, deterministic: bool = False):
+        lean = (
+            not deterministic
+            and isinstance(self.action_dist, CategoricalDistribution)
+            and self.share_features_extractor
+            and type(self.features_extractor) is FlattenExtractor
+            and isinstance(self.observation_space, gym.spaces.Box)
+        )
+        if not lean:
+            return super().forward(obs, deterministic)
+        if self._rng is not None:
+            return self._numpy_forward(obs)
+        features = obs.float().flatten(1)  # preprocess_obs of a Box, then FlattenExtractor
+        latent_pi = lean_forward(self.mlp_extractor.policy_net, features)
+        latent_vf = lean_forward(self.mlp_extractor.value_net, features)
+        values = nn.functional.linear(latent_vf, self.value_net.weight, self.value_net.bias)
+        logits = nn.functional.linear(latent_pi, self.action_net.weight, self.action_net.bias)
+        # Categorical(logits): normalised logits, probs = softmax of them, one multinomial draw per
+        # row (its ``sample``), log_prob = the drawn action's normalised logit (its ``log_prob``)
+        logits = logits - logits.logsumexp(dim=-1, keepdim=True)
+        drawn = torch.multinomial(nn.functional.softmax(logits, dim=-1), 1, True)
+        log_prob = logits.gather(-1, drawn).squeeze(-1)
+        return drawn.reshape((-1, *self.action_space.shape)), values, log_prob
+
+
+class NumpyActor:
+    """``model``'s deterministic ``predict`` of one observation by its actor in numpy (tens of
+    microseconds, against about a millisecond through SB3), SB3's own where the two best logits lie
+    within ``policy_file.TIE``: every action is the one SB3 would choose, as for a loaded model
+    (``policy_file.LoadedPolicy``). The weights are copied when it is made. A ``model`` that is no
+    SB3 model (a loaded policy, a test's stand-in) answers through its own ``predict``."""
+
+    def __init__(self, model) -> None:
+        self.model, policy = model, getattr(model, "policy", None)  # else anything with ``predict``
+        self.layers = None
+        if not isinstance(policy, ActorCriticPolicy):
+            return
+        layers = list(policy.mlp_extractor.policy_net)
+        if isinstance(policy.action_space, gym.spaces.Discrete) and all(
+            type(m) is (nn.Linear if i % 2 == 0 else nn.Tanh) for i, m in enumerate(layers)
+        ):
+            linear = [m for m in layers if type(m) is nn.Linear] + [policy.action_net]
+            self.layers = [
+                (m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in linear
+            ]
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
+        obs = np.asarray(observation, np.float32)
+        if not deterministic or self.layers is None or obs.ndim != 1:
+            return self.model.predict(observation, state, episode_start, deterministic)
+        h = obs
+        for w, b in self.layers[:-1]:
+            h = np.tanh(h @ w + b)
+        w, b = self.layers[-1]
+        logits = h @ w + b
+        top2 = np.partition(logits, -2)[-2:]
+        if top2[1] - top2[0] < TIE:
+            return self.model.predict(observation, state, episode_start, deterministic)
+        return np.int64(logits.argmax()), None

@@ -1,38 +1,64 @@
-"""``WorkerVecEnv``: envs split over worker processes step exactly as in one process."""
+"""``WorkerVecEnv``: envs split over worker processes (the first share in this one, or not) step
+exactly as in one process."""
 
 from __future__ import annotations
 
+import functools
+
+import gymnasium as gym
 import numpy as np
 import pytest
+from stable_baselines3.common.vec_env import DummyVecEnv
 
-from study.learning.env import EnvConfig, make_vec_env
+from study.learning.env import EnvConfig, _env_fn, make_vec_env
 from study.learning.vec import split
 
 CONFIG = EnvConfig(opponents=("s1", "s2"), points=1, max_frames=400)
 
 
-def _episodes(**kwargs):
-    venv = make_vec_env(CONFIG, n_envs=3, seed=3, **kwargs)
+def _plain(info: dict) -> list:
+    """An info dict as comparable data (arrays as lists, no wall time), keys sorted."""
+    info = {**info, **({"episode": {**info["episode"], "t": 0}} if "episode" in info else {})}
+    return [(k, v.tolist() if isinstance(v, np.ndarray) else v) for k, v in sorted(info.items())]
+
+
+def _episodes(venv=None, **kwargs):
+    venv = venv or make_vec_env(CONFIG, n_envs=3, seed=3, **kwargs)
     try:
         venv.seed(11)
         obs, rng, ends = [np.column_stack([venv.reset(), np.zeros((3, 2))])], np.random.default_rng(0), []
         for _ in range(220):
             o, r, d, infos = venv.step(rng.integers(0, 4, 3))
             obs.append(np.column_stack([o, r, d]))
-            ends += [
-                (k, x["terminal_observation"].tolist(), x["episode"]["r"])
-                for k, x in enumerate(infos)
-                if d[k]
-            ]
+            ends += [(k, _plain(x)) for k, x in enumerate(infos) if d[k] or k == 1]
         assert venv.get_attr("config", indices=[2]) == [CONFIG]
+        assert venv.get_attr("base_seed") == [11, 12, 13]  # venv.seed(11), in env order across shares
+        venv.set_attr("marker", 5, indices=[0, 2])
+        assert venv.env_method("__getattribute__", "marker", indices=[2, 0]) == [5, 5]
+        assert venv.env_is_wrapped(gym.Wrapper) == [True] * 3
         return np.concatenate(obs), ends
     finally:
         venv.close()
 
 
-def test_workers_step_as_one_process_does():
-    one_obs, one_ends = _episodes(subproc=False)
-    two_obs, two_ends = _episodes(subproc=True, workers=2)
+@functools.cache
+def _in_process():
+    return _episodes(subproc=False)
+
+
+def test_lean_dummy_vec_env_steps_as_sb3s_does():
+    """``LeanDummyVecEnv`` (no deep copies) against SB3's ``DummyVecEnv`` over the same env functions."""
+    sb3 = _episodes(DummyVecEnv([_env_fn(CONFIG, 3 + 7919 * i) for i in range(3)]))
+    lean_obs, lean_ends = _in_process()
+    np.testing.assert_array_equal(sb3[0], lean_obs)
+    assert sb3[1] == lean_ends
+    assert any("episode" in dict(info) for _, info in lean_ends)  # ends (with their resets) compared
+
+
+@pytest.mark.parametrize("workers, local", [(2, True), (2, False), (3, True)])
+def test_workers_step_as_one_process_does(workers, local):
+    one_obs, one_ends = _in_process()
+    two_obs, two_ends = _episodes(subproc=True, workers=workers, local=local)
     assert len(one_ends) >= 3  # episodes ended, so auto-resets and terminal observations are compared
     np.testing.assert_array_equal(one_obs, two_obs)
     assert one_ends == two_ends
