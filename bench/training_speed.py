@@ -9,8 +9,11 @@ Prints, in one run on this machine (everything real: the ROM, the scripted playe
     0.8);
   - ``train`` steps/s for ``ppo`` and ``gailhf`` configured as ``haru train METHOD --simulate s1``
     configures them (ppo: opponent s1, frame skip 4; gailhf: s1/s2, frame skip 1, the simulated
-    S1 evaluator, 4 simulated S1 rounds as demonstrations), with ``--n-envs`` envs, each beside
-    the single-process ``PongEnv`` rate of the same env settings and the ratio (target: 1.0);
+    S1 evaluator, 4 simulated S1 rounds as demonstrations), with ``--n-envs`` envs laid out as
+    ``--workers`` and ``--no-local`` say (``env.make_vec_env``), each beside the single-process
+    ``PongEnv`` rate of the same env settings and the ratio (target: 1.0), per second and per CPU
+    second (the learner's and its env workers' CPU together: on a machine shared with other jobs
+    this is what the run cost, however many cores it got);
   - the machine (CPUs, model, load average before and after) and the commit.
 
 The single-process ratios are given per second and per CPU second of this process too: on
@@ -21,7 +24,8 @@ both alike; each number is the mean over the rounds. A train run is cut after ``
 and its rate counts whole rollout-and-update cycles after the first (which warms up), so
 PPO's gradient steps, D's updates and the BC anchor are in it; periodic evaluation is off.
 
-Usage: ``python bench/training_speed.py [--seconds 10] [--rounds 2] [--n-envs 2]``
+Usage: ``python bench/training_speed.py [--seconds 10] [--rounds 2] [--n-envs 2] [--workers N]
+[--no-local] [--numpy-rollouts]``
 (``--seconds 3 --rounds 1`` is the short run; beside the timed parts it records the
 demonstrations and runs each train's BC warm start, a few minutes on a busy 2-core machine).
 """
@@ -150,29 +154,54 @@ def env_decisions_per_s(config: EnvConfig, seconds: float) -> tuple[float, float
     return steps / elapsed, steps / used
 
 
+def _cpu_seconds(pids: list[int]) -> float:
+    """CPU seconds (user + system) of this process and the live processes ``pids``."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = sum(os.times()[:2])
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+        except (OSError, IndexError, ValueError):
+            pass
+    return total
+
+
 class _Cycles(BaseCallback):
-    """Timestamps of rollout starts; stops training once ``seconds`` have passed."""
+    """Timestamps and CPU seconds (learner and env workers) of rollout starts; stops training
+    once ``seconds`` have passed."""
 
     def __init__(self, seconds: float) -> None:
         super().__init__()
         self.seconds = seconds
-        self.marks: list[tuple[float, int]] = []
+        self.marks: list[tuple[float, float, int]] = []
+
+    def _workers(self) -> list[int]:
+        env = self.training_env
+        while not hasattr(env, "processes") and hasattr(env, "venv"):
+            env = env.venv
+        return [p.pid for p in getattr(env, "processes", [])]
 
     def _on_rollout_start(self) -> None:
-        self.marks.append((time.perf_counter(), self.num_timesteps))
+        self.marks.append((time.perf_counter(), _cpu_seconds(self._workers()), self.num_timesteps))
 
     def _on_step(self) -> bool:
         return time.perf_counter() - self.marks[0][0] < self.seconds
 
-    def rate(self, fallback: float) -> float:
+    def rate(self, fallback: float) -> tuple[float, float | None]:
+        """Steps per second and per CPU second, over whole cycles after the first."""
         if len(self.marks) < 3:  # fewer than one whole cycle after the first
-            return fallback
-        (t1, s1), (t2, s2) = self.marks[1], self.marks[-1]
-        return (s2 - s1) / (t2 - t1)
+            return fallback, None
+        (t1, c1, s1), (t2, c2, s2) = self.marks[1], self.marks[-1]
+        return (s2 - s1) / (t2 - t1), (s2 - s1) / max(c2 - c1, 1e-9)
 
 
-def train_config(method: str, n_envs: int, subproc: bool) -> TrainConfig:
-    """The config ``haru train METHOD --simulate s1`` builds (30,000 steps, seed 0), evaluation off."""
+def train_config(
+    method: str, n_envs: int, subproc: bool, workers: int | None = None, local: bool = True
+) -> TrainConfig:
+    """The config ``haru train METHOD --simulate s1`` builds (30,000 steps, seed 0), evaluation off;
+    ``workers`` and ``local`` lay out the env processes (``env.make_vec_env``)."""
     if method == "ppo":
         env, ppo, strategy = EnvConfig(opponents=("s1",), frame_skip=4), PPOConfig(), None
     else:
@@ -183,6 +212,8 @@ def train_config(method: str, n_envs: int, subproc: bool) -> TrainConfig:
         seed=0,
         n_envs=n_envs,
         subproc=subproc,
+        workers=workers,
+        local_envs=local,
         env=env,
         ppo=ppo,
         feedback_strategy=strategy,
@@ -190,7 +221,8 @@ def train_config(method: str, n_envs: int, subproc: bool) -> TrainConfig:
     )
 
 
-def train_steps_per_s(config: TrainConfig, demos, seconds: float) -> float:
+def train_steps_per_s(config: TrainConfig, demos, seconds: float) -> tuple[float, float | None]:
+    """``train``'s steps per second and per CPU second (learner and env workers together)."""
     cycles = _Cycles(seconds)
     result = train(config, demos if config.method != "ppo" else None, callbacks=[cycles])
     return cycles.rate(result.steps_per_s)
@@ -207,6 +239,19 @@ def main() -> None:
         "--vec", choices=("subproc", "dummy"), default="subproc", help="envs in processes or in this one"
     )
     parser.add_argument(
+        "--workers", type=int, default=None, help="env shares with --vec subproc (default: one per core)"
+    )
+    parser.add_argument(
+        "--numpy-rollouts",
+        action="store_true",
+        help="the rollout forward in numpy (TrainConfig.numpy_rollouts: faster, not bit for bit)",
+    )
+    parser.add_argument(
+        "--no-local",
+        action="store_true",
+        help="every env share in its own process (default: the first steps in the learner's)",
+    )
+    parser.add_argument(
         "--methods", default="ppo,gailhf", help="methods to time, comma-separated (default ppo,gailhf)"
     )
     parser.add_argument("--no-train", action="store_true", help="time the emulator and PongEnv only")
@@ -221,7 +266,10 @@ def main() -> None:
     print(f"machine: {machine()}")
     print(f"commit {commit()}; {load()} at start")
     demos = from_trajectories(record_demonstrations("s1", rounds=4, seed=0)) if methods else None
-    configs = {m: train_config(m, args.n_envs, args.vec == "subproc") for m in methods}
+    subproc, local = args.vec == "subproc", not args.no_local
+    configs = {m: train_config(m, args.n_envs, subproc, args.workers, local) for m in methods}
+    if args.numpy_rollouts:
+        configs = {m: dataclasses.replace(c, numpy_rollouts=True) for m, c in configs.items()}
     envs = {f"s1/s2, frame skip {k}": EnvConfig(opponents=("s1", "s2"), frame_skip=k) for k in (4, 1)}
     for m, cfg in configs.items():
         env = cfg.env if m == "ppo" else dataclasses.replace(cfg.env, serve=serve_timing(demos))
@@ -243,10 +291,10 @@ def main() -> None:
         f"emulator alone (ALE calls, no Python wrapper)  : {np.mean(alone):8.0f} frames/s "
         f"= {np.mean(alone) / frames:.2f}x raw: the ceiling of any Python env"
     )
-    env_rate = {}
+    env_rate, env_rate_cpu = {}, {}
     for name, cfg in envs.items():
         rate, rate_cpu = np.mean(env_rates[name], axis=0)
-        env_rate[name] = rate
+        env_rate[name], env_rate_cpu[name] = rate, rate_cpu
         ratio, ratio_cpu = rate * cfg.frame_skip / frames, rate_cpu * cfg.frame_skip / frames_cpu
         target = " (target >= 0.8)" if name.startswith("s1/s2") else ""
         print(
@@ -254,13 +302,24 @@ def main() -> None:
             f"per CPU second {ratio_cpu:.2f}x; {rate * cfg.frame_skip / np.mean(alone):.2f}x ALE alone"
         )
 
+    layout = args.vec
+    if args.vec == "subproc":
+        shares = min(args.n_envs, args.workers or os.cpu_count() or 1)
+        layout = f"{shares} shares{'' if args.no_local else ', 1 local'}"
+    layout += ", numpy rollouts" if args.numpy_rollouts else ""
     for m, cfg in configs.items():
         rates = [train_steps_per_s(cfg, demos, args.seconds) for _ in range(args.rounds)]
-        rate = float(np.mean(rates))
-        single = next(v for k, v in env_rate.items() if k.startswith(f"as {m} "))
+        rate = float(np.mean([r for r, _ in rates]))
+        per_cpu = [c for _, c in rates if c is not None]
+        name = next(k for k in env_rate if k.startswith(f"as {m} "))
+        cpu = (
+            f"; per CPU second {np.mean(per_cpu):.0f} = {np.mean(per_cpu) / env_rate_cpu[name]:.2f}x"
+            if per_cpu
+            else ""
+        )
         print(
-            f"train {m:6s} ({args.n_envs} {args.vec} envs)                : {rate:8.0f} steps/s = "
-            f"{rate / single:.2f}x PongEnv single-process (target >= 1.0)"
+            f"train {m:6s} ({args.n_envs} envs, {layout}){' ' * max(0, 22 - len(layout))}: {rate:8.0f} "
+            f"steps/s = {rate / env_rate[name]:.2f}x PongEnv single-process (target >= 1.0){cpu}"
         )
     print(f"{load()} at the end")
 

@@ -27,12 +27,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+import torch
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from study.game.feedback import CreditWindow, StateHistory
+from study.game.pong import STATE_DIM, observation
 from study.learning.discriminator import DiscriminatorTrainer
-from study.learning.human_reward import HumanReward
+from study.learning.human_reward import HumanReward, HumanRewardNet
+from study.learning.vec import lean_forward
 
 __all__ = ["combine_rewards", "bc_step", "LearnedRewardVecEnv", "AdversarialCallback"]
 
@@ -40,9 +43,11 @@ __all__ = ["combine_rewards", "bc_step", "LearnedRewardVecEnv", "AdversarialCall
 def bc_step(policy, optimizer, obs, actions) -> float:
     """One behaviour-cloning step: ``optimizer`` lowers the policy's mean NLL of ``actions`` in ``obs``.
 
-    ``obs`` and ``actions`` are one minibatch of tensors; returns the loss before the step.
+    ``obs`` and ``actions`` are one minibatch of tensors; returns the loss before the step. Only
+    the actor is run (``get_distribution``): the value head, which ``evaluate_actions`` would also
+    compute, has no part in this loss, so the gradients and the step are the same without it.
     """
-    _, log_prob, _ = policy.evaluate_actions(obs, actions)
+    log_prob = policy.get_distribution(obs).log_prob(actions)
     loss = -log_prob.mean()
     optimizer.zero_grad()
     loss.backward()
@@ -112,7 +117,7 @@ class LearnedRewardVecEnv(VecEnvWrapper):
                     history.clear()
                     if hasattr(source, "reset"):
                         source.reset()
-            human = self.human.reward(after, raw)
+            human = self._human_reward(after, raw)
             self.totals[3] += float(np.abs(human).sum())
             self.totals[4] += float((human != 0).sum())
         self.totals[:3] += (len(disc), float(disc.sum()), float((disc.astype(np.float64) ** 2).sum()))
@@ -124,6 +129,17 @@ class LearnedRewardVecEnv(VecEnvWrapper):
                 info["human_reward"] = float(human[i])
         self.last_obs = obs
         return obs, reward, dones, infos
+
+    def _human_reward(self, after: np.ndarray, raw: np.ndarray) -> np.ndarray:
+        """``human.reward(after, raw)``; once H predicts, its own forward made lean: each state's
+        features by the one-state ``observation`` (bit for bit the batch's row) and H's layers as
+        functions (``vec.lean_forward``), the same numbers in a fraction of the time."""
+        human = self.human
+        if not human.predicting or type(human.net) is not HumanRewardNet:
+            return human.reward(after, raw)
+        obs = np.stack([observation(s) for s in np.asarray(after, np.float32).reshape(-1, STATE_DIM)])
+        with torch.no_grad():
+            return lean_forward(human.net.net, torch.from_numpy(obs)).squeeze(-1).numpy().astype(np.float32)
 
     def reward_diagnostics(self) -> dict:
         """D's and the human reward's size over all steps so far, and the human reward's weight."""
@@ -191,11 +207,9 @@ class AdversarialCallback(BaseCallback):
         steps = self.anchor_steps_now()
         if steps <= 0:
             return
-        import torch
-
         policy = self.model.policy
         if self.opt is None:
-            self.opt = torch.optim.Adam(policy.parameters(), lr=self.anchor_lr)
+            self.opt = torch.optim.Adam(policy.parameters(), lr=self.anchor_lr, foreach=True)  # same steps
         obs = torch.as_tensor(self.anchor[0], dtype=torch.float32)
         act = torch.as_tensor(self.anchor[1], dtype=torch.long)
         policy.set_training_mode(True)

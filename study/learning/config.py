@@ -62,7 +62,11 @@ class TrainConfig:
     steps: int = 50_000
     seed: int = 0
     n_envs: int = 2
-    subproc: bool = True
+    subproc: bool = True  # envs in processes (``env.make_vec_env``); what is learned is the same
+    workers: int | None = None  # env shares with subproc (None: one per CPU core, at most n_envs)
+    local_envs: bool = True  # the first share steps in the learner's process (``vec.WorkerVecEnv``)
+    numpy_rollouts: bool = False  # opt-in: the rollout's policy forward and draws in numpy (faster;
+    # learns the same way, not bit for bit: ``vec.LeanPolicy``)
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     bc: BCConfig | None = field(default_factory=BCConfig)  # None: no warm start
@@ -75,9 +79,18 @@ class TrainConfig:
     teacher: str = "style"  # simulated evaluator's rule: style, skill, mixed, random, package.module:Class
     feedback_delay: tuple[int, int] = HUMAN_DELAY_FRAMES  # its key press comes this many frames late
     credit: CreditWindow = field(default_factory=CreditWindow)  # which state a press labels (game.feedback)
-    eval_every: int = 10_000  # steps between periodic evaluations
+    eval_every: int | None = None  # steps between periodic evaluations (None: ten over the run, at
+    # least 10,000 steps apart; 0: none). Each is ``eval_rounds`` whole 5-point rounds (a good
+    # policy's 2 rounds against s1 took 7 s here, so one every 10,000 steps was a third of a
+    # PPO run's time at 1,000 steps/s)
     eval_rounds: int = 2
     init: str | None = None  # a model made by 'haru train' whose policy weights training starts from
+
+    def eval_interval(self) -> int:
+        """Steps between periodic evaluations (0: none); see ``eval_every``."""
+        if self.eval_every is not None:
+            return self.eval_every
+        return max(10_000, -(-self.steps // 10))
 
     def evaluator_rate(self) -> float:
         """The evaluator's label rate: given, or one that spends the budget in about the first

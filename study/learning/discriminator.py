@@ -33,6 +33,7 @@ import torch
 from torch import nn
 
 from study.game.pong import OBS_DIM
+from study.learning.vec import lean_forward
 
 __all__ = ["DiscConfig", "Discriminator", "DiscriminatorTrainer", "one_hot"]
 
@@ -57,10 +58,12 @@ class DiscConfig:
             raise ValueError(f"DiscConfig holdout={self.holdout} must be in [0, 0.5), e.g. 0.1")
 
 
+_EYE = np.eye(N_ACTIONS, dtype=np.float32)
+
+
 def one_hot(actions: np.ndarray | torch.Tensor) -> torch.Tensor:
     """(n,) integer actions as (n, 4) float one-hot rows."""
-    a = torch.as_tensor(np.asarray(actions).reshape(-1), dtype=torch.long)
-    return nn.functional.one_hot(a, N_ACTIONS).float()
+    return torch.from_numpy(_EYE[np.asarray(actions).reshape(-1).astype(np.int64)])
 
 
 class Discriminator(nn.Module):
@@ -79,6 +82,10 @@ class Discriminator(nn.Module):
     def forward(self, obs: torch.Tensor, act_1h: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([obs, act_1h], dim=-1)).squeeze(-1)
 
+    def lean(self, obs: torch.Tensor, act_1h: torch.Tensor) -> torch.Tensor:
+        """``forward`` bit for bit, without module calls (D's reward is asked for every env step)."""
+        return lean_forward(self.net, torch.cat([obs, act_1h], dim=-1)).squeeze(-1)
+
 
 class DiscriminatorTrainer:
     """Holds D and the demonstrations; updates D and turns it into the generator's reward."""
@@ -90,7 +97,8 @@ class DiscriminatorTrainer:
         torch.manual_seed(self.config.seed)
         self.rng = np.random.default_rng(self.config.seed)
         self.net = Discriminator(self.config.hidden)
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
+        # foreach: one kernel per step for all parameters, the same numbers as the per-tensor loop
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr, foreach=True)
         self.set_demonstrations(demo_obs, demo_actions)
         self.last_stats: dict[str, float] = {}
 
@@ -117,20 +125,21 @@ class DiscriminatorTrainer:
         g_act = one_hot(gen_actions)
         half = cfg.batch_size // 2
         eps = cfg.label_smoothing
+        labels = torch.cat([torch.full((half,), 1.0 - eps), torch.full((half,), eps)])
+        truth = labels > 0.5
         losses, accs = [], []
         for _ in range(cfg.steps_per_round if steps is None else steps):
             di = torch.as_tensor(self.rng.integers(0, len(self.demo_obs), half))
             gi = torch.as_tensor(self.rng.integers(0, len(g_obs), half))
             obs = torch.cat([self.demo_obs[di], g_obs[gi]])
             act = torch.cat([self.demo_act[di], g_act[gi]])
-            labels = torch.cat([torch.full((half,), 1.0 - eps), torch.full((half,), eps)])
-            logits = self.net(obs, act)
+            logits = self.net.lean(obs, act)
             loss = nn.functional.binary_cross_entropy_with_logits(logits, labels)
             if cfg.grad_penalty > 0:
                 alpha = torch.rand(half, 1)
                 mix_o = (alpha * self.demo_obs[di] + (1 - alpha) * g_obs[gi]).requires_grad_(True)
                 mix_a = (alpha * self.demo_act[di] + (1 - alpha) * g_act[gi]).requires_grad_(True)
-                out = self.net(mix_o, mix_a)
+                out = self.net.lean(mix_o, mix_a)
                 grads = torch.autograd.grad(out.sum(), [mix_o, mix_a], create_graph=True)
                 norm2 = sum((g**2).sum(-1) for g in grads)
                 loss = loss + cfg.grad_penalty * norm2.mean()
@@ -138,7 +147,7 @@ class DiscriminatorTrainer:
             loss.backward()
             self.opt.step()
             losses.append(loss.item())
-            accs.append(float(((logits > 0) == (labels > 0.5)).float().mean()))
+            accs.append(float(((logits > 0) == truth).float().mean()))
         self.last_stats = {"disc_loss": float(np.mean(losses)), "disc_acc": float(np.mean(accs))}
         return self.last_stats
 
@@ -165,11 +174,12 @@ class DiscriminatorTrainer:
     @torch.no_grad()
     def probability(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """D(s, a): the probability that each pair is demonstrated."""
-        logit = self.net(torch.as_tensor(obs, dtype=torch.float32).reshape(-1, OBS_DIM), one_hot(actions))
-        return torch.sigmoid(logit).numpy()
+        return torch.sigmoid(self._logit(obs, actions)).numpy()
 
     @torch.no_grad()
     def reward(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """The generator's reward ``-log(1 - D(s, a)) = softplus(logit)`` (see the module docstring)."""
-        logit = self.net(torch.as_tensor(obs, dtype=torch.float32).reshape(-1, OBS_DIM), one_hot(actions))
-        return nn.functional.softplus(logit).numpy().astype(np.float32)
+        return nn.functional.softplus(self._logit(obs, actions)).numpy().astype(np.float32)
+
+    def _logit(self, obs: np.ndarray, actions: np.ndarray) -> torch.Tensor:
+        return self.net.lean(torch.as_tensor(obs, dtype=torch.float32).reshape(-1, OBS_DIM), one_hot(actions))

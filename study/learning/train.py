@@ -35,6 +35,7 @@ from study.learning.env import make_vec_env, opponent_factory
 from study.learning.evaluate import EvalConfig
 from study.learning.human_reward import HumanReward
 from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
+from study.learning.vec import LeanPolicy, NumpyActor
 
 __all__ = [
     "TrainResult",
@@ -105,7 +106,7 @@ def behaviour_clone(
     gen = torch.Generator().manual_seed(seed)
     o = torch.as_tensor(obs, dtype=torch.float32)
     a = torch.as_tensor(actions, dtype=torch.long)
-    opt = torch.optim.Adam(policy.parameters(), lr=lr)
+    opt = torch.optim.Adam(policy.parameters(), lr=lr, foreach=True)  # foreach: the per-tensor loop's numbers
     policy.set_training_mode(True)
     for _ in range(epochs):
         perm = torch.randperm(len(o), generator=gen)
@@ -124,7 +125,8 @@ class _CurveCallback(BaseCallback):
     def __init__(self, result: TrainResult, progress: object | None) -> None:
         super().__init__()
         self.result, self.progress = result, progress
-        self.next_eval = result.config.eval_every
+        self.every = result.config.eval_interval()
+        self.next_eval = self.every
 
     def _on_step(self) -> bool:
         for info in self.locals["infos"]:
@@ -132,8 +134,8 @@ class _CurveCallback(BaseCallback):
                 self.result.curve.append((int(self.num_timesteps), float(info["episode"]["r"])))
         if self.progress is not None:
             self.progress.update(self.training_env.num_envs)
-        if self.result.config.eval_every and self.num_timesteps >= self.next_eval:
-            self.next_eval += self.result.config.eval_every
+        if self.every and self.num_timesteps >= self.next_eval:
+            self.next_eval += self.every
             self.result.evals.append(
                 {"step": int(self.num_timesteps), **quick_eval(self.model, self.result.config)}
             )
@@ -145,13 +147,15 @@ def quick_eval(model: PPO, config: TrainConfig) -> dict:
 
     Rounds run to the test rounds' frame cap (``EvalConfig``), not the training episodes' shorter
     one: good players' 5-point rounds outlast a training episode, and a capped round is no score.
+    The policy plays through ``vec.NumpyActor``: SB3's actions, faster.
     """
     cap = max(config.env.max_frames, EvalConfig().max_frames)
     scores = []
+    actor = NumpyActor(model)
     for r in range(config.eval_rounds):
         opp = opponent_factory(config.env.opponents[0], config.env, seed=10_000 + r)
         traj = play_match(
-            PolicyActor(model, config.env.frame_skip, serve=config.env.serve, seed=r),
+            PolicyActor(actor, config.env.frame_skip, serve=config.env.serve, seed=r),
             opp,
             config=MatchConfig(points=config.env.points, seed=10_000 + r, max_frames=cap),
         )
@@ -183,7 +187,14 @@ def train(
         demo_pairs = decision_observations(demos, config.env.frame_skip)
         # Serving is learned apart from steering: the demonstrator's own serve delays.
         config = dataclasses.replace(config, env=dataclasses.replace(config.env, serve=serve_timing(demos)))
-    venv = make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, subproc=config.subproc)
+    venv = make_vec_env(
+        config.env,
+        n_envs=config.n_envs,
+        seed=config.seed,
+        subproc=config.subproc,
+        workers=config.workers,
+        local=config.local_envs,
+    )
     try:  # the env's worker processes end however training ends
         result = _train_on(venv, config, demo_pairs, feedback, progress, list(callbacks or []))
         result.human_reward_rule = rule
@@ -291,7 +302,7 @@ def build_trainer(
         venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=config.ppo.gamma)
     p = config.ppo
     model = PPO(
-        "MlpPolicy",
+        LeanPolicy,  # SB3's MlpPolicy with a lean rollout forward: the same numbers (vec.LeanPolicy)
         venv,
         learning_rate=p.learning_rate,
         n_steps=p.n_steps,
@@ -301,11 +312,14 @@ def build_trainer(
         gae_lambda=p.gae_lambda,
         clip_range=p.clip_range,
         ent_coef=p.ent_coef,
-        policy_kwargs={"net_arch": list(p.net_arch)},
+        # SB3's own Adam settings (eps 1e-5), stepped with foreach kernels: the same numbers, less overhead
+        policy_kwargs={"net_arch": list(p.net_arch), "optimizer_kwargs": {"eps": 1e-5, "foreach": True}},
         seed=config.seed,
         device="cpu",
         verbose=0,
     )
+    if config.numpy_rollouts:
+        model.policy.numpy_rollouts(config.seed)
     result = TrainResult(model=model, config=config)
     if config.init is not None:
         start_from(model, config)

@@ -98,7 +98,7 @@ def sessions(conn: Connection) -> pd.DataFrame:
     """
     df = _frame(
         conn,
-        "SELECT s.participant, s.id AS session_id, s.condition_order AS \"order\", s.status, s.simulated, "
+        'SELECT s.participant, s.id AS session_id, s.condition_order AS "order", s.status, s.simulated, '
         "s.seed, "
         "s.protocol_id, p.name AS protocol, s.created_at, s.updated_at, s.finished_at "
         "FROM sessions s LEFT JOIN protocols p ON p.id = s.protocol_id ORDER BY s.id",

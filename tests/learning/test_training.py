@@ -228,3 +228,10 @@ def test_one_name_for_an_in_memory_policy_player():
     import study.learning.train as train_module
 
     assert not hasattr(train_module, "ModelPlayer")  # use study.game.players.PolicyActor
+
+
+def test_periodic_evaluations_are_ten_a_run_at_most_every_10000_steps():
+    assert TrainConfig(steps=300_000).eval_interval() == 30_000
+    assert TrainConfig(steps=20_000).eval_interval() == 10_000
+    assert TrainConfig(steps=300_000, eval_every=5_000).eval_interval() == 5_000
+    assert TrainConfig(steps=300_000, eval_every=0).eval_interval() == 0
