@@ -3,7 +3,10 @@ station that loses the server pauses its session in one line and goes on once th
 
 from __future__ import annotations
 
+import signal
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -16,7 +19,7 @@ from study.store import read
 from study.store.db import StoreError, open_db
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "session"))
-from session_helpers import write_protocol  # noqa: E402
+from session_helpers import ROOT, write_protocol  # noqa: E402
 
 
 def _haru(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
@@ -120,3 +123,134 @@ def test_a_station_role_writes_a_session_but_cannot_delete_or_change_the_schema(
     station.close()
     postgres_server.drop(pg_url)
     postgres_server.admin("DROP ROLE station1")
+
+
+# A station on the server, in its own process (paced_station.py), killed or cut off mid-round.
+STATION = str(Path(__file__).with_name("paced_station.py"))
+HARU = str(Path(sys.executable).with_name("haru"))
+SEED = 1  # its paced round lasts about 17 s (1002 frames): every kill and loss below falls inside it
+MAX_LOST = 60  # one second of play at 60 fps (the recorder hands frames over every 0.5 s)
+
+
+def _station(url: str, protocol: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, STATION, url, str(protocol), str(SEED)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
+
+
+def _until(child: subprocess.Popen, lines: list[str], want: str) -> None:
+    """Read the station's lines into ``lines`` until one is ``want``."""
+    while True:
+        line = child.stdout.readline()
+        assert line, f"the station ended before {want!r}: {child.communicate()[1][-3000:]}"
+        lines.append(line.strip())
+        if lines[-1] == want:
+            return
+
+
+def _acknowledged(lines: list[str]) -> dict[tuple[str, str], int]:
+    return {(w[1], w[2]): int(w[3]) for w in (x.split() for x in lines) if w[0] == "A"}
+
+
+def _handed(lines: list[str]) -> int:
+    """Frames of the (last) paced round handed to the recorder."""
+    start = max(i for i, x in enumerate(lines) if x.startswith("P "))
+    return sum(x.startswith("F ") for x in lines[start:])
+
+
+def _frames(conn, round_id: int) -> list[int]:
+    rows = conn.execute("SELECT idx FROM frames WHERE round_id = ? ORDER BY idx", (round_id,))
+    return [int(r[0]) for r in rows]
+
+
+def _stamps(conn, sid: int) -> dict:
+    """When each step and answer was stored: an answer asked again, or a step done twice, moves it."""
+    steps = conn.execute("SELECT step, seq, done_at FROM session_steps WHERE session_id = ?", (sid,))
+    answers = conn.execute(
+        "SELECT condition, item, value, answered_at FROM answers WHERE session_id = ?", (sid,)
+    )
+    return {**{r[0]: tuple(r[1:]) for r in steps}, **{(r[0], r[1]): tuple(r[2:]) for r in answers}}
+
+
+def _resume_completes(url: str, protocol_path: Path, sid: int, kept: dict, cut: dict[int, int]) -> None:
+    """``haru session resume`` completes the session: every step once, what was stored before unchanged.
+
+    ``kept``: the stamps stored before (none may change); ``cut``: frames stored per cut round.
+    """
+    resumed = subprocess.run([HARU, "session", "resume", "SIM01", "--db", url], capture_output=True,
+                             text=True, timeout=120, cwd=ROOT)  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
+    from study.session.manager import plan
+
+    protocol = load_protocol(protocol_path)
+    conn = open_db(url)
+    session = read.session_for(conn, "SIM01")
+    assert session["status"] == "complete"
+    steps = read.session_steps(conn, sid)
+    expected = [s.key for s in plan(protocol, session["order"])]
+    assert steps[0].startswith("registered:slot=") and steps[1:] == expected  # each once, in order
+    person = SimulatedParticipant(protocol, session["seed"])
+    want = {
+        (c, item.id): person.answer(protocol.instrument, c, item.id)
+        for c in session["order"]
+        for section in protocol.instrument.sections
+        for item in section.items
+    }
+    assert read.answers_for(conn, sid) == want
+    after = _stamps(conn, sid)
+    assert {k: after[k] for k in kept} == kept  # no answer asked again, no step done again
+    table = read.rounds(conn)
+    assert sorted(table[table["status"] == "complete"]["condition"]) == sorted(session["order"])
+    interrupted = table[table["status"] == "interrupted"]
+    assert sorted(interrupted["round_id"]) == sorted(cut)
+    assert set(table["status"]) <= {"complete", "interrupted"}
+    for round_id, frames in zip(table["round_id"], table["frames"], strict=True):
+        stored = _frames(conn, int(round_id))
+        assert stored == list(range(len(stored))) == list(range(int(frames)))
+        if int(round_id) in cut:
+            assert len(stored) == cut[int(round_id)], "a cut round's saved frames changed"
+    conn.close()
+
+
+def test_a_station_killed_mid_round_loses_under_a_second_and_its_session_resumes_complete(pg_url, tmp_path):
+    import random
+
+    rng = random.Random()  # a fresh moment every run: the bound must hold at any moment
+    protocol = write_protocol(tmp_path)
+    conn = open_db(pg_url)
+    cut: dict[int, int] = {}
+    lost_per_kill, kept = [], {}
+    for kill in range(3):  # the first station registers SIM01, the next ones reopen its session
+        child = _station(pg_url, protocol)
+        lines: list[str] = []
+        try:
+            _until(child, lines, "F 0")  # the second condition's round, in real time, after the answers
+            time.sleep(rng.uniform(0.3, 3.0))
+        finally:
+            child.send_signal(signal.SIGKILL)
+            rest, err = child.communicate(timeout=30)
+        assert child.returncode == -signal.SIGKILL, err
+        lines += rest.splitlines()
+        assert not any(x.startswith("E ") for x in lines), "the round ended before the kill"
+        sid = read.session_for(conn, "SIM01")["id"]
+        running = [int(r[0]) for r in conn.execute("SELECT id FROM rounds WHERE status = 'running'")]
+        assert len(running) == 1, running  # the dead station's round (the earlier ones are recovered)
+        stored = _frames(conn, running[0])
+        assert stored == list(range(len(stored))), "frames must be a gap-free, duplicate-free prefix"
+        lost = _handed(lines) - len(stored)
+        assert 0 <= lost <= MAX_LOST, f"kill {kill} lost {lost} frames"
+        lost_per_kill.append(lost)
+        cut[running[0]] = len(stored)
+        answers = read.answers_for(conn, sid)
+        assert all(answers.get(k) == v for k, v in _acknowledged(lines).items()), "an acknowledged answer"
+        if kill == 0:
+            kept = _stamps(conn, sid)
+        else:
+            assert _stamps(conn, sid) == kept  # the reopened session asked and stored nothing again
+    conn.close()
+    print(f"frames lost per kill on PostgreSQL: {lost_per_kill}")
+    _resume_completes(pg_url, protocol, sid, kept, cut)
