@@ -254,3 +254,56 @@ def test_a_station_killed_mid_round_loses_under_a_second_and_its_session_resumes
     conn.close()
     print(f"frames lost per kill on PostgreSQL: {lost_per_kill}")
     _resume_completes(pg_url, protocol, sid, kept, cut)
+
+
+@pytest.mark.parametrize("loss", ["terminated", "server stopped"])
+def test_a_connection_lost_mid_round_pauses_in_one_line_and_the_session_completes_once_back(
+    postgres_server, pg_url, tmp_path, loss
+):
+    protocol = write_protocol(tmp_path)
+    conn = open_db(pg_url)
+    child = _station(pg_url, protocol)
+    lines: list[str] = []
+    stopped = False
+    try:
+        _until(child, lines, "F 120")  # two seconds into the real-time round, frames committed
+        round_id = int(conn.execute("SELECT id FROM rounds WHERE status = 'running'").fetchone()[0])
+        saved = len(_frames(conn, round_id))  # committed before the loss: none of it may be lost
+        handed = _handed(lines)
+        if loss == "terminated":  # the server stays up; the station's connections are cut
+            gone = conn.execute(
+                "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = current_database() "
+                "AND application_name = 'haru-study' AND pid <> pg_backend_pid()"
+            ).fetchall()
+            assert len(gone) == 2, gone  # the session's connection and its round writer's
+        else:
+            postgres_server.stop()
+            stopped = True
+        out, err = child.communicate(timeout=60)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.communicate()
+        if stopped:
+            postgres_server.start()
+    lines += out.splitlines()
+    assert child.returncode == 3, err
+    assert [x.split()[2] for x in lines if x.startswith("E ")] == ["interrupted"], "ended before the loss"
+    assert err.count("\n") == 1 and err.startswith("haru: paused: "), err
+    assert "the PostgreSQL server cannot be reached" in err, err
+    assert "SIM01's session is paused at round 1 of 1 with" in err and "nothing acknowledged was lost" in err
+    assert err.rstrip().endswith(f"continue it with: haru session resume SIM01 --db {pg_url}"), err
+    assert 0 <= handed - saved <= MAX_LOST, f"{handed - saved} frames were not yet committed"
+    # A new connection: the server closed this one while it was idle, and its next statement would
+    # fail once (then open it again), as the station's own connections did.
+    conn.close()
+    conn = open_db(pg_url)
+    sid = read.session_for(conn, "SIM01")["id"]
+    stored = _frames(conn, round_id)
+    assert stored == list(range(len(stored))) and len(stored) >= saved, (saved, len(stored))
+    answers = read.answers_for(conn, sid)
+    acknowledged = _acknowledged(lines)
+    assert acknowledged and all(answers.get(k) == v for k, v in acknowledged.items())
+    kept = _stamps(conn, sid)
+    conn.close()
+    _resume_completes(pg_url, protocol, sid, kept, {round_id: len(stored)})
