@@ -181,28 +181,37 @@ def _wait_nodes(address: str, count: int, seconds: float) -> None:
         ray.shutdown()
 
 
+def _s1_tables(address: str, out: Path, workers: str) -> tuple[list[str], dict]:
+    """``scores.csv`` and ``curves.csv`` of player S1's two runs on the cluster, and the summary."""
+    run = _cli(
+        "experiment",
+        "preliminary",
+        *TINY,
+        "--players",
+        "S1",
+        "--out",
+        str(out),
+        "--address",
+        address,
+        "--workers",
+        workers,
+    )
+    assert run.exit_code == 0, (run.output, run.exception)
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["status"] for r in summary["runs"].values()] == ["done", "done"]
+    return [(out / name).read_text() for name in ("scores.csv", "curves.csv")], summary
+
+
+@pytest.fixture(scope="module")
+def s1_tables(cluster, tmp_path_factory) -> tuple[list[str], dict]:
+    """S1's tables of an uninterrupted ``--workers 2`` batch (made once: two tests compare with them)."""
+    return _s1_tables(cluster["address"], tmp_path_factory.mktemp("s1") / "w2", "2")
+
+
 @NEEDS_RAY
-def test_same_tables_whatever_the_workers_and_both_nodes_used(cluster, tmp_path, monkeypatch):
-    tables = {}
-    for workers in ("1", "2"):
-        out = tmp_path / f"w{workers}"
-        run = _cli(
-            "experiment",
-            "preliminary",
-            *TINY,
-            "--players",
-            "S1",
-            "--out",
-            str(out),
-            "--address",
-            cluster["address"],
-            "--workers",
-            workers,
-        )
-        assert run.exit_code == 0, (run.output, run.exception)
-        tables[workers] = [(out / name).read_text() for name in ("scores.csv", "curves.csv")]
-        summary = json.loads((out / "summary.json").read_text())
-        assert [r["status"] for r in summary["runs"].values()] == ["done", "done"]
+def test_same_tables_whatever_the_workers_and_both_nodes_used(cluster, s1_tables, tmp_path, monkeypatch):
+    tables = {"1": _s1_tables(cluster["address"], tmp_path / "w1", "1")[0]}
+    tables["2"], summary = s1_tables
     assert tables["1"] == tables["2"]
     assert len(tables["2"][1].splitlines()) > 1  # it trained: curve points came back
     nodes = {r["node"] for r in summary["runs"].values()}
@@ -372,3 +381,55 @@ def _task_running(mark: str) -> bool:
         except OSError:
             continue
     return False
+
+
+@NEEDS_RAY
+def test_a_batch_stopped_by_ctrl_c_resumes_to_the_same_tables(s1_tables, tmp_path):
+    # One run at a time: once the first run's record is written the second is surely in flight.
+    out = tmp_path / "out"
+    mark = MARK + "-resume"
+    env = _env(tmp_path, mark)
+    argv = [sys.executable, "-m", "study.cli", "experiment", "preliminary", *TINY, "--players", "S1",
+            "--out", str(out), "--workers", "1"]  # fmt: skip
+    proc = subprocess.Popen(
+        argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True
+    )
+    try:
+        deadline = time.monotonic() + 300
+        while not _records(out) and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+        while not _task_running(mark) and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)  # the second run's task starts
+        assert proc.poll() is None, proc.communicate()[0]  # and is not done yet
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C sends: the whole foreground group
+        output = proc.communicate(timeout=120)[0].decode(errors="replace")
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode != 0, output
+    assert _wait_gone(30, mark) == [], f"Ray processes left running after Ctrl-C: {output[-2000:]}"
+    assert not (out / "summary.json").exists()
+    kept = _records(out)
+    assert len(kept) == 1, kept
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()}
+
+    resumed = subprocess.run([*argv, "--resume"], env=env, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    assert "resume: 1 of 2 runs kept" in resumed.stdout
+    assert _wait_gone(30, mark) == []
+    summary = json.loads((out / "summary.json").read_text())
+    assert sorted(r["status"] for r in summary["runs"].values()) == ["done", "kept"]
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir() if p.name in stamps} == stamps
+    assert [(out / name).read_text() for name in ("scores.csv", "curves.csv")] == s1_tables[0]
+
+
+def _records(out: Path) -> list[str]:
+    """The runs whose record in ``out/runs`` is complete (it parses)."""
+    done = []
+    for record in sorted((out / "runs").glob("*.json")) if (out / "runs").exists() else ():
+        try:
+            json.loads(record.read_text())
+        except ValueError:
+            continue
+        done.append(record.stem)
+    return done
