@@ -123,9 +123,8 @@ class PgServer:
         self._start(check=True)
 
     def _start(self, *, check: bool) -> bool:
-        options = (
-            f"-p {self.port} -k {self.root} -c listen_addresses=127.0.0.1 -c max_connections=60"
-            + ("" if self.fsync else " -c fsync=off -c full_page_writes=off")
+        options = f"-p {self.port} -k {self.root} -c listen_addresses=127.0.0.1 -c max_connections=60" + (
+            "" if self.fsync else " -c fsync=off -c full_page_writes=off"
         )
         return self._run(str(self.bindir / "pg_ctl"), "-D", str(self.data), "-l", str(self.root / "log"),
                          "-w", "-o", options, "start", check=check)  # fmt: skip

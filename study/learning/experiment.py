@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -308,7 +309,10 @@ def run_preliminary(
         run = dict(outcome.value)
         unpack_model(out / "models" / f"{outcome.key}.zip", run.pop("model"), run.pop("sidecar"))
         run.update(config=stored, node=outcome.node, seconds=round(outcome.seconds, 1))
-        (out / "runs" / f"{outcome.key}.json").write_text(json.dumps(run) + "\n")
+        record = out / "runs" / f"{outcome.key}.json"
+        partial = record.with_suffix(".json.partial")  # a record appears whole or not at all (Ctrl-C)
+        partial.write_text(json.dumps(run) + "\n")
+        os.replace(partial, record)
         runs[outcome.key] = run
         status[outcome.key] = {"status": "done", "node": outcome.node, "seconds": run["seconds"]}
         _write_tables(config, out, runs)
