@@ -268,6 +268,14 @@ class Connection:
             try:
                 return conn.execute(sql(statement), tuple(params))
             except psycopg.Error as exc:
+                if not (self.broken and not self._depth and _changes_nothing(statement)):
+                    raise ServerError(explain(exc, self.shown, "cannot use").args[0], exc) from exc
+            # The server dropped this idle connection (a restart, a terminated backend): a statement
+            # that changes nothing by itself is sent once more on a new connection.
+            conn = self._ready()
+            try:
+                return conn.execute(sql(statement), tuple(params))
+            except psycopg.Error as exc:
                 raise ServerError(explain(exc, self.shown, "cannot use").args[0], exc) from exc
 
     def executemany(self, statement: str, rows: Any) -> Any:
@@ -293,6 +301,14 @@ class Connection:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+_SAFE_AGAIN = ("BEGIN", "SELECT", "SHOW", "SET")
+
+
+def _changes_nothing(statement: str) -> bool:
+    """Whether sending ``statement`` twice is harmless: it opens a transaction or only reads."""
+    return statement.lstrip().split(None, 1)[0].upper() in _SAFE_AGAIN if statement.strip() else False
 
 
 def _one_line(exc: BaseException) -> str:

@@ -176,6 +176,14 @@ def _stamps(conn, sid: int) -> dict:
     return {**{r[0]: tuple(r[1:]) for r in steps}, **{(r[0], r[1]): tuple(r[2:]) for r in answers}}
 
 
+def read_sid(url: str) -> int:
+    conn = open_db(url)
+    try:
+        return int(read.session_for(conn, "SIM01")["id"])
+    finally:
+        conn.close()
+
+
 def _resume_completes(url: str, protocol_path: Path, sid: int, kept: dict, cut: dict[int, int]) -> None:
     """``haru session resume`` completes the session: every step once, what was stored before unchanged.
 
@@ -256,9 +264,8 @@ def test_a_station_killed_mid_round_loses_under_a_second_and_its_session_resumes
     _resume_completes(pg_url, protocol, sid, kept, cut)
 
 
-@pytest.mark.parametrize("loss", ["terminated", "server stopped"])
-def test_a_connection_lost_mid_round_pauses_in_one_line_and_the_session_completes_once_back(
-    postgres_server, pg_url, tmp_path, loss
+def test_a_server_lost_mid_round_pauses_in_one_line_and_the_session_completes_once_back(
+    postgres_server, pg_url, tmp_path
 ):
     protocol = write_protocol(tmp_path)
     conn = open_db(pg_url)
@@ -270,15 +277,8 @@ def test_a_connection_lost_mid_round_pauses_in_one_line_and_the_session_complete
         round_id = int(conn.execute("SELECT id FROM rounds WHERE status = 'running'").fetchone()[0])
         saved = len(_frames(conn, round_id))  # committed before the loss: none of it may be lost
         handed = _handed(lines)
-        if loss == "terminated":  # the server stays up; the station's connections are cut
-            gone = conn.execute(
-                "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = current_database() "
-                "AND application_name = 'haru-study' AND pid <> pg_backend_pid()"
-            ).fetchall()
-            assert len(gone) == 2, gone  # the session's connection and its round writer's
-        else:
-            postgres_server.stop()
-            stopped = True
+        postgres_server.stop()
+        stopped = True
         out, err = child.communicate(timeout=60)
     finally:
         if child.poll() is None:
@@ -294,9 +294,7 @@ def test_a_connection_lost_mid_round_pauses_in_one_line_and_the_session_complete
     assert "SIM01's session is paused at round 1 of 1 with" in err and "nothing acknowledged was lost" in err
     assert err.rstrip().endswith(f"continue it with: haru session resume SIM01 --db {pg_url}"), err
     assert 0 <= handed - saved <= MAX_LOST, f"{handed - saved} frames were not yet committed"
-    # A new connection: the server closed this one while it was idle, and its next statement would
-    # fail once (then open it again), as the station's own connections did.
-    conn.close()
+    conn.close()  # dropped by the restart while idle; a new one to be plain about it
     conn = open_db(pg_url)
     sid = read.session_for(conn, "SIM01")["id"]
     stored = _frames(conn, round_id)
@@ -307,3 +305,47 @@ def test_a_connection_lost_mid_round_pauses_in_one_line_and_the_session_complete
     kept = _stamps(conn, sid)
     conn.close()
     _resume_completes(pg_url, protocol, sid, kept, {round_id: len(stored)})
+
+
+def test_connections_cut_mid_round_are_opened_again_and_the_round_goes_on(postgres_server, pg_url, tmp_path):
+    """The server stays up and ends the station's connections (``pg_terminate_backend``), as a
+    restart of a pooler or an administrator would: the next statement, which changes nothing by
+    itself (``BEGIN``), is sent again on a new connection, so the round and the session go on
+    with every frame once. Only a loss inside a transaction pauses (the test above)."""
+    protocol = write_protocol(tmp_path)
+    conn = open_db(pg_url)
+    child = _station(pg_url, protocol)
+    lines: list[str] = []
+    try:
+        _until(child, lines, "F 120")  # two seconds into the real-time round, frames committed
+        round_id = int(conn.execute("SELECT id FROM rounds WHERE status = 'running'").fetchone()[0])
+        gone = conn.execute(
+            "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = current_database() "
+            "AND application_name = 'haru-study' AND pid <> pg_backend_pid()"
+        ).fetchall()
+        assert len(gone) == 2, gone  # the session's connection and its round writer's
+        out, err = child.communicate(timeout=90)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.communicate()
+    lines += out.splitlines()
+    if child.returncode == 3:  # rare: the cut came inside a flush's transaction (ms of each 0.5 s)
+        assert err.count("\n") == 1 and err.startswith("haru: paused: "), err
+        stored = _frames(conn, round_id)
+        assert stored == list(range(len(stored))) and _handed(lines) - len(stored) <= MAX_LOST
+        kept = _stamps(conn, read.session_for(conn, "SIM01")["id"])
+        conn.close()
+        _resume_completes(pg_url, protocol, read_sid(pg_url), kept, {round_id: len(stored)})
+        return
+    assert child.returncode == 0, err
+    assert [x.split()[2] for x in lines if x.startswith("E ")] == ["complete"], lines[-5:]
+    sid = read.session_for(conn, "SIM01")["id"]
+    assert read.session_for(conn, "SIM01")["status"] == "complete"
+    assert _frames(conn, round_id) == list(range(_handed(lines)))  # every handed frame, once
+    answers = read.answers_for(conn, sid)
+    acknowledged = _acknowledged(lines)
+    assert acknowledged and all(answers.get(k) == v for k, v in acknowledged.items())
+    steps = read.session_steps(conn, sid)
+    assert len(steps) == len(set(steps))  # no step twice
+    conn.close()
