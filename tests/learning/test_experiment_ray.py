@@ -18,6 +18,7 @@ import subprocess
 import sys
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -354,14 +355,21 @@ def test_ctrl_c_stops_the_workers_and_leaves_nothing_running(tmp_path):
         "--workers",
         "2",
     ]
+    _ctrl_c(argv, env, mark, lambda: _task_running(mark))
+    assert not (out / "summary.json").exists()
+
+
+def _ctrl_c(argv: list[str], env: dict, mark: str, ready: Callable[[], bool]) -> None:
+    """Run ``argv``, send Ctrl-C's SIGINT to its process group once ``ready()``, and check that it
+    failed and left no Ray process of ``mark`` behind."""
     proc = subprocess.Popen(
         argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True
     )
     try:
         deadline = time.monotonic() + 300
-        while not _task_running(mark) and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.5)
-        assert proc.poll() is None, proc.communicate()[0]
+        while not ready() and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+        assert proc.poll() is None, proc.communicate()[0]  # still running when interrupted
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C sends: the whole foreground group
         output = proc.communicate(timeout=120)[0].decode(errors="replace")
     finally:
@@ -369,7 +377,6 @@ def test_ctrl_c_stops_the_workers_and_leaves_nothing_running(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode != 0, output
     assert _wait_gone(30, mark) == [], f"Ray processes left running after Ctrl-C: {output[-2000:]}"
-    assert not (out / "summary.json").exists()
 
 
 def _task_running(mark: str) -> bool:
@@ -391,23 +398,8 @@ def test_a_batch_stopped_by_ctrl_c_resumes_to_the_same_tables(s1_tables, tmp_pat
     env = _env(tmp_path, mark)
     argv = [sys.executable, "-m", "study.cli", "experiment", "preliminary", *TINY, "--players", "S1",
             "--out", str(out), "--workers", "1"]  # fmt: skip
-    proc = subprocess.Popen(
-        argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True
-    )
-    try:
-        deadline = time.monotonic() + 300
-        while not _records(out) and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.2)
-        while not _task_running(mark) and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.2)  # the second run's task starts
-        assert proc.poll() is None, proc.communicate()[0]  # and is not done yet
-        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C sends: the whole foreground group
-        output = proc.communicate(timeout=120)[0].decode(errors="replace")
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode != 0, output
-    assert _wait_gone(30, mark) == [], f"Ray processes left running after Ctrl-C: {output[-2000:]}"
+    # Ready once the first run's record is written and the second run's task is in flight.
+    _ctrl_c(argv, env, mark, lambda: bool(_records(out)) and _task_running(mark))
     assert not (out / "summary.json").exists()
     kept = _records(out)
     assert len(kept) == 1, kept
