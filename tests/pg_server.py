@@ -69,7 +69,12 @@ class PgServer:
             except KeyError:
                 pytest.fail("tests run as root need the 'postgres' user (apt-get install postgresql)")
             os.chown(self.root, owner.pw_uid, owner.pw_gid)
-            self._prefix = ["runuser", "-u", "postgres", "--"]
+            runuser = shutil.which("runuser") or next(
+                (p for p in ("/usr/sbin/runuser", "/sbin/runuser") if os.path.exists(p)), None
+            )  # sbin folders are often off a CI's PATH
+            if runuser is None:
+                pytest.fail("tests run as root need runuser (util-linux) to start the server as 'postgres'")
+            self._prefix = [runuser, "-u", "postgres", "--"]
         self._count = 0
         self.pgpass = self.root / "pgpass"
         try:
