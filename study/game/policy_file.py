@@ -29,6 +29,7 @@ from study.game.players import ModelFileError
 from study.game.pong import OBS_DIM
 
 __all__ = [
+    "actor_decision",
     "load_policy",
     "LoadedPolicy",
     "PolicyFileError",
@@ -42,6 +43,18 @@ ACTION_SPACE = gym.spaces.Discrete(4)
 WEIGHTS_MEMBER = "policy.pth"
 FIX = "retrain it with 'haru train' or restore it from its source"
 TIE = 1e-4  # logits closer than this: SB3 decides (float32 sums in another order could swap them)
+
+
+def actor_decision(layers: list[tuple[np.ndarray, np.ndarray]], obs: np.ndarray) -> np.int64 | None:
+    """The deterministic action of a tanh MLP actor given as numpy ``(weight.T, bias)`` layers, the
+    last one the action head; None where the two best logits lie within ``TIE`` (SB3 decides)."""
+    h = obs
+    for w, b in layers[:-1]:
+        h = np.tanh(h @ w + b)
+    w, b = layers[-1]
+    logits = h @ w + b
+    top2 = np.partition(logits, -2)[-2:]
+    return None if top2[1] - top2[0] < TIE else np.int64(logits.argmax())
 
 
 class LoadedPolicy(ActorCriticPolicy):
@@ -60,15 +73,10 @@ class LoadedPolicy(ActorCriticPolicy):
         obs = np.asarray(observation, np.float32)
         if not deterministic or self._layers is None or obs.ndim != 1:
             return super().predict(observation, state, episode_start, deterministic)
-        h = obs
-        for w, b in self._layers[:-1]:
-            h = np.tanh(h @ w + b)
-        w, b = self._layers[-1]
-        logits = h @ w + b
-        top2 = np.partition(logits, -2)[-2:]
-        if top2[1] - top2[0] < TIE:
+        action = actor_decision(self._layers, obs)
+        if action is None:
             return super().predict(observation, state, episode_start, deterministic)
-        return np.int64(logits.argmax()), None
+        return action, None
 
 
 class PolicyFileError(ModelFileError):

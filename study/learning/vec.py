@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper
 from torch import nn
 from torch.distributions import Categorical
 
-from study.game.policy_file import TIE
+from study.game.policy_file import actor_decision
 
 __all__ = ["WorkerVecEnv", "LeanDummyVecEnv", "LeanPolicy", "NumpyActor", "lean_forward", "split"]
 
@@ -419,12 +419,7 @@ class NumpyActor:
         obs = np.asarray(observation, np.float32)
         if not deterministic or self.layers is None or obs.ndim != 1:
             return self.model.predict(observation, state, episode_start, deterministic)
-        h = obs
-        for w, b in self.layers[:-1]:
-            h = np.tanh(h @ w + b)
-        w, b = self.layers[-1]
-        logits = h @ w + b
-        top2 = np.partition(logits, -2)[-2:]
-        if top2[1] - top2[0] < TIE:
+        action = actor_decision(self.layers, obs)
+        if action is None:
             return self.model.predict(observation, state, episode_start, deterministic)
-        return np.int64(logits.argmax()), None
+        return action, None
