@@ -53,6 +53,8 @@ __all__ = [
     "ExperimentConfig",
     "run_preliminary",
     "run_one",
+    "demonstrations",
+    "train_config",
     "run_key",
     "resolve_players",
     "paired_test",
@@ -169,18 +171,11 @@ def paired_test(gailhf: list[float], gail: list[float]) -> dict:
     return out
 
 
-def run_one(config: ExperimentConfig, name: str, method: str, seed: int, one_core: bool = False) -> dict:
-    """One (player, method, seed) run: demonstrations, training, evaluation; its results as plain data.
-
-    Writes nothing: the model comes back as bytes (``model``, ``sidecar``), so a worker on
-    any node can run it. ``one_core`` trains in this process (a worker's one core).
-    """
-    from study.learning.distributed import pack_model
-    from study.learning.train import train
-
+def demonstrations(config: ExperimentConfig, name: str) -> list:
+    """Player ``name``'s recorded demonstration rounds (the same for every method and seed)."""
     players = resolve_players(config.players)
     player = players[name]
-    trajs = record_demonstrations(
+    return record_demonstrations(
         player.strategy,
         rounds=config.demo_rounds,
         seed=1 + list(players).index(name),
@@ -188,8 +183,13 @@ def run_one(config: ExperimentConfig, name: str, method: str, seed: int, one_cor
         points=config.points,
         max_frames=config.max_frames,
     )
-    demos = from_trajectories(trajs, source=f"simulated {name}")
-    tc = TrainConfig(
+
+
+def train_config(
+    config: ExperimentConfig, player: SimPlayer, method: str, seed: int, one_core: bool = False
+) -> TrainConfig:
+    """The training settings of one (player, method, seed) run of the study."""
+    return TrainConfig(
         method=method,
         steps=config.steps,
         seed=seed,
@@ -205,6 +205,21 @@ def run_one(config: ExperimentConfig, name: str, method: str, seed: int, one_cor
         feedback_budget=config.feedback_labels,
         eval_every=0,
     )
+
+
+def run_one(config: ExperimentConfig, name: str, method: str, seed: int, one_core: bool = False) -> dict:
+    """One (player, method, seed) run: demonstrations, training, evaluation; its results as plain data.
+
+    Writes nothing: the model comes back as bytes (``model``, ``sidecar``), so a worker on
+    any node can run it. ``one_core`` trains in this process (a worker's one core).
+    """
+    from study.learning.distributed import pack_model
+    from study.learning.train import train
+
+    player = resolve_players(config.players)[name]
+    trajs = demonstrations(config, name)
+    demos = from_trajectories(trajs, source=f"simulated {name}")
+    tc = train_config(config, player, method, seed, one_core)
     result = train(tc, demos)
     key = run_key(name, method, seed)
     model, sidecar = pack_model(

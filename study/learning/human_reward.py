@@ -53,12 +53,12 @@ class HumanRewardConfig:
 
 
 class HumanRewardNet(nn.Module):
-    """H(s'): predicted human reward of an observation."""
+    """H(s'): predicted human reward of an observation (``inputs`` features wide)."""
 
-    def __init__(self, hidden: int = 32) -> None:
+    def __init__(self, hidden: int = 32, inputs: int = OBS_DIM) -> None:
         super().__init__()
         self.net = nn.Sequential(
-            nn.Linear(OBS_DIM, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, 1)
+            nn.Linear(inputs, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, 1)
         )
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
