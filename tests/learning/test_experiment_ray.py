@@ -363,7 +363,14 @@ def _ctrl_c(argv: list[str], env: dict, mark: str, ready: Callable[[], bool]) ->
     """Run ``argv``, send Ctrl-C's SIGINT to its process group once ``ready()``, and check that it
     failed and left no Ray process of ``mark`` behind."""
     proc = subprocess.Popen(
-        argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True
+        argv,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+        # as in a terminal: a runner that started these tests in the background (bash's ``&``)
+        # passes SIGINT on as ignored, and Python then never raises KeyboardInterrupt
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         deadline = time.monotonic() + 300
