@@ -187,7 +187,8 @@ def test_cli_train_then_evaluate_json(tmp_path, monkeypatch, s1_demos):
 
 @pytest.mark.slow
 def test_experiment_preliminary_quick(tmp_path):
-    run = _cli("experiment", "preliminary", "--quick", "--teacher", "random", "--out", str(tmp_path))
+    """Issue 11's command from a fresh clone (the Ray tests run the random teacher)."""
+    run = _cli("experiment", "preliminary", "--quick", "--teacher", "skill", "--out", str(tmp_path))
     assert run.exit_code == 0, (run.output, run.exception)
     scores = (tmp_path / "scores.csv").read_text().splitlines()
     assert scores[0] == "player,method,round,score"
@@ -196,7 +197,7 @@ def test_experiment_preliminary_quick(tmp_path):
     assert {line.split(",")[0] for line in scores[1:]} == {"S1", "P2"}
     assert (tmp_path / "curves.csv").read_text().startswith("method,strategy,seed,step,episode_reward")
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["simulated"] is True and summary["teacher"] == "random"
+    assert summary["simulated"] is True and summary["teacher"] == "skill"
     assert {"mean_diff", "t", "p", "test"} <= set(summary["gailhf_vs_gail"])
     assert summary["gailhf_vs_gail"]["n_players"] == 2
 
