@@ -13,6 +13,15 @@ step theirs, then collects. With 2 shares on 2 cores there are 2 busy processes,
 one mostly waits, and half the envs pay no pipe round trip (a woken worker on a loaded machine
 can wait a time slice for a core). Without ``local`` every share has its own process.
 
+Steps through shared memory: on this project's 2-core virtual machine a pipe's round trip
+between two processes took some 230 us even with both sides polling it (its system calls are
+slow there), against 4 us for a flag in shared memory; with the other share's step of about
+1 ms at frame skip 4, that and a sleeping side's wake-up added half a step to every step. So a
+step's actions and results go through a shared ``_Mailbox`` (pickled, as on a pipe), with
+semaphores to say whose turn it is; with ``local`` and no more processes than cores, each side
+polls its semaphore for up to ``SPIN_S`` before it sleeps. Other commands still take the pipe.
+What is sent and received is the same, so training is too.
+
 ``LeanPolicy`` is SB3's ``MlpPolicy`` with the per-step forward of ``collect_rollouts`` made
 lean, and ``lean_forward`` runs a small ``Sequential`` without module calls: the same numbers
 bit for bit and the same random draws, in a fraction of the time. ``NumpyActor`` answers a
@@ -22,8 +31,12 @@ training model's deterministic ``predict`` (``train.quick_eval``) in numpy with 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import math
 import multiprocessing as mp
+import os
+import pickle
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -40,7 +53,49 @@ from torch.distributions import Categorical
 
 from study.game.policy_file import actor_decision
 
-__all__ = ["WorkerVecEnv", "LeanDummyVecEnv", "LeanPolicy", "NumpyActor", "lean_forward", "split"]
+__all__ = ["WorkerVecEnv", "LeanDummyVecEnv", "LeanPolicy", "NumpyActor", "lean_forward", "split", "SPIN_S"]
+
+SPIN_S = 0.002  # how long a waiting side polls before it sleeps (see ``spin``)
+_BOX = 1 << 20  # bytes of each shared mailbox; a larger message goes through the pipe
+
+
+class _Mailbox:
+    """One worker's step exchange in shared memory: pickled actions in, pickled results out.
+
+    A semaphore says "your turn" each way (``go`` to the worker, ``done`` back); ``head`` holds
+    the lengths of the message in (-1: a command waits on the pipe) and out (-1: the reply is on
+    the pipe, too large for the box). Semaphores are atomic, so what was written before a
+    ``release`` is seen after the matching ``acquire``.
+    """
+
+    def __init__(self, ctx) -> None:
+        self.go, self.done = ctx.Semaphore(0), ctx.Semaphore(0)
+        self.head = ctx.RawArray(ctypes.c_int64, 2)
+        self.inbox, self.outbox = ctx.RawArray(ctypes.c_char, _BOX), ctx.RawArray(ctypes.c_char, _BOX)
+
+    @staticmethod
+    def put(box, data: bytes) -> int:
+        if len(data) > _BOX:
+            return -1
+        ctypes.memmove(ctypes.addressof(box), data, len(data))
+        return len(data)
+
+    @staticmethod
+    def get(box, n: int):
+        return pickle.loads(ctypes.string_at(ctypes.addressof(box), n))
+
+
+def _wait(sem, spin: float, alive: Callable[[], bool]) -> bool:
+    """Acquire ``sem``: polled for up to ``spin`` seconds, then asleep; False once ``alive()`` is not."""
+    if spin > 0:
+        end = time.perf_counter() + spin
+        while time.perf_counter() < end:
+            if sem.acquire(False):
+                return True
+    while not sem.acquire(timeout=0.5):
+        if not alive():
+            return False
+    return True
 
 
 class LeanDummyVecEnv(DummyVecEnv):
@@ -76,20 +131,29 @@ def split(n_envs: int, workers: int) -> list[range]:
     return [range(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
 
 
-def _serve(remote, parent_remote, fns: CloudpickleWrapper) -> None:
-    """A worker: its envs as one ``DummyVecEnv``, driven by (command, data) messages."""
+def _serve(remote, parent_remote, fns: CloudpickleWrapper, box: _Mailbox, spin: float) -> None:
+    """A worker: its envs as one ``DummyVecEnv``; steps through ``box``, other commands on the pipe."""
     parent_remote.close()
+    parent = os.getppid()
     venv = LeanDummyVecEnv(fns.var)
     try:
         while True:
             try:
+                if not _wait(box.go, spin, lambda: os.getppid() == parent):
+                    break  # the learner is gone
+                if box.head[0] >= 0:
+                    dtype, shape, raw = box.get(box.inbox, int(box.head[0]))  # the actions, as bytes
+                    obs, rewards, dones, infos = venv.step(np.frombuffer(raw, dtype).reshape(shape))
+                    reply = pickle.dumps((obs, rewards, dones, infos, venv.reset_infos), -1)
+                    box.head[1] = box.put(box.outbox, reply)
+                    if box.head[1] < 0:
+                        remote.send_bytes(reply)
+                    box.done.release()
+                    continue
                 cmd, data = remote.recv()
             except (EOFError, KeyboardInterrupt):
                 break
-            if cmd == "step":
-                obs, rewards, dones, infos = venv.step(data)
-                remote.send((obs, rewards, dones, infos, venv.reset_infos))
-            elif cmd == "reset":
+            if cmd == "reset":
                 seeds, options = data
                 venv._seeds, venv._options = list(seeds), list(options)
                 obs = venv.reset()
@@ -112,24 +176,36 @@ def _serve(remote, parent_remote, fns: CloudpickleWrapper) -> None:
 
 class WorkerVecEnv(VecEnv):
     """``len(env_fns)`` envs in ``workers`` shares (``local``: the first in this process, the
-    others in forked processes); the VecEnv API of SB3."""
+    others in forked processes); the VecEnv API of SB3. Steps go through shared memory
+    (``_Mailbox``), other commands through a pipe. ``spin``: seconds each side polls before it
+    sleeps (default ``SPIN_S`` with ``local`` and no more processes than cores, else 0)."""
 
     def __init__(
-        self, env_fns: Sequence[Callable[[], gym.Env]], *, workers: int = 2, local: bool = True
+        self,
+        env_fns: Sequence[Callable[[], gym.Env]],
+        *,
+        workers: int = 2,
+        local: bool = True,
+        spin: float | None = None,
     ) -> None:
         self.shares = split(len(env_fns), workers)
+        if spin is None:
+            spin = SPIN_S if local and workers <= (os.cpu_count() or 1) else 0.0
+        self.spin = spin
         ctx = mp.get_context("fork")
-        self.remotes, self.processes = [], []
+        self.remotes, self.processes, self.boxes = [], [], []
         self.local: LeanDummyVecEnv | None = None
         self._local_actions: np.ndarray | None = None
         for share in self.shares[1:] if local else self.shares:
             remote, work_remote = ctx.Pipe()
             fns = CloudpickleWrapper([env_fns[i] for i in share])
-            proc = ctx.Process(target=_serve, args=(work_remote, remote, fns), daemon=True)
+            box = _Mailbox(ctx)
+            proc = ctx.Process(target=_serve, args=(work_remote, remote, fns, box, spin), daemon=True)
             proc.start()
             work_remote.close()
             self.remotes.append(remote)
             self.processes.append(proc)
+            self.boxes.append(box)
         self.waiting = self.closed = False
         if local:  # after the fork: the workers hold no copy of this process's envs
             try:
@@ -139,11 +215,28 @@ class WorkerVecEnv(VecEnv):
                 raise
             observation_space, action_space = self.local.observation_space, self.local.action_space
         else:
-            self.remotes[0].send(("get_attr", ("observation_space", [0])))
+            self._send(0, ("get_attr", ("observation_space", [0])))
             observation_space = self.remotes[0].recv()[0]
-            self.remotes[0].send(("get_attr", ("action_space", [0])))
+            self._send(0, ("get_attr", ("action_space", [0])))
             action_space = self.remotes[0].recv()[0]
         super().__init__(len(env_fns), observation_space, action_space)
+
+    def _send(self, w: int, message) -> None:
+        """A command other than a step to worker ``w``: on the pipe, with its doorbell rung."""
+        self.boxes[w].head[0] = -1
+        self.remotes[w].send(message)
+        self.boxes[w].go.release()
+
+    def _stepped(self, w: int):
+        """Worker ``w``'s step results, once it has them."""
+        box, proc = self.boxes[w], self.processes[w]
+        if not _wait(box.done, self.spin, proc.is_alive):
+            raise RuntimeError(
+                f"env worker {proc.pid} ended (exit code {proc.exitcode}) in the middle of a step; "
+                "its envs are lost: start training again"
+            )
+        n = int(box.head[1])
+        return box.get(box.outbox, n) if n >= 0 else pickle.loads(self.remotes[w].recv_bytes())
 
     @property
     def _remote_shares(self) -> list[range]:
@@ -160,8 +253,13 @@ class WorkerVecEnv(VecEnv):
         return out
 
     def step_async(self, actions: np.ndarray) -> None:
-        for remote, share in zip(self.remotes, self._remote_shares, strict=True):
-            remote.send(("step", actions[share.start : share.stop]))
+        for box, share in zip(self.boxes, self._remote_shares, strict=True):
+            part = np.ascontiguousarray(actions[share.start : share.stop])
+            n = box.put(box.inbox, pickle.dumps((part.dtype.str, part.shape, part.tobytes()), -1))
+            if n < 0:
+                raise ValueError(f"actions of {len(share)} envs are over {_BOX} bytes pickled")
+            box.head[0] = n
+            box.go.release()
         if self.local is not None:
             self._local_actions = actions[: self.shares[0].stop]
         self.waiting = True
@@ -171,7 +269,7 @@ class WorkerVecEnv(VecEnv):
         if self.local is not None:  # this share steps while the workers step theirs
             obs, rewards, dones, infos = self.local.step(self._local_actions)
             results.append((obs, rewards, dones, infos, self.local.reset_infos))
-        results += [remote.recv() for remote in self.remotes]
+        results += [self._stepped(w) for w in range(len(self.remotes))]
         self.waiting = False
         obs, rewards, dones, infos, resets = zip(*results, strict=True)
         self.reset_infos = [i for part in resets for i in part]
@@ -179,8 +277,8 @@ class WorkerVecEnv(VecEnv):
         return np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones), flat
 
     def reset(self):
-        for remote, share in zip(self.remotes, self._remote_shares, strict=True):
-            remote.send(("reset", ([self._seeds[i] for i in share], [self._options[i] for i in share])))
+        for w, share in enumerate(self._remote_shares):
+            self._send(w, ("reset", ([self._seeds[i] for i in share], [self._options[i] for i in share])))
         results = []
         if self.local is not None:
             share = self.shares[0]
@@ -199,7 +297,7 @@ class WorkerVecEnv(VecEnv):
         offset = 1 if self.local is not None else 0
         for s, own in parts:
             if s >= offset:
-                self.remotes[s - offset].send((cmd, make(own)))
+                self._send(s - offset, (cmd, make(own)))
         out = []
         for s, own in parts:
             out += (here(own) if s < offset else self.remotes[s - offset].recv()) or []  # set_attr: None
@@ -238,11 +336,12 @@ class WorkerVecEnv(VecEnv):
         if self.closed:
             return
         if self.waiting:
-            for remote in self.remotes:
-                remote.recv()
-        for remote in self.remotes:
+            for w in range(len(self.remotes)):
+                with contextlib.suppress(RuntimeError, EOFError, OSError):
+                    self._stepped(w)
+        for w in range(len(self.remotes)):
             with contextlib.suppress(BrokenPipeError, OSError):
-                remote.send(("close", None))
+                self._send(w, ("close", None))
         for proc in self.processes:
             proc.join(timeout=5)
             if proc.is_alive():
@@ -264,6 +363,18 @@ def lean_forward(sequence: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
         else:
             x = m(x)
     return x
+
+
+def _draw(probs: torch.Tensor) -> torch.Tensor:
+    """``torch.multinomial(probs, 1, True)`` bit for bit, without its argument checks.
+
+    For one sample per row torch draws ``q ~ Exp(1)`` for every entry from the default generator
+    and takes ``argmax(probs / q)`` (its Gumbel fast path); here the same three operations run
+    without the checks that only raise on invalid probabilities (these come from a softmax), and
+    their ``.item()`` calls, which cost more than the draw on a few rows.
+    """
+    q = torch.empty_like(probs).exponential_(1)
+    return torch.argmax(torch.div(probs, q), dim=-1, keepdim=True)
 
 
 class LeanPolicy(ActorCriticPolicy):
@@ -389,7 +500,7 @@ class LeanPolicy(ActorCriticPolicy):
         # Categorical(logits): normalised logits, probs = softmax of them, one multinomial draw per
         # row (its ``sample``), log_prob = the drawn action's normalised logit (its ``log_prob``)
         logits = logits - logits.logsumexp(dim=-1, keepdim=True)
-        drawn = torch.multinomial(nn.functional.softmax(logits, dim=-1), 1, True)
+        drawn = _draw(nn.functional.softmax(logits, dim=-1))
         log_prob = logits.gather(-1, drawn).squeeze(-1)
         return drawn.reshape((-1, *self.action_space.shape)), values, log_prob
 
