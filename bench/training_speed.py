@@ -19,9 +19,12 @@ Prints, in one run on this machine (everything real: the ROM, the scripted playe
 The single-process ratios are given per second and per CPU second of this process too: on
 a machine shared with other jobs the second is the steadier comparison.
 
-Rates alternate raw and env measurements over ``--rounds`` so that a neighbour's load hits
-both alike; each number is the mean over the rounds. A train run is cut after ``--seconds``
-and its rate counts whole rollout-and-update cycles after the first (which warms up), so
+Each of ``--rounds`` rounds times everything once (raw, ALE, the envs, then each train), so
+that a neighbour's load, or this virtual machine's speed, which drifted by up to a third between
+minutes here, hits all alike; each number is the mean over the rounds, and each train line also
+gives its ratio round by round (its rate over PongEnv's in the same round). A train run is
+cut after ``--seconds`` and its rate counts whole rollout-and-update cycles after the first
+(which warms up), so
 PPO's gradient steps, D's updates and the BC anchor are in it; periodic evaluation is off.
 
 Usage: ``python bench/training_speed.py [--seconds 10] [--rounds 2] [--n-envs 2] [--workers N]
@@ -276,11 +279,15 @@ def main() -> None:
         envs.setdefault(f"as {m} trains ({','.join(env.opponents)}, frame skip {env.frame_skip})", env)
 
     raw, alone, env_rates = [], [], {name: [] for name in envs}
-    for _ in range(args.rounds):
+    train_rates: dict[str, list] = {m: [] for m in configs}
+    for r in range(args.rounds):  # each round times everything once, so a neighbour's load hits all alike
         raw.append(raw_frames_per_s(args.seconds))
         alone.append(ale_frames_per_s(args.seconds))
         for name, cfg in envs.items():
             env_rates[name].append(env_decisions_per_s(cfg, args.seconds))
+        for m, cfg in configs.items():
+            train_rates[m].append(train_steps_per_s(cfg, demos, args.seconds))
+        print(f"round {r + 1} of {args.rounds} timed; {load()}", flush=True)
     frames, frames_cpu = np.mean(raw, axis=0)
     print(
         f"raw emulator (unwrapped pong_v3, random)       : {frames:8.0f} frames/s = "
@@ -307,11 +314,12 @@ def main() -> None:
         shares = min(args.n_envs, args.workers or os.cpu_count() or 1)
         layout = f"{shares} shares{'' if args.no_local else ', 1 local'}"
     layout += ", numpy rollouts" if args.numpy_rollouts else ""
-    for m, cfg in configs.items():
-        rates = [train_steps_per_s(cfg, demos, args.seconds) for _ in range(args.rounds)]
+    for m in configs:
+        rates = train_rates[m]
         rate = float(np.mean([r for r, _ in rates]))
         per_cpu = [c for _, c in rates if c is not None]
         name = next(k for k in env_rate if k.startswith(f"as {m} "))
+        rounds = [r / e for (r, _), (e, _) in zip(rates, env_rates[name], strict=True)]
         cpu = (
             f"; per CPU second {np.mean(per_cpu):.0f} = {np.mean(per_cpu) / env_rate_cpu[name]:.2f}x"
             if per_cpu
@@ -319,7 +327,8 @@ def main() -> None:
         )
         print(
             f"train {m:6s} ({args.n_envs} envs, {layout}){' ' * max(0, 22 - len(layout))}: {rate:8.0f} "
-            f"steps/s = {rate / env_rate[name]:.2f}x PongEnv single-process (target >= 1.0){cpu}"
+            f"steps/s = {rate / env_rate[name]:.2f}x PongEnv single-process (target >= 1.0){cpu}; "
+            f"by round {', '.join(f'{x:.2f}x' for x in rounds)}"
         )
     print(f"{load()} at the end")
 

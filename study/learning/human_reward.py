@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from study.game.pong import OBS_DIM, STATE_DIM, observation
+from study.learning.vec import lean_forward
 
 __all__ = ["HumanRewardConfig", "HumanRewardNet", "HumanReward"]
 
@@ -73,7 +74,8 @@ class HumanReward:
         torch.manual_seed(self.config.seed)
         self.rng = np.random.default_rng(self.config.seed)
         self.net = HumanRewardNet(self.config.hidden)
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr)
+        # foreach: one kernel per step for all parameters, the same numbers as the per-tensor loop
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr, foreach=True)
         self.states = np.zeros((0, STATE_DIM), np.float32)
         self.values = np.zeros(0, np.float32)
         self.fits = 0
@@ -103,16 +105,21 @@ class HumanReward:
         """Mini-batch MSE updates of H on the buffer (eq. 1); the mean loss (nan if empty)."""
         if len(self) == 0:
             return float("nan")
-        obs = torch.as_tensor(observation(self.states))
+        if self._label_obs is None:
+            self._label_obs = observation(self.states)
+        obs = torch.as_tensor(self._label_obs)
         vals = torch.as_tensor(self.values)
+        net = self.net.net if type(self.net) is HumanRewardNet else None  # its layers, called as functions
         losses = []
         for _ in range(self.config.steps_per_fit if steps is None else steps):
             idx = torch.as_tensor(self.rng.integers(0, len(self), min(self.config.batch_size, len(self))))
-            loss = ((vals[idx] - self.net(obs[idx])) ** 2).mean()
+            pred = self.net(obs[idx]) if net is None else lean_forward(net, obs[idx]).squeeze(-1)
+            loss = ((vals[idx] - pred) ** 2).mean()
             self.opt.zero_grad()
             loss.backward()
             self.opt.step()
-            losses.append(loss.item())
+            losses.append(loss.detach())
+        losses = [float(x) for x in losses]  # one conversion at the end, not a sync per step
         self.fits += 1
         self.fit_steps += len(losses)
         self.fitted_at = len(self)

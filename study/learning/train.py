@@ -34,6 +34,7 @@ from study.learning.discriminator import DiscriminatorTrainer
 from study.learning.env import make_vec_env, opponent_factory
 from study.learning.evaluate import EvalConfig
 from study.learning.human_reward import HumanReward
+from study.learning.lean_ppo import LeanPPO
 from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
 from study.learning.vec import LeanPolicy, NumpyActor
 
@@ -301,7 +302,7 @@ def build_trainer(
     if config.ppo.normalize_reward and config.method != "ppo":
         venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=config.ppo.gamma)
     p = config.ppo
-    model = PPO(
+    model = LeanPPO(  # SB3's PPO with a lean rollout loop, the same numbers (lean_ppo.LeanPPO)
         LeanPolicy,  # SB3's MlpPolicy with a lean rollout forward: the same numbers (vec.LeanPolicy)
         venv,
         learning_rate=p.learning_rate,

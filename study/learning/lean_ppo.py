@@ -1,0 +1,95 @@
+"""``LeanPPO``: SB3's PPO whose rollout loop does the same work with less Python around it.
+
+SB3's ``collect_rollouts`` is written for every policy and space: per env step it converts the
+observation, copies every array into the buffer through ``RolloutBuffer.add`` (a ``np.array``
+copy each, a tensor clone each), hands all its local variables to every callback, and checks
+spaces it could check once. For the discrete actions and flat observations of this project the
+loop here makes the same calls in the same order (the policy's forward, the env's step, the
+callbacks, the time-limit bootstrap, the buffer's rows), so the buffer, the random draws and so
+what is learned are SB3's bit for bit; anything else (gSDE, other spaces or buffers) is SB3's own
+loop. Callbacks get the locals that SB3's callbacks read (``infos``, ``dones``, ``rewards``,
+``new_obs``, ``actions``, ``values``, ``log_probs``, ``n_steps`` and the rest named below).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
+
+__all__ = ["LeanPPO"]
+
+
+class LeanPPO(PPO):
+    """PPO with a lean rollout loop (see the module docstring); trains exactly as ``PPO``."""
+
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+        if (
+            self.use_sde
+            or type(rollout_buffer) is not RolloutBuffer
+            or not isinstance(self.action_space, spaces.Discrete)
+            or not isinstance(self.observation_space, spaces.Box)
+        ):
+            return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+        assert self._last_obs is not None, "No previous observation was provided"
+        policy, buf, n_envs = self.policy, rollout_buffer, env.num_envs
+        policy.set_training_mode(False)
+        buf.reset()
+        callback.on_rollout_start()
+        n_steps = 0
+        new_obs = dones = None
+        while n_steps < n_rollout_steps:
+            with torch.no_grad():
+                actions, values, log_probs = policy(torch.as_tensor(self._last_obs))
+            actions = actions.numpy()
+            new_obs, rewards, dones, infos = env.step(actions)
+            self.num_timesteps += n_envs
+            callback.update_locals(
+                {
+                    "self": self,
+                    "env": env,
+                    "callback": callback,
+                    "rollout_buffer": buf,
+                    "n_rollout_steps": n_rollout_steps,
+                    "n_steps": n_steps,
+                    "actions": actions,
+                    "clipped_actions": actions,
+                    "values": values,
+                    "log_probs": log_probs,
+                    "new_obs": new_obs,
+                    "rewards": rewards,
+                    "dones": dones,
+                    "infos": infos,
+                }
+            )
+            if not callback.on_step():
+                return False
+            self._update_info_buffer(infos, dones)
+            n_steps += 1
+            for idx in np.flatnonzero(dones):  # a time limit: bootstrap with the value, as SB3 does
+                info = infos[idx]
+                if info.get("terminal_observation") is not None and info.get("TimeLimit.truncated", False):
+                    terminal_obs = policy.obs_to_tensor(info["terminal_observation"])[0]
+                    with torch.no_grad():
+                        terminal_value = policy.predict_values(terminal_obs)[0]
+                    rewards[idx] += self.gamma * terminal_value
+            # RolloutBuffer.add, row for row
+            pos = buf.pos
+            buf.observations[pos] = self._last_obs
+            buf.actions[pos] = actions.reshape(n_envs, buf.action_dim)
+            buf.rewards[pos] = rewards
+            buf.episode_starts[pos] = self._last_episode_starts
+            buf.values[pos] = values.numpy().ravel()
+            buf.log_probs[pos] = log_probs.numpy()
+            buf.pos = pos + 1
+            buf.full = buf.pos == buf.buffer_size
+            self._last_obs = new_obs
+            self._last_episode_starts = dones
+        with torch.no_grad():
+            values = policy.predict_values(torch.as_tensor(new_obs))
+        buf.compute_returns_and_advantage(last_values=values, dones=dones)
+        callback.update_locals({"values": values, "dones": dones, "new_obs": new_obs, "n_steps": n_steps})
+        callback.on_rollout_end()
+        return True
