@@ -1,9 +1,14 @@
 """``WorkerVecEnv``: envs split over worker processes (the first share in this one, or not) step
-exactly as in one process."""
+exactly as in one process, and a dead worker or learner leaves nothing waiting."""
 
 from __future__ import annotations
 
 import functools
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -69,3 +74,57 @@ def test_split_shares_envs_evenly_and_refuses_more_workers_than_envs():
     assert [len(r) for r in split(8, 3)] == [3, 3, 2]
     with pytest.raises(ValueError, match="workers=3 must be 1..n_envs"):
         split(2, 3)
+
+
+def test_a_worker_that_dies_mid_step_is_named_in_one_error_not_waited_for():
+    """Steps go through shared memory: a dead worker must not leave the learner waiting forever."""
+
+    venv = make_vec_env(CONFIG, n_envs=2, seed=0, workers=2)
+    try:
+        venv.reset()
+        venv.step(np.zeros(2, np.int64))
+        pid = venv.processes[0].pid
+        os.kill(pid, signal.SIGKILL)
+        venv.processes[0].join(5)
+        start = time.perf_counter()
+        with pytest.raises(RuntimeError, match=rf"env worker {pid} ended .*start training again"):
+            venv.step(np.zeros(2, np.int64))
+        assert time.perf_counter() - start < 5
+    finally:
+        venv.close()
+
+
+def test_workers_end_by_themselves_when_the_learner_is_killed(tmp_path):
+    """A learner killed with SIGKILL sends no close; its env workers notice and exit."""
+
+    script = (
+        "import numpy as np\n"
+        "from study.learning.env import EnvConfig, make_vec_env\n"
+        "v = make_vec_env(EnvConfig(), n_envs=2, seed=0, workers=2)\n"
+        "v.reset(); v.step(np.zeros(2, np.int64))\n"
+        "print(*[p.pid for p in v.processes], flush=True)\n"
+        "import time; time.sleep(60)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        pids = [int(x) for x in proc.stdout.readline().split()]
+        assert pids
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        deadline = time.monotonic() + 10
+        alive = pids
+        while alive and time.monotonic() < deadline:
+            time.sleep(0.2)
+            alive = [p for p in pids if _running(p)]
+        assert not alive, f"env workers {alive} outlived their learner"
+    finally:
+        proc.kill()
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` is a live process (a zombie, exited but not reaped, is not)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
