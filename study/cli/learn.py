@@ -105,7 +105,9 @@ def train_cmd(
         "--opponent",
         help="training opponent(s), one drawn per episode: s1, s2, s1-human, s2-human, random, MODEL",
     ),
-    n_envs: int = typer.Option(2, "--n-envs", help="training envs, one process each"),
+    n_envs: int = typer.Option(
+        2, "--n-envs", help="training envs, split over one share per core (the first in this process)"
+    ),
     frame_skip: int = typer.Option(
         None,
         "--frame-skip",
