@@ -35,7 +35,7 @@ from study.game.feedback import CreditWindow, StateHistory
 from study.game.pong import STATE_DIM, observation
 from study.learning.discriminator import DiscriminatorTrainer
 from study.learning.human_reward import HumanReward, HumanRewardNet
-from study.learning.vec import lean_forward
+from study.learning.lean_policy import lean_forward
 
 __all__ = ["combine_rewards", "bc_step", "LearnedRewardVecEnv", "AdversarialCallback"]
 
@@ -133,7 +133,7 @@ class LearnedRewardVecEnv(VecEnvWrapper):
     def _human_reward(self, after: np.ndarray, raw: np.ndarray) -> np.ndarray:
         """``human.reward(after, raw)``; once H predicts, its own forward made lean: each state's
         features by the one-state ``observation`` (bit for bit the batch's row) and H's layers as
-        functions (``vec.lean_forward``), the same numbers in a fraction of the time."""
+        functions (``lean_policy.lean_forward``), the same numbers in a fraction of the time."""
         human = self.human
         if not human.predicting or type(human.net) is not HumanRewardNet:
             return human.reward(after, raw)

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from study.game.pong import OBS_DIM, STATE_DIM, observation
-from study.learning.vec import lean_forward
+from study.learning.lean_policy import lean_forward
 
 __all__ = ["HumanRewardConfig", "HumanRewardNet", "HumanReward"]
 

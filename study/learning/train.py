@@ -34,9 +34,9 @@ from study.learning.discriminator import DiscriminatorTrainer
 from study.learning.env import make_vec_env, opponent_factory
 from study.learning.evaluate import EvalConfig
 from study.learning.human_reward import HumanReward
+from study.learning.lean_policy import LeanPolicy, NumpyActor
 from study.learning.lean_ppo import LeanPPO
 from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
-from study.learning.vec import LeanPolicy, NumpyActor
 
 __all__ = [
     "TrainResult",
@@ -148,7 +148,7 @@ def quick_eval(model: PPO, config: TrainConfig) -> dict:
 
     Rounds run to the test rounds' frame cap (``EvalConfig``), not the training episodes' shorter
     one: good players' 5-point rounds outlast a training episode, and a capped round is no score.
-    The policy plays through ``vec.NumpyActor``: SB3's actions, faster.
+    The policy plays through ``lean_policy.NumpyActor``: SB3's actions, faster.
     """
     cap = max(config.env.max_frames, EvalConfig().max_frames)
     scores = []
@@ -303,7 +303,7 @@ def build_trainer(
         venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=config.ppo.gamma)
     p = config.ppo
     model = LeanPPO(  # SB3's PPO with a lean rollout loop, the same numbers (lean_ppo.LeanPPO)
-        LeanPolicy,  # SB3's MlpPolicy with a lean rollout forward: the same numbers (vec.LeanPolicy)
+        LeanPolicy,  # SB3's MlpPolicy with a lean rollout forward: the same numbers (lean_policy.LeanPolicy)
         venv,
         learning_rate=p.learning_rate,
         n_steps=p.n_steps,

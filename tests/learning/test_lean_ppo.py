@@ -10,8 +10,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from study.learning.lean_policy import LeanPolicy
 from study.learning.lean_ppo import LeanPPO
-from study.learning.vec import LeanPolicy
 
 
 class _Walk(gym.Env):
