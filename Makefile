@@ -7,7 +7,7 @@ export SDL_VIDEODRIVER ?= dummy
 export SDL_AUDIODRIVER ?= dummy
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test test-slow test-all lint bench clean
 
 $(BIN)/python:
 	@command -v $(PY) >/dev/null 2>&1 || { echo "error: $(PY) not found; install Python 3.11 or run 'make PY=/path/to/python3.11'"; exit 1; }
@@ -22,12 +22,22 @@ $(STAMP): pyproject.toml $(BIN)/python
 demo: $(STAMP)
 	$(BIN)/haru demo
 
-# The suite on every core (pytest-xdist; tests/conftest.py says how it is split). One process:
-# make test TEST_WORKERS=0, or plain pytest.
+# The suite on every core (pytest-xdist; tests/conftest.py says how it is split). make test: ruff
+# and every test not marked slow (about 2.5 min on 2 cores); make test-slow: the slow ones (the
+# end-to-end runs, about 9 min); make test-all: all of them in one run. CI runs test, then
+# test-slow. One process: TEST_WORKERS=0.
 TEST_WORKERS ?= auto
+PYTEST := $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
+	$(PYTEST) -m "not slow"
+
+test-slow: $(STAMP)
+	$(PYTEST) -m slow
+
+test-all: $(STAMP)
+	$(BIN)/ruff check .
+	$(PYTEST)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -1,7 +1,9 @@
 """Shared test setup: headless SDL and matplotlib, the repository root, and the parallel run's plan.
 
-``make test`` runs the suite on every core with pytest-xdist (``-n auto --dist loadgroup``);
-plain ``pytest`` still runs it in one process. Under xdist each worker is its own process
+``make test`` runs the tests not marked ``slow`` on every core with pytest-xdist (``-n auto
+--dist loadgroup``), ``make test-slow`` the slow ones, ``make test-all`` both; plain ``pytest``
+still runs the whole suite in one process. A test is marked ``slow`` when it takes over about
+4 s on 2 cores (``pytest --durations``). Under xdist each worker is its own process
 with its own temporary folders and its own PostgreSQL server (tests/pg_server.py), so the
 tests share nothing but the machine. Two rules keep the parallel run cheap:
 

@@ -5,9 +5,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_demo_simulates_a_study_and_writes_its_report(tmp_path):
     out = tmp_path / "demo"
     protocol = ROOT / "protocols" / "user_study.yaml"

@@ -32,6 +32,7 @@ def has_row(md: str, *cells: str) -> bool:
     return re.search(pattern, md, flags=re.MULTILINE) is not None
 
 
+@pytest.mark.slow
 def test_write_report_outputs_and_banner(responses, sessions, tmp_path, design):
     report = write_report(responses, sessions, tmp_path / "out", design=design, holm=True)
     path, out = report.path, report.path.parent
@@ -58,6 +59,7 @@ def test_write_report_outputs_and_banner(responses, sessions, tmp_path, design):
     assert r"\toprule" in (out / "table2.tex").read_text()
 
 
+@pytest.mark.slow
 def test_no_banner_for_people_but_banner_for_any_simulated(synth, tmp_path, design):
     people = synth.responses(n=8, prefix="P")
     report = write_report(people, synth.sessions(people, simulated=False), tmp_path / "a", design=design)
@@ -72,6 +74,7 @@ def test_no_banner_for_people_but_banner_for_any_simulated(synth, tmp_path, desi
     assert BANNER in write_report(people, flagged, tmp_path / "c", design=design).path.read_text()
 
 
+@pytest.mark.slow
 def test_report_lists_exclusions_and_replicates(responses, sessions, tmp_path, design):
     df = responses[~((responses["participant"] == "SIM005") & (responses["condition"] == "imitated"))]
     df = pd.concat([df, df.iloc[:1]])
@@ -81,6 +84,7 @@ def test_report_lists_exclusions_and_replicates(responses, sessions, tmp_path, d
     assert "1 replicate row(s) averaged" in md
 
 
+@pytest.mark.slow
 def test_student_test_replicates_the_paper_option(responses, sessions, tmp_path, design):
     write_report(responses, sessions, tmp_path, design=design, test="student")
     table = pd.read_csv(tmp_path / "table2.csv")
@@ -89,6 +93,7 @@ def test_student_test_replicates_the_paper_option(responses, sessions, tmp_path,
         write_report(responses, sessions, tmp_path, design=design, test="welch")
 
 
+@pytest.mark.slow
 def test_cli_analyze_from_exported_files(synth, monkeypatch, capsys, tmp_path):
     r = synth.responses()
     r.to_csv(tmp_path / "responses.csv", index=False)
@@ -120,6 +125,7 @@ def test_cli_analyze_from_exported_files(synth, monkeypatch, capsys, tmp_path):
     assert code == 2 and err.count("\n") == 1 and "protocol is unknown" in err and "--protocol" in err
 
 
+@pytest.mark.slow
 def test_a_session_without_a_stored_protocol_is_refused_in_one_line(responses, tmp_path, monkeypatch, capsys):
     db = tmp_path / "bare.db"
     _fill_db(db, responses, protocol=False)
@@ -238,6 +244,7 @@ def _fill_db(
         conn.close()
 
 
+@pytest.mark.slow
 def test_report_from_db_matches_exported_files(responses, tmp_path, monkeypatch, capsys):
     db = tmp_path / "study.db"
     _fill_db(db, responses)
@@ -266,6 +273,7 @@ def _n(out) -> set[int]:
     return set(pd.read_csv(out / "table2.csv")["n"])
 
 
+@pytest.mark.slow
 def test_only_complete_sessions_are_analysed_from_the_db_and_the_export(responses, tmp_path):
     db = tmp_path / "study.db"
     _fill_db(db, responses, WITHDRAWN)
@@ -297,6 +305,7 @@ def test_only_complete_sessions_are_analysed_from_the_db_and_the_export(response
         assert "SIM007: paused; SIM011: running" in md
 
 
+@pytest.mark.slow
 def test_participants_without_a_complete_session_are_listed_and_left_out(
     responses, sessions, tmp_path, design
 ):

@@ -135,6 +135,7 @@ def test_formats_one_rule_for_every_number():
     assert (format_dof(17.0), format_dof(16.4), format_ci(-0.421, 1.4249)) == ("17", "16.40", "[-0.42, 1.42]")
 
 
+@pytest.mark.slow
 def test_the_key_explains_every_abbreviation_of_the_figures_and_tables(page, responses, design):
     key = _key(page)
     assert "Key to the abbreviations" in page.headings

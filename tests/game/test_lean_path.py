@@ -82,6 +82,7 @@ def test_policy_match_is_unchanged():
     assert match_digest(left, RandomPlayer(7), points=5, seed=0, max_frames=6000) == ("70589d9daceefa1b", 698)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "frame_skip, points, steps, expected",
     [(4, 2, 3000, "1f97c6e54d813029"), (1, 1, 6000, "e76b6ce4b778d193")],

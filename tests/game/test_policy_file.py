@@ -94,6 +94,7 @@ def test_payload_outside_the_weights_is_never_run_and_the_weights_still_load(tmp
     assert not marker.exists()
 
 
+@pytest.mark.slow
 def test_haru_evaluate_plays_a_model_poisoned_outside_the_weights_without_running_it(tmp_path):
     path, marker = _poisoned(tmp_path, OUTSIDE_WEIGHTS)
     done = _evaluate(path)
@@ -102,6 +103,7 @@ def test_haru_evaluate_plays_a_model_poisoned_outside_the_weights_without_runnin
     assert not marker.exists()
 
 
+@pytest.mark.slow
 def test_payload_in_the_weights_is_refused_unrun_in_one_line(tmp_path):
     path, marker = _poisoned(tmp_path, ("policy.pth",))
     player = PolicyPlayer(path, background=True)
@@ -185,6 +187,7 @@ def test_shipped_models_act_as_stable_baselines3_loaded_them(name):
         assert int(policy.predict(o, deterministic=True)[0]) == int(old.predict(o, deterministic=True)[0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["haru_gailhf_s1.zip", "haru_ppo.zip"])
 def test_the_numpy_actor_chooses_what_sb3_chooses(model: str):
     """The loaded policy's fast deterministic predict gives SB3's action, on random features and in a

@@ -72,6 +72,7 @@ def test_up_and_down_mean_the_same_for_both_sides_in_ego_state(game, side):
     assert y2 < y1 - 10  # UP moves it up
 
 
+@pytest.mark.slow
 def test_ram_coordinates_match_the_rendered_frame(game):
     """Ball and paddle centres from RAM agree with those found in the RGB frame."""
     rng = np.random.default_rng(0)

@@ -63,6 +63,7 @@ def _reference_state(ram, prev_ram, side) -> np.ndarray:
     return s
 
 
+@pytest.mark.slow
 def test_a_whole_game_steps_as_pettingzoo_steps_it():
     """RAM, rewards (serve penalties too), scores and the game's end, frame by frame."""
     game, env = PongGame(seed=4), _pettingzoo(4)

@@ -80,6 +80,7 @@ def test_train_gailhf_from_a_played_file_through_the_cli(played, tmp_path):
     assert side["metrics"]["bc_accuracy"] is not None
 
 
+@pytest.mark.slow
 def test_any_other_npz_is_refused_in_one_line(tmp_path):
     junk = tmp_path / "junk.npz"
     np.savez(junk, weights=np.zeros(3))

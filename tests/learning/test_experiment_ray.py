@@ -209,6 +209,7 @@ def s1_tables(cluster, tmp_path_factory) -> tuple[list[str], dict]:
     return _s1_tables(cluster["address"], tmp_path_factory.mktemp("s1") / "w2", "2")
 
 
+@pytest.mark.slow
 @NEEDS_RAY
 def test_same_tables_whatever_the_workers_and_both_nodes_used(cluster, s1_tables, tmp_path, monkeypatch):
     tables = {"1": _s1_tables(cluster["address"], tmp_path / "w1", "1")[0]}
@@ -226,6 +227,7 @@ def test_same_tables_whatever_the_workers_and_both_nodes_used(cluster, s1_tables
     assert [(out / n).read_text() for n in ("scores.csv", "curves.csv")] == tables["2"]
 
 
+@pytest.mark.slow
 @NEEDS_RAY
 def test_a_failing_run_is_retried_recorded_and_resumed(cluster, tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(PLUGINS))
@@ -252,6 +254,7 @@ def test_a_failing_run_is_retried_recorded_and_resumed(cluster, tmp_path, monkey
     assert {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir() if p.name in kept} == kept
 
 
+@pytest.mark.slow
 @NEEDS_RAY
 def test_train_batch_a_model_per_participant_recorded_in_the_store(cluster, tmp_path):
     from study.game.match import MatchConfig, play_match
@@ -336,6 +339,7 @@ def test_bad_engine_inputs_are_one_line(monkeypatch, tmp_path):
     assert "--batch trains each participant from the store" in str(run.exception)
 
 
+@pytest.mark.slow
 @NEEDS_RAY
 def test_ctrl_c_stops_the_workers_and_leaves_nothing_running(tmp_path):
     out = tmp_path / "out"
@@ -397,6 +401,7 @@ def _task_running(mark: str) -> bool:
     return False
 
 
+@pytest.mark.slow
 @NEEDS_RAY
 def test_a_batch_stopped_by_ctrl_c_resumes_to_the_same_tables(s1_tables, tmp_path):
     # One run at a time: once the first run's record is written the second is surely in flight.

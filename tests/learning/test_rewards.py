@@ -61,6 +61,7 @@ def _known_feedback(states: np.ndarray) -> np.ndarray:
     return np.where(np.abs(states[:, 1] - states[:, 4]) < 20, 0.1, -0.1).astype(np.float32)
 
 
+@pytest.mark.slow
 def test_human_reward_fits_a_known_feedback_function(s1_demos):
     states = s1_demos.states[s1_demos.states[:, 6] > 0]
     rng = np.random.default_rng(0)

@@ -64,6 +64,7 @@ def test_store_rounds_stay_separate_rounds(study_db):
         from_store(study_db, participant="SIM999")
 
 
+@pytest.mark.slow
 def test_train_from_the_store_records_model_run_and_curve(study_db, tmp_path):
     out = tmp_path / "haru_gailhf_sim001.zip"
     args = ["train", "gailhf", "--db", str(study_db), "--participant", "SIM001", "--condition", "strategy_1"]

@@ -39,6 +39,7 @@ def _tiny(method: str, seed: int = 0, steps: int = 512) -> TrainConfig:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["ppo", "gailhf"])
 def test_fixed_seed_gives_the_same_training_curve(method, s1_demos):
     a = train(_tiny(method), s1_demos)
@@ -86,6 +87,7 @@ def test_init_starts_from_the_saved_policy_and_refuses_another_net(tmp_path, s1_
         train(wide)
 
 
+@pytest.mark.slow
 def test_evaluation_scores_equal_the_games(s1_demos):
     result = train(_tiny("ppo", steps=256), s1_demos)
     haru = PolicyActor(result.model, 4)
@@ -103,6 +105,7 @@ def test_evaluation_scores_equal_the_games(s1_demos):
     assert summary["rounds"] == 2 and set(summary["strategy_fractions"]) == {"s1", "s2"}
 
 
+@pytest.mark.slow
 def test_fidelity_classifier_tells_the_scripted_strategies_apart():
     clf = default_classifier()
     labels = []
@@ -139,6 +142,7 @@ def _haru(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([*HARU, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
 
 
+@pytest.mark.slow
 def test_cli_bad_input_gives_one_clear_line(tmp_path):
     bad = _haru("train", "ppo", "--steps", "0", "--out", str(tmp_path / "m.zip"))
     assert bad.returncode == 2 and bad.stderr.strip().startswith("haru: error: --steps 0")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 
 import numpy as np
+import pytest
 
 from study.learning.config import IMITATION_PPO, BCConfig, PPOConfig, TrainConfig
 from study.learning.env import EnvConfig
@@ -31,6 +32,7 @@ def params(model) -> list[np.ndarray]:
     return [v.detach().cpu().numpy() for v in model.policy.state_dict().values()]
 
 
+@pytest.mark.slow
 def test_ppo_with_env_workers_is_unchanged():
     """1,024 PPO steps (two rollouts and updates) on 2 envs in the default worker layout."""
     config = TrainConfig(
@@ -47,6 +49,7 @@ def test_ppo_with_env_workers_is_unchanged():
     assert digest(np.array(result.curve, float)) == "4e22e25794111e48"
 
 
+@pytest.mark.slow
 def test_gailhf_is_unchanged(s1_demos):
     """1,536 GAILHF steps (three rollouts) at frame skip 1 against s1/s2, 2 envs in-process."""
     config = TrainConfig(
@@ -97,6 +100,7 @@ def test_lean_policy_forward_is_sb3s_bit_for_bit():
         model.env.close()
 
 
+@pytest.mark.slow
 def test_quick_eval_plays_sb3s_actions(monkeypatch):
     """``quick_eval``'s numpy actor picks SB3's action for random features and plays the same rounds."""
     import study.learning.train as train_module
@@ -113,6 +117,7 @@ def test_quick_eval_plays_sb3s_actions(monkeypatch):
     model.env.close()
 
 
+@pytest.mark.slow
 def test_numpy_rollouts_draw_from_the_policy_with_its_values():
     """The opt-in numpy forward: SB3's values and log-probabilities to float32 rounding, actions
     drawn with the policy's probabilities, the same draws from the same seed, new weights seen."""

@@ -51,6 +51,7 @@ def _in_process():
     return _episodes(subproc=False)
 
 
+@pytest.mark.slow
 def test_lean_dummy_vec_env_steps_as_sb3s_does():
     """``LeanDummyVecEnv`` (no deep copies) against SB3's ``DummyVecEnv`` over the same env functions."""
     sb3 = _episodes(DummyVecEnv([_env_fn(CONFIG, 3 + 7919 * i) for i in range(3)]))
@@ -60,6 +61,7 @@ def test_lean_dummy_vec_env_steps_as_sb3s_does():
     assert any("episode" in dict(info) for _, info in lean_ends)  # ends (with their resets) compared
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers, local", [(2, True), (2, False), (3, True)])
 def test_workers_step_as_one_process_does(workers, local):
     one_obs, one_ends = _in_process()
@@ -94,6 +96,7 @@ def test_a_worker_that_dies_mid_step_is_named_in_one_error_not_waited_for():
         venv.close()
 
 
+@pytest.mark.slow
 def test_workers_end_by_themselves_when_the_learner_is_killed(tmp_path):
     """A learner killed with SIGKILL sends no close; its env workers notice and exit."""
 

@@ -210,6 +210,7 @@ def test_a_session_by_keyboard_stores_exactly_what_was_answered(
     assert "haru a" in screen and "haru b" in screen
 
 
+@pytest.mark.slow
 def test_session_run_refuses_before_anyone_sits_down(tmp_path: Path, protocol_file: Path, env: dict):
     log = io.StringIO()
     bad = protocol_file.with_name("bad.yaml")

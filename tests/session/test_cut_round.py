@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pexpect
+import pytest
 from session_helpers import ROOT, write_protocol
 
 from study.store import read
@@ -20,6 +21,7 @@ from study.store.db import open_db
 DRIVER = Path(__file__).resolve().with_name("esc_driver.py")
 
 
+@pytest.mark.slow
 def test_a_round_cut_with_esc_is_stored_interrupted_and_played_again(tmp_path: Path, env: dict):
     protocol = write_protocol(tmp_path, rounds=2, points=1)
     db = tmp_path / "study.db"

@@ -67,6 +67,7 @@ def test_load_agents_loads_every_model_and_names_the_condition_whose_weights_do_
     assert "\n" not in message
 
 
+@pytest.mark.slow
 def test_a_broken_model_stops_the_session_before_consent_with_nothing_stored(
     broken_protocol: Path, tmp_path: Path, env: dict
 ):

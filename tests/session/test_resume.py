@@ -64,6 +64,7 @@ def child_env() -> dict:
     return dict(os.environ, SDL_VIDEODRIVER="dummy", SDL_AUDIODRIVER="dummy", PYTHONPATH=str(ROOT))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("kill_at", "steps_before", "answers_before", "interrupted"),
     [
@@ -108,6 +109,7 @@ def test_resume_after_kill(
         assert cut == [(first, 1, "interrupted")]
 
 
+@pytest.mark.slow
 def test_resume_errors_are_one_line(tmp_path, protocol_module, child_env, reference):
     db = tmp_path / "r.db"
     assert drive(db, protocol_module, "never", child_env).returncode == 0
@@ -136,6 +138,7 @@ def test_resume_errors_are_one_line(tmp_path, protocol_module, child_env, refere
     assert done.returncode == 2 and "no database at" in done.stderr
 
 
+@pytest.mark.slow
 def test_resume_loads_the_models_registered_with_the_session_from_any_folder(tmp_path, child_env):
     # The session keeps the model's path relative to the protocol's folder (mine/own_b.zip, no
     # home folder named) and its sha256; resume finds it from the database's folder.

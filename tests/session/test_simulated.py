@@ -6,6 +6,7 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 from session_helpers import HARU
 
 from study.definition.protocol import load_protocol
@@ -16,6 +17,7 @@ from study.store import read
 from study.store.db import open_db
 
 
+@pytest.mark.slow
 def test_two_simulated_participants_store_everything(tmp_path: Path, protocol_file: Path):
     path = protocol_file.with_name("two.yaml")
     path.write_text(protocol_file.read_text().replace("rounds_per_condition: 1", "rounds_per_condition: 2"))
@@ -66,6 +68,7 @@ def test_simulated_answers_follow_the_response_model(protocol_file: Path):
     )
 
 
+@pytest.mark.slow
 def test_haru_simulate_and_study_status_commands(tmp_path: Path, protocol_file: Path, env: dict):
     db = tmp_path / "cli.db"
     cmd = [HARU, "simulate", "--participants", "2", "--seed", "7", "--db", str(db), "--points", "1"]
@@ -94,6 +97,7 @@ def test_haru_simulate_and_study_status_commands(tmp_path: Path, protocol_file: 
     assert missing.stderr.startswith("haru: error: protocol file") and missing.stderr.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_two_simulations_into_one_database_at_once_take_distinct_ids(
     tmp_path: Path, protocol_file: Path, env: dict
 ):

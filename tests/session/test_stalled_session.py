@@ -64,6 +64,7 @@ class Staller(SimulatedParticipant):
         return super().replay_interrupted(description)
 
 
+@pytest.mark.slow
 def test_a_stalled_round_is_stored_stalled_replayed_a_bounded_number_of_times_and_the_session_goes_on(
     tmp_path: Path,
 ):

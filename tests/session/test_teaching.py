@@ -100,6 +100,7 @@ def test_teach_and_watch_rounds_take_turns():
     assert keys == [*turns, "3:final_test:round:1", "3:final_test:round:2"]
 
 
+@pytest.mark.slow
 def test_a_simulated_teaching_session_end_to_end(tmp_path: Path):
     """Versions come from the learner; watch rounds play them and every label's round names the
     version it judged; the test rounds play the last version; the learner process is gone; the
@@ -150,6 +151,7 @@ def pd_none(value) -> bool:
     return value is None or value != value  # NULL reads as None or NaN
 
 
+@pytest.mark.slow
 def test_kill_9_mid_training_then_resume_goes_on_from_the_last_version(tmp_path: Path, env: dict[str, str]):
     path = tiny_teach(tmp_path, rounds=3, steps=200_000, chunk=256)
     db = tmp_path / "t.db"
@@ -201,6 +203,7 @@ def test_kill_9_mid_training_then_resume_goes_on_from_the_last_version(tmp_path:
     assert resumed["steps"] > killed[-1]["teaching"]["steps"]  # trained on from the last version
 
 
+@pytest.mark.slow
 def test_the_learner_stops_when_the_session_is_paused(tmp_path: Path):
     """Ctrl-C at the second round's prompt pauses the session, and the learner process is gone."""
     from study.session.manager import SessionPaused, SessionRunner

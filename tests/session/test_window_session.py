@@ -81,6 +81,7 @@ def test_esc_at_the_start_prompt_is_an_interrupted_round_of_no_frames_offered_ag
     assert (rounds["score_haru"].tolist(), rounds["score_human"].tolist()) == ([0], [0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("feedback", [False, True])
 def test_a_session_stores_feedback_only_when_its_protocol_takes_it(tmp_path: Path, env: dict, feedback: bool):
     protocol = write_protocol(tmp_path, rounds=1, points=1)

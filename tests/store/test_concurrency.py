@@ -17,6 +17,7 @@ HERE = Path(__file__).resolve().parent  # the child scripts live here
 PYTHON = sys.executable
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("journal", ["wal", "delete"])  # one machine; stations on a network folder
 def test_two_writers_at_once_lose_nothing(db_path, tmp_path, journal):
     conn = open_db(db_path, journal=journal)

@@ -48,6 +48,7 @@ def _refused(code: int, out: str, err: str, path: Path) -> None:
     assert "restore it from a backup" in err and f"sqlite3 {path} .recover" in err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "command",
     [

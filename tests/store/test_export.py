@@ -169,6 +169,7 @@ def _haru(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([PYTHON, "-c", code, *args], capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.slow
 def test_cli_export_and_db_check(study_db, tmp_path):
     done = _haru("export", "--db", str(study_db), "--out", str(tmp_path / "e"))
     assert done.returncode == 0, done.stderr

@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from study.store.read import feedback_events, rounds
 from study.store.records import recover_interrupted
 
@@ -53,6 +55,7 @@ def _play_and_kill(db_path, session_id: int, round_index: int, delay: float) -> 
     return round_id, handed, [int(x.split()[1]) for x in lines if x.startswith("B ")]
 
 
+@pytest.mark.slow
 def test_sigkill_loses_under_a_second_and_marks_round_interrupted(conn, db_path, session_id):
     rng = random.Random()  # a fresh moment every run: the bound must hold at any moment
     lost_per_kill = []

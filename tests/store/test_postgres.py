@@ -224,6 +224,7 @@ def _resume_completes(url: str, protocol_path: Path, sid: int, kept: dict, cut: 
     conn.close()
 
 
+@pytest.mark.slow
 def test_a_station_killed_mid_round_loses_under_a_second_and_its_session_resumes_complete(pg_url, tmp_path):
     import random
 
@@ -264,6 +265,7 @@ def test_a_station_killed_mid_round_loses_under_a_second_and_its_session_resumes
     _resume_completes(pg_url, protocol, sid, kept, cut)
 
 
+@pytest.mark.slow
 def test_a_server_lost_mid_round_pauses_in_one_line_and_the_session_completes_once_back(
     postgres_server, pg_url, tmp_path
 ):
@@ -307,6 +309,7 @@ def test_a_server_lost_mid_round_pauses_in_one_line_and_the_session_completes_on
     _resume_completes(pg_url, protocol, sid, kept, {round_id: len(stored)})
 
 
+@pytest.mark.slow
 def test_connections_cut_mid_round_are_opened_again_and_the_round_goes_on(postgres_server, pg_url, tmp_path):
     """The server stays up and ends the station's connections (``pg_terminate_backend``), as a
     restart of a pooler or an administrator would: the next statement, which changes nothing by

@@ -88,6 +88,7 @@ def test_private_open_makes_an_old_file_0600_before_writing(tmp_path: Path):
     assert old.read_text() == "new"
 
 
+@pytest.mark.slow
 def test_export_writes_0600_files_into_a_0700_folder(study: Path, tmp_path: Path):
     out = tmp_path / "deep" / "export"
     conn = open_db(study, readonly=True)
@@ -98,6 +99,7 @@ def test_export_writes_0600_files_into_a_0700_folder(study: Path, tmp_path: Path
     assert {p.name: oct(_mode(p)) for p in written} == {p.name: "0o600" for p in written}
 
 
+@pytest.mark.slow
 def test_haru_export_and_haru_analyze_write_only_private_files(
     study: Path, tmp_path: Path, monkeypatch, capsys
 ):
