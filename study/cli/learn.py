@@ -115,8 +115,21 @@ def train_cmd(
         "who acts every frame; 4 for ppo)",
     ),
     points: int = typer.Option(5, "--points", help="points that end a training episode"),
+    n_epochs: int | None = typer.Option(
+        None, "--n-epochs", min=1, help="PPO's passes over each rollout (default: PPOConfig's, 4)"
+    ),
+    batch_size: int | None = typer.Option(
+        None, "--batch-size", min=2, help="PPO's mini-batch size (default: PPOConfig's, 256)"
+    ),
     init: Path | None = typer.Option(
         None, "--init", help="continue from this model's policy (made by 'haru train', same method)"
+    ),
+    eval_every: int | None = typer.Option(
+        None,
+        "--eval-every",
+        min=0,
+        help="steps between the 2-round evaluations in the sidecar's metrics.evals (default: ten over "
+        "the run, at least 10,000 steps apart; 0: none). They change nothing that is learned",
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
     batch: bool = typer.Option(
@@ -140,7 +153,9 @@ def train_cmd(
     H(s'), which needs 200 of them. Fewer stored labels and no evaluator is refused, never a
     silent GAIL. The sidecar's metrics.human_reward_rule says which applied.
     """
-    from study.learning.config import IMITATION_PPO, METHODS, TrainConfig
+    import dataclasses
+
+    from study.learning.config import IMITATION_PPO, METHODS, PPOConfig, TrainConfig
     from study.learning.env import EnvConfig
 
     if method not in METHODS:
@@ -164,6 +179,11 @@ def train_cmd(
             )
         check_teacher(teacher)
     opponents = tuple(opponent) if opponent else (("s1",) if method == "ppo" else ("s1", "s2"))
+    given_ppo = {"n_epochs": n_epochs, "batch_size": batch_size}
+    ppo = dataclasses.replace(
+        PPOConfig() if method == "ppo" else IMITATION_PPO,
+        **{k: v for k, v in given_ppo.items() if v is not None},
+    )
     if frame_skip is None:  # a demonstrator's skill needs its frame-by-frame control (models/README.md)
         frame_skip = 4 if method == "ppo" else 1
     if batch:
@@ -182,7 +202,7 @@ def train_cmd(
             n_envs=n_envs,
             env=EnvConfig(opponents=opponents, frame_skip=frame_skip, points=points),
             human=HumanRewardConfig(weight=human_weight),
-            ppo=IMITATION_PPO,
+            ppo=ppo,
         )
         return _train_batch(
             batch_config, db, out, participant, list(condition or []), workers, address, retries, progress
@@ -208,7 +228,8 @@ def train_cmd(
         teacher=teacher or "style",
         human=HumanRewardConfig(weight=human_weight),
         init=str(init) if init is not None else None,
-        **({"ppo": IMITATION_PPO} if method != "ppo" else {}),
+        ppo=ppo,
+        eval_every=eval_every,
     )
     if method == "gailhf" and strategy is None and (fb is None or len(fb.values) == 0):
         raise ValueError(

@@ -190,6 +190,33 @@ def test_cli_train_then_evaluate_json(tmp_path, monkeypatch, s1_demos):
 
 
 @pytest.mark.slow
+def test_cli_ppo_epochs_and_batch_size_change_what_is_learned_and_eval_every_does_not(tmp_path):
+    """--n-epochs/--batch-size reach PPO and the sidecar and change what is learned; --eval-every does not."""
+    import zipfile
+
+    def trained(name: str, *extra: str) -> tuple[dict, bytes]:
+        out = tmp_path / f"{name}.zip"
+        args = ["train", "ppo", "--steps", "512", "--n-envs", "2", "--points", "1", "--seed", "3"]
+        run = _cli(*args, *extra, "--out", str(out), "--no-progress")
+        assert run.exit_code == 0, (run.output, run.exception)
+        with zipfile.ZipFile(out) as z:
+            return json.loads(out.with_suffix(".json").read_text()), z.read("policy.pth")
+
+    (default, default_weights), (tuned, tuned_weights) = (
+        trained("default"),
+        trained("tuned", "--n-epochs", "3", "--batch-size", "128"),
+    )
+    assert (default["config"]["ppo"]["n_epochs"], default["config"]["ppo"]["batch_size"]) == (4, 256)
+    assert (tuned["config"]["ppo"]["n_epochs"], tuned["config"]["ppo"]["batch_size"]) == (3, 128)
+    assert tuned_weights != default_weights
+    # the same again, with evaluations between the rollouts: they change nothing that is learned
+    again, again_weights = trained("again", "--n-epochs", "3", "--batch-size", "128", "--eval-every", "256")
+    assert again_weights == tuned_weights and len(again["metrics"]["evals"]) > len(tuned["metrics"]["evals"])
+    bad = _cli("train", "ppo", "--n-epochs", "0", "--out", str(tmp_path / "bad.zip"))
+    assert bad.exit_code == 2 and "--n-epochs" in bad.output
+
+
+@pytest.mark.slow
 def test_experiment_preliminary_quick(tmp_path):
     """Issue 11's command from a fresh clone (the Ray tests run the random teacher)."""
     run = _cli("experiment", "preliminary", "--quick", "--teacher", "skill", "--out", str(tmp_path))
