@@ -116,10 +116,10 @@ def train_cmd(
     ),
     points: int = typer.Option(5, "--points", help="points that end a training episode"),
     n_epochs: int | None = typer.Option(
-        None, "--n-epochs", min=1, help="PPO's passes over each rollout (default: PPOConfig's, 4)"
+        None, "--n-epochs", min=1, help="PPO's passes over each rollout (default: PPOConfig's)"
     ),
     batch_size: int | None = typer.Option(
-        None, "--batch-size", min=2, help="PPO's mini-batch size (default: PPOConfig's, 256)"
+        None, "--batch-size", min=2, help="PPO's mini-batch size (default: PPOConfig's)"
     ),
     init: Path | None = typer.Option(
         None, "--init", help="continue from this model's policy (made by 'haru train', same method)"
@@ -203,6 +203,7 @@ def train_cmd(
             env=EnvConfig(opponents=opponents, frame_skip=frame_skip, points=points),
             human=HumanRewardConfig(weight=human_weight),
             ppo=ppo,
+            eval_every=eval_every,
         )
         return _train_batch(
             batch_config, db, out, participant, list(condition or []), workers, address, retries, progress
