@@ -15,6 +15,10 @@ state on which this step's action was chosen (for feedback sources), and ``next_
 the ego state the action led to, with their frames in the episode (``state_frame``,
 ``frame``: the feedback's timing and credit, ``study.game.feedback``). An episode ends
 when a side reaches ``points`` or is truncated after ``max_frames`` frames.
+
+Gymnasium's contract: every ``reset`` and ``step`` returns an observation and an info that
+share no object with any earlier return or with the env's own state, so a caller may keep or
+edit them (``tests/learning/test_env_conformance.py`` runs Gymnasium's and SB3's checkers).
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from study.game.players import Player, ScriptedConfig, make_player
 from study.game.pong import OBS_DIM, Action, PongGame, observation
 from study.game.serve import ServeTiming, Serving
 
-__all__ = ["EnvConfig", "PongEnv", "make_vec_env", "opponent_factory"]
+__all__ = ["ENV_ID", "EnvConfig", "PongEnv", "make_vec_env", "opponent_factory"]
 
 _FIRE, _NOOP = int(Action.FIRE), int(Action.NOOP)
 
@@ -94,7 +98,7 @@ class PongEnv(gym.Env):
         self.score = (0, 0)
         state = self._state = self.game.state("left")
         self.prev = self.prev2 = state
-        return observation(state), {"state": state}
+        return observation(state), {"state": state.copy()}  # infos are the caller's: never ours again
 
     def step(self, action):
         decided_on = self._state
@@ -129,7 +133,7 @@ class PongEnv(gym.Env):
         info = {
             "game_reward": reward,
             "state": decided_on,
-            "next_state": state,
+            "next_state": state.copy(),  # ``state`` is the next step's ``decided_on``: a copy to give away
             "score": self.score,
             "state_frame": self.frames - frames,  # the episode's frame of ``state``
             "frame": self.frames,  # ... and of ``next_state``
@@ -138,6 +142,11 @@ class PongEnv(gym.Env):
 
     def close(self) -> None:
         self.game.close()
+
+
+ENV_ID = "haru/Pong-v0"  # ``gymnasium.make(ENV_ID, config=EnvConfig(...), seed=0)``
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point=PongEnv, disable_env_checker=True)  # the suite runs the checkers
 
 
 def _env_fn(config: EnvConfig, seed: int) -> Callable[[], gym.Env]:
