@@ -31,8 +31,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from pg_server import pg_url, postgres_server  # noqa: E402,F401  (the tests' PostgreSQL server)
 
-# The longest tests or modules, longest first (``pytest --durations=40``, 2 cores). Only the
-# order in which xdist hands them out; a name that no longer exists is ignored.
+# The longest tests or modules, longest first (``pytest --durations=40``, measured on one 2-core
+# machine). Only the order in which xdist hands them out: no result depends on it, so on another
+# machine it is at worst a less even split; a name that no longer exists is ignored.
 SLOW_FIRST = (
     "tests/session/test_resume.py",
     "tests/test_demo.py",

@@ -2,8 +2,15 @@
 
 Each expected digest was recorded from the code at commit c8f5074, before the per-frame
 path of ``pong``, ``players`` and ``env`` was made lean: a sha256 (first 16 hex digits)
-over the bytes of every state, action, reward and score of a fixed-seed match, env
-rollout or short training run. The same seed must give the same bytes.
+over the bytes of every state, action, reward and score of a fixed-seed match or env
+rollout. The same seed must give the same bytes.
+
+These digests may stay pinned because they hold on any CPU: the game data are the
+emulator's integers and numpy's elementary arithmetic on them (``+ - * /``, clip, where),
+which IEEE 754 rounds the same in every SIMD width; no BLAS, no transcendental function,
+no torch. Checked here with numpy's and OpenBLAS's vector kernels switched off
+(``NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL X86_V3" OPENBLAS_CORETYPE=Nehalem``).
+Trained parameters are not pinned: ``tests/learning/test_training_reproducible.py``.
 """
 
 from __future__ import annotations
@@ -90,27 +97,6 @@ def test_policy_match_is_unchanged():
 def test_env_rollout_is_unchanged(frame_skip, points, steps, expected):
     config = EnvConfig(opponents=("s1", "s2"), frame_skip=frame_skip, points=points)
     assert rollout_digest(config, steps) == expected
-
-
-def test_training_is_unchanged():
-    """512 PPO steps (one rollout, one update) on 2 in-process envs from seed 0: the same parameters."""
-    import torch
-
-    from study.learning.config import PPOConfig, TrainConfig
-    from study.learning.train import train
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        env = EnvConfig(opponents=("s1",), frame_skip=4)
-        config = TrainConfig(
-            method="ppo", steps=512, seed=0, n_envs=2, subproc=False, env=env, ppo=PPOConfig(), eval_every=0
-        )
-        model = train(config, None).model
-    finally:
-        torch.set_num_threads(threads)
-    params = [v.detach().cpu().numpy() for v in model.policy.state_dict().values()]
-    assert digest(*params) == "746c53c2abe967e9"
 
 
 def test_observation_of_one_state_is_the_batch_row():

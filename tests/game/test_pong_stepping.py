@@ -120,9 +120,12 @@ def test_reset_restores_the_seeded_emulator_without_reloading_the_rom():
     start = time.perf_counter()
     for _ in range(30):
         game.reset(5)
-    elapsed = time.perf_counter() - start
-    # a ROM load takes about 0.1 s (0.5 s on a busy machine); a restore well under 1 ms
-    assert elapsed < 1.5, f"30 resets took {elapsed:.2f} s: the ROM was reloaded"
+    per_reset = (time.perf_counter() - start) / 30
+    start = time.perf_counter()
+    PongGame(seed=5).close()  # what a reset that reloaded the ROM would cost, on this machine now
+    load = time.perf_counter() - start
+    # a restore takes well under 1 ms, a ROM load about 0.1 s: a factor of 100 on any machine
+    assert per_reset < load / 5, f"a reset took {per_reset * 1e3:.1f} ms, a ROM load {load * 1e3:.1f}"
     assert _system_state(game.env.ale) == _system_state(_pettingzoo(5).ale)
     assert game.frame == 0 and game.prev_ram is None and game.scores == (0, 0)
     game.close()

@@ -91,7 +91,7 @@ def test_a_worker_that_dies_mid_step_is_named_in_one_error_not_waited_for():
         start = time.perf_counter()
         with pytest.raises(RuntimeError, match=rf"env worker {pid} ended .*start training again"):
             venv.step(np.zeros(2, np.int64))
-        assert time.perf_counter() - start < 5
+        assert time.perf_counter() - start < 5  # a bound on a hang, not a speed: the poll sees it in ms
     finally:
         venv.close()
 

@@ -1,73 +1,64 @@
-"""Faster training learns the same (issue 14): fixed-seed runs end in the same parameters.
+"""Training is reproducible on any machine, and its tolerance across CPUs still sees a real change.
 
-Each expected digest was recorded from the code at commit 40f4c22, before the learner's
-per-step path was made lean (the local env share, the lean policy forward, D's reward and
-updates, the BC anchor): a sha256 (first 16 hex digits) over the bytes of every tensor of
-the policy's ``state_dict`` after a short run, and over its learning curve. PPO runs with the
-default worker layout; GAILHF in-process with a simulated evaluator pressing at every poll,
-so its 200 labels are given and H(s') takes over within the run (raw feedback, D's updates
-with gradient penalty, H's fits, the BC anchor and VecNormalize are all in it).
+Nothing here compares with a value recorded elsewhere (a pinned digest of trained floats held only
+on the CPU it was recorded on). Each test compares runs made in the test itself
+(``reference_runs``): the same seed twice (the same bits), two env layouts (the same bits: the
+workers only step the emulator), and the same run under another of torch's kernel sets
+(``ATEN_CPU_CAPABILITY``), which must agree to ``KERNEL_ATOL`` while a 10% higher learning rate or
+another seed must not. To check that a refactor changes nothing that is learned, compare two
+commits on one machine: ``python bench/learning_unchanged.py --baseline REV``.
 """
 
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 import pytest
+from reference_runs import _gailhf, _ppo, assert_same_within_kernels, in_other_kernels, max_difference, run
 
-from study.learning.config import IMITATION_PPO, BCConfig, PPOConfig, TrainConfig
+from study.learning.config import PPOConfig, TrainConfig
 from study.learning.env import EnvConfig
-from study.learning.train import train
 
 
-def digest(*arrays) -> str:
-    h = hashlib.sha256()
-    for a in arrays:
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()[:16]
-
-
-def params(model) -> list[np.ndarray]:
-    return [v.detach().cpu().numpy() for v in model.policy.state_dict().values()]
-
-
-@pytest.mark.slow
-def test_ppo_with_env_workers_is_unchanged():
-    """1,024 PPO steps (two rollouts and updates) on 2 envs in the default worker layout."""
-    config = TrainConfig(
-        method="ppo",
-        steps=1024,
-        seed=0,
-        n_envs=2,
-        env=EnvConfig(opponents=("s1",), frame_skip=4),
-        ppo=PPOConfig(),
-        eval_every=0,
-    )
-    result = train(config, None)
-    assert digest(*params(result.model)) == "b6426cb5bf8d1f0f"
-    assert digest(np.array(result.curve, float)) == "4e22e25794111e48"
+def test_ppo_same_seed_same_bits_and_a_changed_learning_rate_is_caught():
+    """512 PPO steps (one rollout, one update) twice: the same parameters, bit for bit; with the
+    learning rate 10% higher they fall outside the cross-kernel tolerance."""
+    first, again = run("ppo-512"), run("ppo-512")
+    assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
+    faster = _ppo(512, subproc=False, learning_rate=PPOConfig().learning_rate * 1.1)
+    with pytest.raises(AssertionError):
+        assert_same_within_kernels(first, faster)
 
 
 @pytest.mark.slow
-def test_gailhf_is_unchanged(s1_demos):
-    """1,536 GAILHF steps (three rollouts) at frame skip 1 against s1/s2, 2 envs in-process."""
-    config = TrainConfig(
-        method="gailhf",
-        steps=1536,
-        seed=0,
-        n_envs=2,
-        subproc=False,
-        env=EnvConfig(opponents=("s1", "s2"), frame_skip=1),
-        ppo=IMITATION_PPO,
-        bc=BCConfig(epochs=2),
-        feedback_strategy="s1",
-        feedback_rate=1.0,
-        eval_every=0,
-    )
-    result = train(config, s1_demos)
-    assert result.feedback_labels == 200 and result.diagnostics["human_reward"]["predicting"]
-    assert digest(*params(result.model)) == "722124afc4a816ba"
+def test_ppo_env_workers_learn_what_in_process_envs_learn():
+    """1,024 steps (two rollouts) in the default worker layout and in-process: the same bits."""
+    workers, local = _ppo(1024, subproc=True), _ppo(1024, subproc=False)
+    assert all(np.array_equal(a, b) for a, b in zip(workers, local, strict=True))
+
+
+@pytest.mark.slow
+def test_ppo_under_other_kernels_agrees_and_another_seed_does_not():
+    here = run("ppo-1024-workers")
+    there, _capability = in_other_kernels("ppo-1024-workers")
+    assert_same_within_kernels(here, there)  # under ``capability``'s kernels
+    with pytest.raises(AssertionError):
+        assert_same_within_kernels(here, _ppo(1024, subproc=True, seed=1))
+
+
+@pytest.mark.slow
+def test_gailhf_is_reproducible_and_agrees_under_other_kernels():
+    """1,536 GAILHF steps with 200 labels and H(s') predicting: twice the same bits; under other
+    kernels within ``KERNEL_ATOL``; with the learning rate 10% higher, outside it."""
+    from study.learning.config import IMITATION_PPO
+
+    here, again = run("gailhf-1536"), run("gailhf-1536")
+    assert all(np.array_equal(a, b) for a, b in zip(here, again, strict=True))
+    there, capability = in_other_kernels("gailhf-1536")
+    assert_same_within_kernels(here, there)
+    faster = _gailhf(learning_rate=IMITATION_PPO.learning_rate * 1.1)
+    assert max_difference(here, faster) > 5 * max_difference(here, there), capability
+    with pytest.raises(AssertionError):
+        assert_same_within_kernels(here, faster)
 
 
 def _model(policy, n_envs: int = 2):
