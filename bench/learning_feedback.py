@@ -61,19 +61,19 @@ class Probe(BaseCallback):
         self.after_anchor = now
 
     def _on_step(self) -> bool:
-        venv = self.model.get_env()
-        norm = getattr(venv, "ret_rms", None)
-        scale = 1.0 / np.sqrt(norm.var + 1e-8) if norm is not None else 1.0
-        for info in self.locals["infos"]:
-            self.rows.append(
-                {
-                    "step": self.num_timesteps,
-                    "disc": info["disc_reward"],
-                    "human": info.get("human_reward", 0.0),
-                    "scale": float(scale),
-                }
-            )
         return True
+
+    def _on_rollout_end(self) -> None:  # the rollout's rewards, set before its advantages
+        env = self.model.rollout_rewards
+        norm = env.normalizer
+        scale = 1.0 / np.sqrt(norm.ret_rms.var + 1e-8) if norm is not None else 1.0
+        parts = env.last_rollout
+        human = parts.get("human", np.zeros_like(parts["disc"]))
+        first = self.num_timesteps - parts["disc"].size  # the step count after each step, as before
+        for t, (d_row, h_row) in enumerate(zip(parts["disc"], human, strict=True)):
+            step = first + (t + 1) * len(d_row)
+            for d, h in zip(d_row, h_row, strict=True):
+                self.rows.append({"step": step, "disc": float(d), "human": float(h), "scale": float(scale)})
 
 
 def main() -> None:

@@ -4,7 +4,9 @@
   ``r = r_D(s, a) + r_h`` (``combine_rewards``), and keeps the game reward in
   ``info["game_reward"]`` (the ``Monitor`` inside each env also still records the
   game's episode reward, so learning curves are always game scores). It polls the
-  feedback sources on the state each action was chosen on.
+  feedback sources on the state each action was chosen on, at every step, and computes
+  the rewards of a whole rollout in one batched call once it is collected
+  (``rollout_rewards``, which ``LeanPPO`` asks for before the advantages).
 - ``AdversarialCallback`` interleaves the discriminator's updates with PPO's rounds:
   after each rollout, D takes ``steps_per_round`` mini-batch steps on the
   demonstrations versus that rollout's pairs, and H is refitted on its buffer.
@@ -29,6 +31,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from study.game.feedback import CreditWindow, StateHistory
@@ -37,7 +40,7 @@ from study.learning.discriminator import DiscriminatorTrainer
 from study.learning.human_reward import HumanReward, HumanRewardNet
 from study.learning.lean_policy import lean_forward
 
-__all__ = ["combine_rewards", "bc_step", "LearnedRewardVecEnv", "AdversarialCallback"]
+__all__ = ["combine_rewards", "bc_step", "LearnedRewardVecEnv", "ReturnNormalizer", "AdversarialCallback"]
 
 
 def bc_step(policy, optimizer, obs, actions) -> float:
@@ -63,8 +66,60 @@ def combine_rewards(
     return d if human_reward is None else d + np.float32(weight) * np.asarray(human_reward, np.float32)
 
 
+class ReturnNormalizer:
+    """SB3's ``VecNormalize(norm_obs=False, norm_reward=True)`` reward scaling, replayed over a
+    rollout: step by step, the discounted return's running variance is updated and the step's
+    reward divided by its root and clipped, with VecNormalize's own arithmetic, so the numbers
+    are the same as a VecNormalize stepped with the rollout (``tests/learning/test_rewards.py``).
+    ``reset`` is VecNormalize's at an env reset."""
+
+    def __init__(self, n_envs: int, *, gamma: float, clip: float = 10.0, epsilon: float = 1e-8) -> None:
+        self.ret_rms = RunningMeanStd(shape=())
+        self.n_envs, self.gamma, self.clip, self.epsilon = n_envs, gamma, clip, epsilon
+        self.returns = np.zeros(n_envs)
+
+    def reset(self) -> None:
+        self.returns = np.zeros(self.n_envs)
+
+    def __call__(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
+        """The rollout's ``(steps, n_envs)`` rewards scaled, as float32."""
+        out = np.empty(rewards.shape, np.float32)
+        for t, (reward, done) in enumerate(zip(rewards, dones, strict=True)):
+            self.returns = self.returns * self.gamma + reward
+            self.ret_rms.update(self.returns)
+            out[t] = np.clip(reward / np.sqrt(self.ret_rms.var + self.epsilon), -self.clip, self.clip)
+            self.returns[done] = 0
+        return out
+
+
+class _Steps:
+    """What a rollout's learned rewards need, recorded step by step (``LearnedRewardVecEnv``)."""
+
+    def __init__(self) -> None:
+        self.obs: list[np.ndarray] = []  # the observations the actions were chosen on
+        self.actions: list[np.ndarray] = []
+        self.after: list[np.ndarray] = []  # s', the ego states the actions led to
+        self.raw: list[np.ndarray] = []  # raw feedback pressed at each step
+        self.dones: list[np.ndarray] = []
+        self.labels: list[int] = []  # H's samples by the end of each step
+
+    def __len__(self) -> int:
+        return len(self.obs)
+
+
 class LearnedRewardVecEnv(VecEnvWrapper):
-    """Swaps the game reward for D's reward (+ the human reward); the game's stays in ``info``."""
+    """Swaps the game reward for D's reward (+ the human reward); the game's stays in ``info``.
+
+    Each step polls the feedback sources and records what the rewards need; the rewards are
+    computed for a whole rollout in one batched call (``rollout_rewards``), since D and H only
+    change between rollouts. ``LeanPPO`` calls it after collecting and before the advantages
+    (``rollout_rewards=`` of ``train.build_trainer``); the step's own reward is then NaN, so a
+    learner that never asks for the rollout's rewards fails loudly. With ``per_step=True`` it is
+    a plain VecEnv instead, whose every step returns its learned reward at once (and in ``info``:
+    ``disc_reward``, ``human_reward``), by the same computation on that one step.
+
+    ``normalizer`` (a ``ReturnNormalizer``) scales the rollout's rewards as VecNormalize would.
+    """
 
     def __init__(
         self,
@@ -74,6 +129,8 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         human: HumanReward | None = None,
         sources: Sequence | None = None,
         credit: CreditWindow | None = None,
+        per_step: bool = True,
+        normalizer: ReturnNormalizer | None = None,
     ) -> None:
         super().__init__(venv)
         self.discriminator = discriminator
@@ -82,64 +139,121 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         self.sources = list(sources or [])
         if self.sources and len(self.sources) != venv.num_envs:
             raise ValueError(f"give one feedback source per env ({venv.num_envs}), got {len(self.sources)}")
+        if per_step and normalizer is not None:
+            raise ValueError("a per-step LearnedRewardVecEnv is normalised by a VecNormalize on top")
+        self.per_step = per_step
+        self.normalizer = normalizer
         self.histories = [StateHistory(credit) for _ in range(venv.num_envs)]
         self.last_obs: np.ndarray | None = None
         self.actions: np.ndarray | None = None
         self.labels_given = 0
         self.totals = np.zeros(5)  # steps, sum r_D, sum r_D^2, sum |r_h|, steps with r_h != 0
+        self.steps = _Steps()
+        self.last_rollout: dict[str, np.ndarray] = {}  # the last rollout's r_D and r_h, (steps, n_envs)
 
     def reset(self) -> np.ndarray:
         self.last_obs = self.venv.reset()
+        if self.normalizer is not None:
+            self.normalizer.reset()
         return self.last_obs
 
     def step_async(self, actions: np.ndarray) -> None:
         self.actions = np.asarray(actions)
         self.venv.step_async(actions)
 
+    def start_rollout(self) -> None:
+        """Forget the steps of a rollout that was cut short."""
+        self.steps = _Steps()
+
     def step_wait(self):
         obs, game_reward, dones, infos = self.venv.step_wait()
         assert self.last_obs is not None and self.actions is not None
-        disc = self.discriminator.reward(self.last_obs, self.actions)
+        steps = self.steps
+        steps.obs.append(self.last_obs)
+        steps.actions.append(self.actions)
+        steps.dones.append(np.asarray(dones, bool).copy())
+        if self.human is not None:
+            steps.after.append(np.stack([info.get("next_state", info["state"]) for info in infos]))
+            steps.raw.append(self._poll(infos, dones))
+            steps.labels.append(len(self.human))
+        for i, info in enumerate(infos):
+            info["game_reward"] = float(game_reward[i])
+        self.last_obs = obs
+        if not self.per_step:
+            return obs, np.full(len(infos), np.nan, np.float32), dones, infos
+        reward = self.rollout_rewards()[0]
+        for i, info in enumerate(infos):
+            info["disc_reward"] = float(self.last_rollout["disc"][0, i])
+            if self.human is not None:
+                info["human_reward"] = float(self.last_rollout["human"][0, i])
+        return obs, reward, dones, infos
+
+    def _poll(self, infos, dones) -> np.ndarray:
+        """Each source's press this step (0: none); a press adds H's sample [s', r_h] at the
+        state the credit rule picks."""
+        raw = np.zeros(len(infos), np.float32)
+        for i, source in enumerate(self.sources):
+            info, history = infos[i], self.histories[i]
+            frame = int(info.get("state_frame", len(history)))
+            history.push(frame, info["state"])
+            value = source.poll(frame, info["state"], int(self.actions[i]))
+            if value:
+                raw[i] = float(value)
+                self.human.add(history.credited(frame)[None], raw[i : i + 1])
+                self.labels_given += 1
+            if dones[i]:
+                history.clear()
+                if hasattr(source, "reset"):
+                    source.reset()
+        return raw
+
+    def rollout_rewards(self) -> np.ndarray:
+        """The learned rewards of the steps recorded since ``start_rollout``, ``(steps, n_envs)``
+        float32, normalised when a ``normalizer`` is set; the record is then cleared.
+
+        D's reward for all steps in one forward, H's too, with the parameters they had while
+        the steps were taken; before H predicts, a step's raw feedback (and, with
+        ``match_radius``, the labels given by the end of that step)."""
+        steps, self.steps = self.steps, _Steps()
+        n, width = len(steps), self.venv.num_envs
+        if n == 0:
+            return np.zeros((0, width), np.float32)
+        disc = self.discriminator.reward(np.concatenate(steps.obs), np.concatenate(steps.actions))
         human = None
         if self.human is not None:
-            after = np.stack([info.get("next_state", info["state"]) for info in infos])
-            raw = np.zeros(len(infos), np.float32)
-            for i, source in enumerate(self.sources):
-                info, history = infos[i], self.histories[i]
-                frame = int(info.get("state_frame", len(history)))
-                history.push(frame, info["state"])
-                value = source.poll(frame, info["state"], int(self.actions[i]))
-                if value:  # pressed now; the sample is [s', r_h] at the state the credit rule picks
-                    raw[i] = float(value)
-                    self.human.add(history.credited(frame)[None], raw[i : i + 1])
-                    self.labels_given += 1
-                if dones[i]:
-                    history.clear()
-                    if hasattr(source, "reset"):
-                        source.reset()
-            human = self._human_reward(after, raw)
+            human = self._human_reward(np.concatenate(steps.after), np.concatenate(steps.raw), steps.labels)
             self.totals[3] += float(np.abs(human).sum())
             self.totals[4] += float((human != 0).sum())
         self.totals[:3] += (len(disc), float(disc.sum()), float((disc.astype(np.float64) ** 2).sum()))
-        reward = combine_rewards(disc, human, self.weight)
-        for i, info in enumerate(infos):
-            info["game_reward"] = float(game_reward[i])
-            info["disc_reward"] = float(disc[i])
-            if human is not None:
-                info["human_reward"] = float(human[i])
-        self.last_obs = obs
-        return obs, reward, dones, infos
+        reward = combine_rewards(disc, human, self.weight).reshape(n, width)
+        self.last_rollout = {"disc": disc.reshape(n, width)}
+        if human is not None:
+            self.last_rollout["human"] = human.reshape(n, width)
+        if self.normalizer is not None:
+            reward = self.normalizer(reward, np.stack(steps.dones))
+        return reward
 
-    def _human_reward(self, after: np.ndarray, raw: np.ndarray) -> np.ndarray:
-        """``human.reward(after, raw)``; once H predicts, its own forward made lean: each state's
-        features by the one-state ``observation`` (bit for bit the batch's row) and H's layers as
-        functions (``lean_policy.lean_forward``), the same numbers in a fraction of the time."""
+    def _human_reward(self, after: np.ndarray, raw: np.ndarray, labels: list[int]) -> np.ndarray:
+        """``human.reward(after, raw)`` for the rollout's steps (``labels``: H's samples by the end
+        of each). Once H predicts, its own forward made lean: each state's features by the
+        one-state ``observation`` (bit for bit the batch's row) and H's layers as functions
+        (``lean_policy.lean_forward``). Before, with ``match_radius``, each step matches only
+        the labels given by then, as when it was taken."""
         human = self.human
-        if not human.predicting or type(human.net) is not HumanRewardNet:
+        if human.predicting and type(human.net) is HumanRewardNet:
+            obs = np.stack([observation(s) for s in np.asarray(after, np.float32).reshape(-1, STATE_DIM)])
+            with torch.no_grad():
+                h = lean_forward(human.net.net, torch.from_numpy(obs)).squeeze(-1)
+            return h.numpy().astype(np.float32)
+        if human.predicting or human.config.match_radius is None:
             return human.reward(after, raw)
-        obs = np.stack([observation(s) for s in np.asarray(after, np.float32).reshape(-1, STATE_DIM)])
-        with torch.no_grad():
-            return lean_forward(human.net.net, torch.from_numpy(obs)).squeeze(-1).numpy().astype(np.float32)
+        width = len(raw) // len(labels)
+        out = np.empty(len(raw), np.float32)
+        edges = [0, *np.flatnonzero(np.diff(labels)) + 1, len(labels)]
+        for a, b in zip(edges[:-1], edges[1:], strict=True):  # steps with the same labels, together
+            rows = slice(a * width, b * width)
+            out[rows] = human.reward(after[rows], raw[rows], labels=labels[a])
+        return out
 
     def reward_diagnostics(self) -> dict:
         """D's and the human reward's size over all steps so far, and the human reward's weight."""

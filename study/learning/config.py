@@ -31,7 +31,7 @@ class PPOConfig:
     clip_range: float = 0.2
     ent_coef: float = 0.01
     net_arch: tuple[int, ...] = (64, 64)
-    normalize_reward: bool = True  # VecNormalize(norm_reward) over the learned reward
+    normalize_reward: bool = True  # scale the learned reward as VecNormalize (adversarial.ReturnNormalizer)
 
 
 # The imitation methods' generator: no entropy bonus (lr 3e-4: at 1e-4 PPO moved the policy less

@@ -166,28 +166,31 @@ class HumanReward:
             "majority": max(positive, 1.0 - positive),
         }
 
-    def matched(self, states: np.ndarray) -> np.ndarray:
-        """The value of the nearest labelled s' within ``match_radius`` of each state's features, else 0."""
+    def matched(self, states: np.ndarray, labels: int | None = None) -> np.ndarray:
+        """The value of the nearest labelled s' within ``match_radius`` of each state's features,
+        else 0; among the first ``labels`` samples only, when given."""
         out = np.zeros(len(np.asarray(states).reshape(-1, STATE_DIM)), np.float32)
-        if self.config.match_radius is None or len(self) == 0:
+        n = len(self) if labels is None else min(labels, len(self))
+        if self.config.match_radius is None or n == 0:
             return out
         if self._label_obs is None:
             self._label_obs = observation(self.states)
         obs = observation(np.asarray(states, np.float32).reshape(-1, STATE_DIM))
-        dist = np.linalg.norm(obs[:, None, :] - self._label_obs[None, :, :], axis=-1)
+        dist = np.linalg.norm(obs[:, None, :] - self._label_obs[None, :n, :], axis=-1)
         nearest = dist.argmin(axis=1)
         close = dist[np.arange(len(obs)), nearest] <= self.config.match_radius
         out[close] = self.values[nearest[close]]
         return out
 
-    def reward(self, states: np.ndarray, raw: np.ndarray) -> np.ndarray:
+    def reward(self, states: np.ndarray, raw: np.ndarray, labels: int | None = None) -> np.ndarray:
         """The human reward per step: the raw feedback (0 where none) before the switch, H(s') after.
 
-        With ``match_radius``, a step with no feedback of its own takes a matching label's (``matched``).
+        With ``match_radius``, a step with no feedback of its own takes a matching label's
+        (``matched``, among the first ``labels`` samples when given).
         """
         raw = np.asarray(raw, np.float32).reshape(-1)
         if self.predicting:
             return self.predict(states)
         if self.config.match_radius is not None:
-            return np.where(raw != 0, raw, self.matched(states)).astype(np.float32)
+            return np.where(raw != 0, raw, self.matched(states, labels)).astype(np.float32)
         return raw

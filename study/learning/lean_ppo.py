@@ -13,17 +13,39 @@ loop. Callbacks get the locals that SB3's callbacks read (``infos``, ``dones``, 
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 
-__all__ = ["LeanPPO"]
+__all__ = ["LeanPPO", "RolloutRewards"]
+
+
+class RolloutRewards(Protocol):
+    """Rewards set once per rollout (``adversarial.LearnedRewardVecEnv``)."""
+
+    def start_rollout(self) -> None:
+        """A rollout begins: forget the steps of one that was cut short."""
+
+    def rollout_rewards(self) -> np.ndarray:
+        """The rewards of the steps since ``start_rollout``, ``(steps, n_envs)`` float32."""
 
 
 class LeanPPO(PPO):
-    """PPO with a lean rollout loop (see the module docstring); trains exactly as ``PPO``."""
+    """PPO with a lean rollout loop (see the module docstring); trains exactly as ``PPO``.
+
+    ``rollout_rewards`` (a ``RolloutRewards``, None: the env's rewards) sets the rollout's rewards
+    after it is collected and before its advantages: the rewards the env returned are replaced,
+    and the time-limit bootstrap is added to the new ones as SB3 adds it to the env's.
+    """
+
+    rollout_rewards: RolloutRewards | None = None
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "rollout_rewards"]  # the env's part, not the model's
 
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
         if (
@@ -32,11 +54,19 @@ class LeanPPO(PPO):
             or not isinstance(self.action_space, spaces.Discrete)
             or not isinstance(self.observation_space, spaces.Box)
         ):
+            if self.rollout_rewards is not None:
+                raise ValueError(
+                    "rewards set per rollout need LeanPPO's loop: Discrete actions, Box observations"
+                )
             return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         assert self._last_obs is not None, "No previous observation was provided"
         policy, buf, n_envs = self.policy, rollout_buffer, env.num_envs
+        later = self.rollout_rewards
+        bootstraps: list[tuple[int, int, torch.Tensor]] = []  # (row, env, value) of time-limit ends
         policy.set_training_mode(False)
         buf.reset()
+        if later is not None:
+            later.start_rollout()
         callback.on_rollout_start()
         n_steps = 0
         new_obs = dones = None
@@ -74,7 +104,10 @@ class LeanPPO(PPO):
                     terminal_obs = policy.obs_to_tensor(info["terminal_observation"])[0]
                     with torch.no_grad():
                         terminal_value = policy.predict_values(terminal_obs)[0]
-                    rewards[idx] += self.gamma * terminal_value
+                    if later is not None:
+                        bootstraps.append((buf.pos, int(idx), terminal_value))
+                    else:
+                        rewards[idx] += self.gamma * terminal_value
             # RolloutBuffer.add, row for row
             pos = buf.pos
             buf.observations[pos] = self._last_obs
@@ -87,6 +120,11 @@ class LeanPPO(PPO):
             buf.full = buf.pos == buf.buffer_size
             self._last_obs = new_obs
             self._last_episode_starts = dones
+        if later is not None:
+            rewards = later.rollout_rewards()
+            for row, idx, terminal_value in bootstraps:
+                rewards[row][idx] += self.gamma * terminal_value  # SB3's own step, on the new reward
+            buf.rewards[:] = rewards
         with torch.no_grad():
             values = policy.predict_values(torch.as_tensor(new_obs))
         buf.compute_returns_and_advantage(last_values=values, dones=dones)

@@ -23,11 +23,10 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.vec_env import VecNormalize
 
 from study.game.match import MatchConfig, play_match
 from study.game.players import PolicyActor, file_sha256
-from study.learning.adversarial import AdversarialCallback, LearnedRewardVecEnv, bc_step
+from study.learning.adversarial import AdversarialCallback, LearnedRewardVecEnv, ReturnNormalizer, bc_step
 from study.learning.config import TrainConfig, to_dict
 from study.learning.data import Demonstrations, Feedback, decision_observations, serve_timing
 from study.learning.discriminator import DiscriminatorTrainer
@@ -283,8 +282,17 @@ def build_trainer(
                     )
                     for i in range(config.n_envs)
                 ]
-        reward_env = LearnedRewardVecEnv(
-            venv, discriminator=disc, human=human, sources=sources, credit=config.credit
+        normalizer = None
+        if config.ppo.normalize_reward:
+            normalizer = ReturnNormalizer(venv.num_envs, gamma=config.ppo.gamma)
+        reward_env = LearnedRewardVecEnv(  # its rewards set once per rollout (model.rollout_rewards)
+            venv,
+            discriminator=disc,
+            human=human,
+            sources=sources,
+            credit=config.credit,
+            per_step=False,
+            normalizer=normalizer,
         )
         venv = reward_env
         bc = config.bc
@@ -299,8 +307,6 @@ def build_trainer(
             seed=config.seed,
         )
         callbacks.append(adversarial)
-    if config.ppo.normalize_reward and config.method != "ppo":
-        venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=config.ppo.gamma)
     p = config.ppo
     model = LeanPPO(  # SB3's PPO with a lean rollout loop, the same numbers (lean_ppo.LeanPPO)
         LeanPolicy,  # SB3's MlpPolicy with a lean rollout forward: the same numbers (lean_policy.LeanPolicy)
@@ -319,6 +325,7 @@ def build_trainer(
         device="cpu",
         verbose=0,
     )
+    model.rollout_rewards = reward_env
     if config.numpy_rollouts:
         model.policy.numpy_rollouts(config.seed)
     result = TrainResult(model=model, config=config)

@@ -56,7 +56,7 @@ def _ppo(steps: int, subproc: bool, learning_rate: float | None = None, seed: in
 def _gailhf(learning_rate: float | None = None) -> list[np.ndarray]:
     """1,536 steps at frame skip 1 with an evaluator pressing at every poll: the 200 labels are
     given and H(s') takes over within the run (raw feedback, D with gradient penalty, H's fits,
-    the BC anchor and VecNormalize are all in it)."""
+    the BC anchor and the reward scaling are all in it)."""
     from study.learning.config import IMITATION_PPO, BCConfig, TrainConfig
     from study.learning.data import from_trajectories
     from study.learning.env import EnvConfig
