@@ -27,8 +27,12 @@ cut after ``--seconds`` and its rate counts whole rollout-and-update cycles afte
 (which warms up), so
 PPO's gradient steps, D's updates and the BC anchor are in it; periodic evaluation is off.
 
+With ``--breakdown``, one more run per method is split into its parts (the env's step, the
+rollout forward, the reward wrapper, the rewards per rollout, the BC anchor, D's update, H's
+fit, PPO's update and the rest): milliseconds per step and the share of the run's time.
+
 Usage: ``python bench/training_speed.py [--seconds 10] [--rounds 2] [--n-envs 2] [--workers N]
-[--no-local] [--numpy-rollouts]``
+[--no-local] [--numpy-rollouts] [--methods ppo,gailhf] [--breakdown]``
 (``--seconds 3 --rounds 1`` is the short run; beside the timed parts it records the
 demonstrations and runs each train's BC warm start, a few minutes on a busy 2-core machine).
 """
@@ -231,6 +235,91 @@ def train_steps_per_s(config: TrainConfig, demos, seconds: float) -> tuple[float
     return cycles.rate(result.steps_per_s)
 
 
+# The parts of a train step, each a method timed where it runs (inclusive): (label, class path, method)
+PARTS = (
+    ("env step (the emulator and scripted opponents)", "study.learning.vec:LeanDummyVecEnv", "step_wait"),
+    ("policy forward in the rollout", "study.learning.lean_policy:LeanPolicy", "forward"),
+    (
+        "reward wrapper per step (feedback polls, record)",
+        "study.learning.adversarial:LearnedRewardVecEnv",
+        "step_wait",
+    ),
+    (
+        "rewards per rollout (D's and H's forward, scaling)",
+        "study.learning.adversarial:LearnedRewardVecEnv",
+        "rollout_rewards",
+    ),
+    (
+        "BC anchor steps (before each rollout)",
+        "study.learning.adversarial:AdversarialCallback",
+        "_on_rollout_start",
+    ),
+    ("D's update (after each rollout)", "study.learning.discriminator:DiscriminatorTrainer", "update"),
+    ("H's fit (after each rollout)", "study.learning.human_reward:HumanReward", "fit"),
+    ("PPO update", "study.learning.lean_ppo:LeanPPO", "train"),
+)
+
+
+class _Snapshots(_Cycles):
+    """``_Cycles`` that also keeps a copy of ``spent`` at every rollout start."""
+
+    def __init__(self, seconds: float, spent: dict[str, float]) -> None:
+        super().__init__(seconds)
+        self.spent, self.copies = spent, []
+
+    def _on_rollout_start(self) -> None:
+        super()._on_rollout_start()
+        self.copies.append(dict(self.spent))
+
+
+def breakdown(config: TrainConfig, demos, seconds: float) -> list[tuple[str, float, float]]:
+    """Where a train step's time goes: (part, ms per step, share of the wall time), over whole
+    rollout-and-update cycles after the first, as the rates are. Each part's method is timed
+    inclusively where it runs in the learner's process (with --vec subproc, env workers' own
+    stepping is not in "env step": run it with --vec dummy for the whole split); the reward
+    wrapper's line is net of the env step it waits for. A step is one env's step."""
+    import importlib
+
+    spent = {label: 0.0 for label, _, _ in PARTS}
+    originals = []
+
+    def timed(label, fn):
+        def run(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[label] += time.perf_counter() - t0
+
+        return run
+
+    for label, path, name in PARTS:
+        module, cls = path.split(":")
+        owner = getattr(importlib.import_module(module), cls)
+        originals.append((owner, name, owner.__dict__.get(name)))
+        setattr(owner, name, timed(label, getattr(owner, name)))
+    cycles = _Snapshots(seconds, spent)
+    try:
+        train(config, demos if config.method != "ppo" else None, callbacks=[cycles])
+    finally:
+        for owner, name, original in originals:
+            if original is None:
+                delattr(owner, name)
+            else:
+                setattr(owner, name, original)
+    if len(cycles.marks) < 3:
+        raise SystemExit(f"error: {config.method} ran under two whole cycles; give more --seconds")
+    (t1, _, s1), (t2, _, s2) = cycles.marks[1], cycles.marks[-1]
+    wall, steps = t2 - t1, max(s2 - s1, 1)
+    part = {k: cycles.copies[-1][k] - cycles.copies[1][k] for k in spent}
+    wrapper, env = PARTS[2][0], PARTS[0][0]
+    if part[wrapper]:
+        part[wrapper] -= part[env]
+    rows = [(label, 1e3 * t / steps, t / wall) for label, t in part.items() if t > 0]
+    rest = wall - sum(part.values())
+    return rows + [("the rest (SB3's loop, callbacks, buffers)", 1e3 * rest / steps, rest / wall)]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -258,6 +347,11 @@ def main() -> None:
         "--methods", default="ppo,gailhf", help="methods to time, comma-separated (default ppo,gailhf)"
     )
     parser.add_argument("--no-train", action="store_true", help="time the emulator and PongEnv only")
+    parser.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="also one timed run per method split into its parts (ms per step, share); best with --vec dummy",
+    )
     args = parser.parse_args()
     if args.seconds <= 0 or args.rounds < 1 or args.n_envs < 1:
         parser.error("--seconds must be positive, --rounds and --n-envs at least 1")
@@ -330,6 +424,11 @@ def main() -> None:
             f"steps/s = {rate / env_rate[name]:.2f}x PongEnv single-process (target >= 1.0){cpu}; "
             f"by round {', '.join(f'{x:.2f}x' for x in rounds)}"
         )
+    if args.breakdown:
+        for m, cfg in configs.items():
+            print(f"where a {m} step's time goes ({args.n_envs} envs, {layout}):")
+            for label, ms, share in breakdown(cfg, demos, args.seconds):
+                print(f"  {label:52s}: {ms:6.3f} ms per step, {100 * share:5.1f}%")
     print(f"{load()} at the end")
 
 
