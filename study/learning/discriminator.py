@@ -160,9 +160,11 @@ class DiscriminatorTrainer:
         if not len(self.held_obs) or not len(gen_obs):
             return {}
         g_obs = np.asarray(gen_obs, np.float32).reshape(-1, OBS_DIM)
-        p_demo = self.probability(self.held_obs, self.held_act)
-        p_gen = self.probability(g_obs, gen_actions)
-        r_demo, r_gen = self.reward(self.held_obs, self.held_act), self.reward(g_obs, gen_actions)
+        with torch.no_grad():  # one forward a set: D(s, a) = sigmoid(logit), the reward softplus(logit)
+            l_demo, l_gen = self._logit(self.held_obs, self.held_act), self._logit(g_obs, gen_actions)
+        p_demo, p_gen = torch.sigmoid(l_demo).numpy(), torch.sigmoid(l_gen).numpy()
+        r_demo = nn.functional.softplus(l_demo).numpy().astype(np.float32)
+        r_gen = nn.functional.softplus(l_gen).numpy().astype(np.float32)
         return {
             "accuracy": float(0.5 * ((p_demo > 0.5).mean() + (p_gen < 0.5).mean())),
             "reward_demo_mean": float(r_demo.mean()),
