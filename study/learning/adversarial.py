@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from study.game.feedback import CreditWindow, StateHistory
@@ -263,13 +264,20 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         mean = s / n
         sd = float(np.sqrt(max(s2 / n - mean**2, 0.0)))
         out = {"steps": int(n), "disc_reward_mean": float(mean), "disc_reward_sd": sd}
+        scale = None
+        if self.normalizer is not None:  # what PPO sees: both parts divided by the return's running sd
+            scale = float(1.0 / np.sqrt(self.normalizer.ret_rms.var + self.normalizer.epsilon))
+            out.update(normalizer_scale=scale, disc_reward_sd_normalized=sd * scale)
         if self.human is not None:
             out.update(
                 human_weight=float(self.weight),
                 human_reward_abs_mean=float(h_abs / n),
                 human_reward_share=float(h_n / n),
+                # the same before and after the scaling, which divides both parts alike
                 weighted_human_abs_to_disc_sd=float(self.weight * h_abs / n / sd) if sd > 0 else None,
             )
+            if scale is not None:
+                out["weighted_human_abs_mean_normalized"] = float(self.weight * h_abs / n * scale)
         return out
 
 
@@ -306,7 +314,8 @@ class AdversarialCallback(BaseCallback):
         self.batch_size = batch_size
         self.rng = np.random.default_rng(seed)
         self.opt = None
-        self.history: list[dict] = []  # per rollout: D on held-out pairs (``DiscriminatorTrainer.heldout``)
+        self.history: list[dict] = []  # per rollout: the critic's explained variance before the update,
+        # and D on held-out pairs (``DiscriminatorTrainer.heldout``) when demonstrations are held out
 
     def anchor_steps_now(self) -> int:
         """BC steps for the coming rollout: ``anchor_steps`` fading linearly to 0 at ``anchor_until``."""
@@ -341,8 +350,10 @@ class AdversarialCallback(BaseCallback):
         obs = buf.observations.reshape(-1, buf.observations.shape[-1])
         actions = buf.actions.reshape(-1)
         held = self.reward_env.discriminator.heldout(obs, actions)  # before D sees this rollout
+        # the critic's fit before PPO's update on this rollout (what SB3's train/explained_variance reports)
+        ev = float(explained_variance(buf.values.flatten(), buf.returns.flatten()))
+        self.history.append({"step": int(self.num_timesteps), "explained_variance": ev, **held})
         if held:
-            self.history.append({"step": int(self.num_timesteps), **held})
             self.logger.record("train/disc_heldout_acc", held["accuracy"])
             self.logger.record("train/disc_reward_sd", held["reward_sd"])
         stats = self.reward_env.discriminator.update(obs, actions)

@@ -22,6 +22,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.stats
 import torch
 from torch import nn
 
@@ -137,7 +138,9 @@ class HumanReward:
         Each fold is a contiguous block of the buffer; a fresh H (this config, seed + fold) is
         fitted on the rest for as many mini-batch steps as this H took (at least one fit's,
         at most ``max_steps``). ``accuracy``: the share of held-out labels whose sign H
-        predicts; ``majority``: the share of the commoner label (what a constant guess gets).
+        predicts; ``majority``: the share of the commoner label (what a constant guess gets);
+        ``beats_majority``: accuracy above it; ``rank_correlation``: Spearman's between the
+        held-out predictions and the labels (None when either is constant).
         """
         n = len(self)
         if n < 2 * folds:
@@ -145,6 +148,7 @@ class HumanReward:
         steps = int(min(max(self.fit_steps, self.config.steps_per_fit), max_steps))
         bounds = np.linspace(0, n, folds + 1).astype(int)
         right, sq = 0, 0.0
+        predictions = np.zeros(n, np.float32)
         torch_state = torch.get_rng_state()  # a fold's seeding must not move the caller's torch stream
         for k in range(folds):
             test = np.zeros(n, bool)
@@ -152,18 +156,23 @@ class HumanReward:
             fold = HumanReward(dataclasses.replace(self.config, seed=self.config.seed + 1 + k))
             fold.add(self.states[~test], self.values[~test])
             fold.fit(steps)
-            pred = fold.predict(self.states[test])
+            pred = predictions[test] = fold.predict(self.states[test])
             right += int((np.sign(pred) == np.sign(self.values[test])).sum())
             sq += float(((pred - self.values[test]) ** 2).sum())
         torch.set_rng_state(torch_state)
         positive = float((self.values > 0).mean())
+        majority = max(positive, 1.0 - positive)
+        constant = np.ptp(predictions) == 0 or np.ptp(self.values) == 0
+        rank = None if constant else float(scipy.stats.spearmanr(predictions, self.values).statistic)
         return {
             "labels": n,
             "folds": folds,
             "fit_steps": steps,
             "accuracy": right / n,
             "mse": sq / n,
-            "majority": max(positive, 1.0 - positive),
+            "majority": majority,
+            "beats_majority": right / n > majority,  # False: H learned no more than the commoner label
+            "rank_correlation": rank,  # Spearman's, held-out predictions vs labels (None: one is constant)
         }
 
     def matched(self, states: np.ndarray, labels: int | None = None) -> np.ndarray:

@@ -352,19 +352,31 @@ def reward_diagnostics(reward_env: LearnedRewardVecEnv, history: list[dict]) -> 
 
     ``discriminator``: D on held-out demonstrated pairs vs each rollout's generated pairs
     (before D trained on them), at the last rollout and averaged over the last quarter of
-    rollouts. ``human_reward``: H's held-out accuracy (``HumanReward.heldout``), whether H
-    was predicting at the end, and the labels. ``rewards``: D's reward mean and sd per step,
-    the human reward's weight, its mean size and share of steps (``reward_diagnostics``).
+    rollouts. ``critic``: the value head's explained variance of each rollout's returns before
+    PPO's update (near 0 or below: the advantages are mostly value error), first and last
+    quarter. ``human_reward``: H's held-out accuracy against the majority share and its rank
+    correlation with the labels (``HumanReward.heldout``), whether H was predicting at the end,
+    and the labels. ``rewards``: D's reward mean and sd per step, the human reward's weight, its
+    mean size and share of steps, and both as PPO sees them after the scaling
+    (``LearnedRewardVecEnv.reward_diagnostics``).
     """
     out: dict = {"rewards": reward_env.reward_diagnostics()}
     if history:
         last = history[-max(1, len(history) // 4) :]
-        keys = [k for k in history[-1] if k not in ("step", "heldout_pairs")]
+        ev = [h["explained_variance"] for h in history]
+        out["critic"] = {  # the value head's fit to each rollout's returns, before PPO's update on it
+            "explained_variance_first": round(ev[0], 4),
+            "explained_variance_last_quarter": round(float(np.mean(ev[-len(last) :])), 4),
+        }
+    held = [h for h in history if "heldout_pairs" in h]
+    if held:
+        last = held[-max(1, len(held) // 4) :]
+        keys = [k for k in held[-1] if k not in ("step", "heldout_pairs", "explained_variance")]
         out["discriminator"] = {
-            "heldout_pairs": history[-1]["heldout_pairs"],
-            "final": {k: round(float(history[-1][k]), 4) for k in keys},
+            "heldout_pairs": held[-1]["heldout_pairs"],
+            "final": {k: round(float(held[-1][k]), 4) for k in keys},
             "last_quarter": {k: round(float(np.mean([h[k] for h in last])), 4) for k in keys},
-            "rollouts": len(history),
+            "rollouts": len(held),
         }
     human = reward_env.human
     if human is not None:

@@ -131,6 +131,12 @@ def test_human_reward_is_measured_on_held_out_labels():
     held = human.heldout(folds=3)
     assert held["labels"] == 120 and held["fit_steps"] == 40
     assert held["accuracy"] > held["majority"]  # H learned the rule, not just the commoner label
+    assert held["beats_majority"] and held["rank_correlation"] > 0.5
+    constant = HumanReward(HumanRewardConfig(seed=0, steps_per_fit=40))
+    constant.add(states, np.full(len(states), 0.1, np.float32))  # a teacher who only ever says "good"
+    constant.fit()
+    same = constant.heldout(folds=3)
+    assert same["majority"] == 1.0 and not same["beats_majority"] and same["rank_correlation"] is None
     assert HumanReward().heldout() == {}  # too few labels to hold any out
     with pytest.raises(ValueError, match="weight"):
         HumanRewardConfig(weight=-1.0)

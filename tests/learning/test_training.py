@@ -181,6 +181,10 @@ def test_cli_train_then_evaluate_json(tmp_path, monkeypatch, s1_demos):
     }
     diag = side["metrics"]["diagnostics"]
     assert 0 <= diag["discriminator"]["final"]["accuracy"] <= 1 and diag["rewards"]["human_weight"] == 0.5
+    assert diag["critic"]["explained_variance_first"] <= 1 and diag["rewards"]["normalizer_scale"] > 0
+    assert diag["rewards"]["disc_reward_sd_normalized"] == pytest.approx(
+        diag["rewards"]["disc_reward_sd"] * diag["rewards"]["normalizer_scale"]
+    )
     assert out.with_suffix(".csv").read_text().startswith("method,strategy,seed,step,episode_reward")
     ev = _cli("evaluate", str(out), "--opponent", "s2", "--rounds", "2", "--points", "1", "--json")
     assert ev.exit_code == 0, (ev.output, ev.exception)
