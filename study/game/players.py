@@ -22,7 +22,7 @@ import json
 import threading
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -42,6 +42,7 @@ __all__ = [
     "make_player",
     "scripted_player",
     "scripted_class",
+    "load_plugin",
     "load_class",
     "is_plugin",
     "predict_intercept",
@@ -384,21 +385,36 @@ def is_plugin(spec: str) -> bool:
     return bool(sep) and bool(cls) and all(part.isidentifier() for part in module.split(".") + [cls])
 
 
-def load_class(spec: str, *, what: str) -> type:
-    """Import ``package.module:Class`` and return the class (this runs that module: the caller named it)."""
+def load_plugin(spec: str, *, what: str, kind: str = "class") -> Any:
+    """The attribute ``Name`` of module ``package.module`` for the spec ``package.module:Name``.
+
+    The one loader of plug-ins: the module is imported by name (which runs it: the caller named
+    it) and the attribute taken by name; nothing else of the spec is evaluated. ``kind`` is what
+    the attribute must be: ``"class"`` or ``"function"`` (a callable that is not a class). A bad
+    spec is a one-line ValueError naming ``what`` (e.g. "teacher") and the spec.
+    """
+    shape = "ClassName" if kind == "class" else "function_name"
     if not is_plugin(spec):
-        raise ValueError(f"{what} {spec!r} must look like 'package.module:ClassName'")
-    module_name, _, class_name = spec.partition(":")
+        raise ValueError(f"{what} {spec!r} must look like 'package.module:{shape}'")
+    module_name, _, attr = spec.partition(":")
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
         raise ValueError(
             f"{what} {spec!r}: cannot import module {module_name!r} ({exc}); put it on PYTHONPATH"
         ) from None
-    cls = getattr(module, class_name, None)
-    if not isinstance(cls, type):
-        raise ValueError(f"{what} {spec!r}: module {module_name!r} has no class {class_name!r}")
-    return cls
+    if not hasattr(module, attr):
+        raise ValueError(f"{what} {spec!r}: module {module_name!r} has no {kind} {attr!r}; check the name")
+    value = getattr(module, attr)
+    is_class = isinstance(value, type)
+    if (kind == "class" and not is_class) or (kind != "class" and (is_class or not callable(value))):
+        raise ValueError(f"{what} {spec!r}: {attr!r} in module {module_name!r} is not a {kind}; name one")
+    return value
+
+
+def load_class(spec: str, *, what: str) -> type:
+    """Import ``package.module:Class`` and return the class (``load_plugin`` with ``kind="class"``)."""
+    return load_plugin(spec, what=what, kind="class")
 
 
 def scripted_class(spec: str) -> type:

@@ -41,6 +41,7 @@ __all__ = [
     "TEACHERS",
     "make_rule",
     "check_teacher",
+    "teacher_class",
 ]
 
 FEEDBACK = 0.1
@@ -176,8 +177,12 @@ def check_teacher(spec: str) -> str:
     )
 
 
-def make_rule(spec: str, *, strategy: str = "s1", seed: int = 0) -> TeacherRule:
-    """The rule of teacher ``spec`` judging by ``strategy`` (the style part)."""
+def teacher_class(spec: str) -> type[TeacherRule]:
+    """The ``TeacherRule`` class teacher ``spec`` names; a plug-in is imported and checked here.
+
+    A bad name, a module that does not import or a class that is not a ``TeacherRule`` is a
+    one-line ValueError (``check_teacher`` checks the name's form only, importing nothing).
+    """
     check_teacher(spec)
     cls = TEACHERS.get(spec) or load_class(spec, what="teacher")
     if not issubclass(cls, TeacherRule):
@@ -185,6 +190,12 @@ def make_rule(spec: str, *, strategy: str = "s1", seed: int = 0) -> TeacherRule:
             f"teacher {spec!r} is not a TeacherRule subclass; subclass study.learning.teachers.TeacherRule "
             "and give it judge(state, action)"
         )
+    return cls
+
+
+def make_rule(spec: str, *, strategy: str = "s1", seed: int = 0) -> TeacherRule:
+    """The rule of teacher ``spec`` judging by ``strategy`` (the style part)."""
+    cls = teacher_class(spec)
     rule = cls(strategy=strategy, seed=seed)
     if cls.name == TeacherRule.name:
         rule.name = spec
