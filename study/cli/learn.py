@@ -111,8 +111,8 @@ def train_cmd(
     frame_skip: int = typer.Option(
         None,
         "--frame-skip",
-        help="emulator frames per policy decision (default: 1 for gail/gailhf, which copy a person "
-        "who acts every frame; 4 for ppo)",
+        help="emulator frames per policy decision (default: the method's, study.learning.config."
+        "defaults_for: 1 for gail/gailhf, which copy a person who acts every frame; 4 for ppo)",
     ),
     points: int = typer.Option(5, "--points", help="points that end a training episode"),
     n_epochs: int | None = typer.Option(
@@ -155,16 +155,15 @@ def train_cmd(
     """
     import dataclasses
 
-    from study.learning.config import IMITATION_PPO, METHODS, PPOConfig, TrainConfig
+    from study.learning.config import TrainConfig, defaults_for
     from study.learning.env import EnvConfig
 
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    defaults = defaults_for(method)  # refuses an unknown method
     if steps < 1:
         raise ValueError(f"--steps {steps} must be a positive number of env steps")
     from study.game.players import scripted_class
     from study.learning.human_reward import HumanRewardConfig
-    from study.learning.teachers import check_teacher
+    from study.learning.teachers import teacher_class
 
     for flag, spec in (("--simulate", simulate), ("--feedback", feedback)):
         if spec is not None:
@@ -177,15 +176,12 @@ def train_cmd(
             raise ValueError(
                 f"--teacher {teacher}: only gailhf takes feedback; drop --teacher or train gailhf"
             )
-        check_teacher(teacher)
-    opponents = tuple(opponent) if opponent else (("s1",) if method == "ppo" else ("s1", "s2"))
+        teacher_class(teacher)
+    opponents = tuple(opponent) if opponent else defaults.opponents
     given_ppo = {"n_epochs": n_epochs, "batch_size": batch_size}
-    ppo = dataclasses.replace(
-        PPOConfig() if method == "ppo" else IMITATION_PPO,
-        **{k: v for k, v in given_ppo.items() if v is not None},
-    )
-    if frame_skip is None:  # a demonstrator's skill needs its frame-by-frame control (models/README.md)
-        frame_skip = 4 if method == "ppo" else 1
+    ppo = dataclasses.replace(defaults.ppo, **{k: v for k, v in given_ppo.items() if v is not None})
+    if frame_skip is None:
+        frame_skip = defaults.frame_skip
     if batch:
         given = {"--demos": demos, "--simulate": simulate, "--feedback": feedback, "--teacher": teacher}
         given["--init"] = init
@@ -360,6 +356,12 @@ def preliminary_cmd(
         "--teacher",
         help="the simulated evaluator's rule: style, skill, mixed, random (null control) or pkg.module:Class",
     ),
+    measure: list[str] = typer.Option(
+        None,
+        "--measure",
+        help="a behaviour measure of each test round, package.module:function (repeatable; e.g. "
+        "study.learning.measures:waits_high; the contract: study.learning.measures.Measure)",
+    ),
     workers: int | None = typer.Option(
         None,
         "--workers",
@@ -375,9 +377,10 @@ def preliminary_cmd(
 ) -> None:
     """The preliminary study with simulated players (S1, S2, P1..P5): GAIL vs GAILHF vs demonstrations.
 
-    Writes OUT/summary.json (teacher, budgets and seeds, per-player scores and diagnostics,
-    gailhf_vs_gail: the paired t-test over players, and each run's node and status),
-    scores.csv, curves.csv, runs/ (one record per finished run) and the models.
+    Writes OUT/summary.json (teacher, frame_skip, steps, seeds, the budget, per-player scores,
+    diagnostics and measures, gailhf_vs_gail: the paired t-test over players, measures: the same
+    test per --measure, and each run's node and status), scores.csv (a column per --measure),
+    curves.csv, runs/ (one record per finished run) and the models.
     """
     from study.learning.distributed import Engine
     from study.learning.experiment import ExperimentConfig, run_preliminary
@@ -385,6 +388,7 @@ def preliminary_cmd(
     base = ExperimentConfig.quick() if quick else ExperimentConfig()
     chosen = tuple(p.strip() for p in players.split(",")) if players else None
     given = {"steps": steps, "seeds": seeds, "test_rounds": rounds, "players": chosen, "teacher": teacher}
+    given["measures"] = tuple(measure) if measure else None
     overrides = {k: v for k, v in given.items() if v is not None}
     config = ExperimentConfig(**{**base.as_kwargs(), **overrides})
     engine = Engine(workers=workers, address=address, retries=retries)
@@ -395,6 +399,9 @@ def preliminary_cmd(
         f"{out / 'summary.json'} (SIMULATED): teacher {summary['teacher']}, GAILHF - GAIL = "
         f"{mean_diff} over {test['n_players']} players, t = {test['t']}, p = {test['p']}"
     )
+    for name, m in summary["measures"].items():
+        diff = "-" if m["mean_diff"] is None else f"{m['mean_diff']:+.3f}"
+        typer.echo(f"measure {name}: GAILHF - GAIL = {diff}, t = {m['t']}, p = {m['p']}")
     if summary["failed"]:
         typer.echo(
             f"{len(summary['failed'])} runs failed ({', '.join(summary['failed'])}; errors in summary.json); "

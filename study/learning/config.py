@@ -12,7 +12,17 @@ from study.learning.env import EnvConfig
 from study.learning.human_reward import HumanRewardConfig
 from study.learning.teachers import check_teacher
 
-__all__ = ["Method", "METHODS", "PPOConfig", "IMITATION_PPO", "BCConfig", "TrainConfig", "to_dict"]
+__all__ = [
+    "Method",
+    "METHODS",
+    "PPOConfig",
+    "IMITATION_PPO",
+    "MethodDefaults",
+    "defaults_for",
+    "BCConfig",
+    "TrainConfig",
+    "to_dict",
+]
 
 Method = Literal["gail", "gailhf", "ppo"]
 METHODS: tuple[str, ...] = ("gail", "gailhf", "ppo")
@@ -37,6 +47,31 @@ class PPOConfig:
 # The imitation methods' generator: no entropy bonus (lr 3e-4: at 1e-4 PPO moved the policy less
 # than the BC anchor did) and a wider net, which a demonstrator's fine control needs.
 IMITATION_PPO = PPOConfig(ent_coef=0.0, net_arch=(128, 128))
+
+
+@dataclass(frozen=True, slots=True)
+class MethodDefaults:
+    """What a method trains with unless told otherwise: ``haru train``, the experiment and bench/ read it."""
+
+    frame_skip: int  # emulator frames per policy decision
+    opponents: tuple[str, ...]  # training opponents, one drawn per episode
+    ppo: PPOConfig
+
+
+# gail/gailhf copy a person who acts every frame: a demonstrator's skill needs frame-by-frame
+# control (models/README.md); self-learned PPO decides every 4 frames against Strategy 1.
+_DEFAULTS: dict[str, MethodDefaults] = {
+    "gail": MethodDefaults(frame_skip=1, opponents=("s1", "s2"), ppo=IMITATION_PPO),
+    "gailhf": MethodDefaults(frame_skip=1, opponents=("s1", "s2"), ppo=IMITATION_PPO),
+    "ppo": MethodDefaults(frame_skip=4, opponents=("s1",), ppo=PPOConfig()),
+}
+
+
+def defaults_for(method: str) -> MethodDefaults:
+    """The per-method defaults of ``method`` (one of ``METHODS``), the one home of them."""
+    if method not in _DEFAULTS:
+        raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    return _DEFAULTS[method]
 
 
 @dataclass(frozen=True, slots=True)

@@ -11,14 +11,22 @@ player's strategy giving ``feedback_labels`` labels online, judging by ``teacher
 opponent. A player may also be given as ``NAME=SPEC`` with SPEC a strategy (``s2`` or
 a plug-in ``package.module:Class``), played at S1's skill.
 
-``summary.json`` holds the budget and seeds (``config``), ``teacher``, per player the
-mean scores, fidelity and reward diagnostics (``diagnostics``, see
-``train.reward_diagnostics``), and ``gailhf_vs_gail``: the paired t-test over players of
-their mean GAILHF and GAIL scores (``scipy.stats.ttest_rel``, two-sided).
+Every run trains at the methods' frame skip (``config.defaults_for``, as ``haru train``
+does; ``study_frame_skip``). A researcher's behaviour ``measures`` (``measures.Measure``,
+``package.module:function``) are applied to each complete test round.
 
-Outputs in ``out``: ``scores.csv`` (``player,method,round,score``; methods
-``demonstrations``, ``gail``, ``gailhf``; gail/gailhf rounds are numbered across
-seeds), ``curves.csv`` (``method,strategy,seed,step,episode_reward``; strategy =
+``summary.json`` holds ``frame_skip``, ``steps``, ``seeds``, the whole budget (``config``),
+``teacher``, per player (``players``, keyed by name) the mean scores, fidelity, reward
+diagnostics (``diagnostics``, see ``train.reward_diagnostics``) and measures, and
+``gailhf_vs_gail``: the paired t-test over players of their mean GAILHF and GAIL scores
+(``paired_test``: ``scipy.stats.ttest_rel``, two-sided); ``measures`` holds per measure
+the mean over players of each method's per-player means (``gail``, ``gailhf``) and the same
+paired test of them (``mean_diff``, ``t``, ``p``, ``n_players``).
+
+Outputs in ``out``: ``scores.csv`` (``player,method,round,score`` and a column per measure,
+empty for demonstration rounds and where a measure gave NaN; methods ``demonstrations``,
+``gail``, ``gailhf``; gail/gailhf rounds are the complete ones, numbered across seeds),
+``curves.csv`` (``method,strategy,seed,step,episode_reward``; strategy =
 the player), ``summary.json``, the models under ``models/`` and one record per finished
 run under ``runs/`` (what ``resume`` reads). Each (player, method, seed) run is one job
 of ``distributed.run_jobs`` (``run_one``: demonstrations, training, evaluation), in this
@@ -38,19 +46,21 @@ from pathlib import Path
 import numpy as np
 
 from study.game.players import PolicyActor, ScriptedConfig, scripted_class
-from study.learning.config import IMITATION_PPO, BCConfig, TrainConfig
+from study.learning.config import BCConfig, TrainConfig, defaults_for
 from study.learning.data import from_trajectories
 from study.learning.distributed import Engine, Job, Outcome, run_jobs, unpack_model
 from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
+from study.learning.measures import apply_measure, load_measure, measure_name
 from study.learning.simulated import record_demonstrations
-from study.learning.teachers import check_teacher
+from study.learning.teachers import teacher_class
 
 __all__ = [
     "SimPlayer",
     "PLAYERS",
     "METHODS",
     "ExperimentConfig",
+    "study_frame_skip",
     "run_preliminary",
     "run_one",
     "demonstrations",
@@ -105,10 +115,19 @@ class ExperimentConfig:
     n_envs: int = 2
     subproc: bool = True
     teacher: str = "style"  # the simulated evaluator's rule (teachers)
+    measures: tuple[str, ...] = ()  # behaviour measures, package.module:function (measures.Measure)
 
     def __post_init__(self) -> None:
-        check_teacher(self.teacher)
+        teacher_class(self.teacher)  # a plug-in is imported and checked before any run
         resolve_players(self.players)
+        for spec in self.measures:
+            load_measure(spec)
+        names = [measure_name(spec) for spec in self.measures]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(
+                f"--measure: two measures are named {twice[0]!r}; give each function its own name"
+            )
 
     @classmethod
     def quick(cls) -> ExperimentConfig:
@@ -153,13 +172,19 @@ def resolve_players(names: tuple[str, ...]) -> dict[str, SimPlayer]:
     return chosen
 
 
+def study_frame_skip() -> int:
+    """The one frame skip of the study: that of every method it trains (``config.defaults_for``)."""
+    (skip,) = {defaults_for(m).frame_skip for m in METHODS}
+    return skip
+
+
 def paired_test(gailhf: list[float], gail: list[float]) -> dict:
-    """GAILHF minus GAIL over players (paired t-test on their mean scores, ``scipy.stats.ttest_rel``)."""
+    """GAILHF minus GAIL over players (paired t-test on their means, ``scipy.stats.ttest_rel``)."""
     from scipy import stats
 
     a, b = np.asarray(gailhf, float), np.asarray(gail, float)
     out: dict = {
-        "test": "paired t-test over players' mean scores (scipy.stats.ttest_rel, two-sided)",
+        "test": "paired t-test over players' means (scipy.stats.ttest_rel, two-sided)",
         "n_players": len(a),
         "mean_diff": float(np.mean(a - b)) if len(a) else None,
         "t": None,
@@ -188,15 +213,22 @@ def demonstrations(config: ExperimentConfig, name: str) -> list:
 def train_config(
     config: ExperimentConfig, player: SimPlayer, method: str, seed: int, one_core: bool = False
 ) -> TrainConfig:
-    """The training settings of one (player, method, seed) run of the study."""
+    """The training settings of one (player, method, seed) run: the method's defaults, the study's budget."""
+    defaults = defaults_for(method)
+    env = EnvConfig(
+        opponents=defaults.opponents,
+        frame_skip=defaults.frame_skip,
+        points=config.points,
+        max_frames=config.max_frames,
+    )
     return TrainConfig(
         method=method,
         steps=config.steps,
         seed=seed,
         n_envs=config.n_envs,
         subproc=config.subproc and not one_core,
-        env=EnvConfig(opponents=("s1", "s2"), points=config.points, max_frames=config.max_frames),
-        ppo=IMITATION_PPO,
+        env=env,
+        ppo=defaults.ppo,
         bc=BCConfig(),
         feedback_strategy=player.strategy if method == "gailhf" else None,
         teacher=config.teacher,
@@ -238,13 +270,20 @@ def run_one(config: ExperimentConfig, name: str, method: str, seed: int, one_cor
         EvalConfig(
             rounds=config.test_rounds, seed=1000 + seed, points=config.points, max_frames=config.max_frames
         ),
+        keep_trajectories=bool(config.measures),
     )
+    complete = [t for t in res.trajectories if t.status == "complete"]  # the rounds ``scores`` lists
+    measures = {
+        measure_name(spec): [apply_measure(fn, spec, t) for t in complete]
+        for spec, fn in ((spec, load_measure(spec)) for spec in config.measures)
+    }
     return {
         "player": name,
         "method": method,
         "seed": seed,
         "demo_scores": [int(t.final_score[1] - t.final_score[0]) for t in trajs],
         "scores": [int(s) for s in res.scores],
+        "measures": measures,  # per measure, one value (None for NaN) per score
         "curve": [[int(step), float(r)] for step, r in result.curve],
         "fidelity": float(res.strategy_fractions().get(player.strategy, float("nan"))),
         "diagnostics": _brief(result.diagnostics),
@@ -356,12 +395,16 @@ def run_preliminary(
 
 def _write_tables(config: ExperimentConfig, out: Path, runs: dict[str, dict]) -> None:
     """``scores.csv`` and ``curves.csv`` from the finished runs, in the plan's order."""
-    score_rows = ["player,method,round,score"]
+    names = [measure_name(spec) for spec in config.measures]
+    score_rows = [",".join(["player", "method", "round", "score", *names])]
+    blank = "," * len(names)
     curve_rows = ["method,strategy,seed,step,episode_reward"]
     for name in resolve_players(config.players):
         mine = [runs[k] for k in (run_key(name, m, s) for _, m, s in _plan_of(config, name)) if k in runs]
         if mine:
-            score_rows += [f"{name},demonstrations,{i + 1},{s}" for i, s in enumerate(mine[0]["demo_scores"])]
+            score_rows += [
+                f"{name},demonstrations,{i + 1},{s}{blank}" for i, s in enumerate(mine[0]["demo_scores"])
+            ]
         for method in METHODS:
             n = 0
             for seed in range(config.seeds):
@@ -369,9 +412,10 @@ def _write_tables(config: ExperimentConfig, out: Path, runs: dict[str, dict]) ->
                 if run is None:
                     continue
                 curve_rows += [f"{method},{name},{seed},{step},{r:g}" for step, r in run["curve"]]
-                for s in run["scores"]:
+                for i, s in enumerate(run["scores"]):
                     n += 1
-                    score_rows.append(f"{name},{method},{n},{s}")
+                    values = ["" if (v := run["measures"][m][i]) is None else f"{v:g}" for m in names]
+                    score_rows.append(",".join([name, method, str(n), str(s), *values]))
     (out / "scores.csv").write_text("\n".join(score_rows) + "\n")
     (out / "curves.csv").write_text("\n".join(curve_rows) + "\n")
 
@@ -381,10 +425,14 @@ def _plan_of(config: ExperimentConfig, name: str) -> list[tuple[str, str, int]]:
 
 
 def _summary(config: ExperimentConfig, runs: dict[str, dict]) -> dict:
-    """Per player the means over its finished runs; the paired test over players with both methods."""
+    """Per player the means over its finished runs; the paired tests over players with both methods."""
+    names = [measure_name(spec) for spec in config.measures]
     summary: dict = {
         "simulated": True,
         "teacher": config.teacher,
+        "frame_skip": study_frame_skip(),
+        "steps": config.steps,
+        "seeds": config.seeds,
         "config": config.as_kwargs(),
         "players": {},
     }
@@ -402,10 +450,40 @@ def _summary(config: ExperimentConfig, runs: dict[str, dict]) -> dict:
             entry[f"{method}_sd"] = float(np.std(scores, ddof=1)) if len(scores) > 1 else 0.0
             entry[f"{method}_fidelity"] = float(np.mean([r["fidelity"] for r in done])) if done else None
             entry[f"{method}_diagnostics"] = [r["diagnostics"] for r in done]
+        entry["measures"] = {
+            m: {
+                method: _mean([v for r in mine if r["method"] == method for v in r["measures"][m]])
+                for method in METHODS
+            }
+            for m in names
+        }
         summary["players"][name] = entry
     both = [e for e in summary["players"].values() if e["gail"] is not None and e["gailhf"] is not None]
     summary["gailhf_vs_gail"] = paired_test([e["gailhf"] for e in both], [e["gail"] for e in both])
+    summary["measures"] = {
+        m: _measure_test([e["measures"][m] for e in summary["players"].values()]) for m in names
+    }
     return summary
+
+
+def _mean(values: list[float | None]) -> float | None:
+    """The mean of the values that are not None (NaN rounds); None if there are none."""
+    kept = [v for v in values if v is not None]
+    return float(np.mean(kept)) if kept else None
+
+
+def _measure_test(per_player: list[dict]) -> dict:
+    """One measure over players: each method's mean of the player means, and GAILHF vs GAIL paired."""
+    both = [e for e in per_player if e["gail"] is not None and e["gailhf"] is not None]
+    test = paired_test([e["gailhf"] for e in both], [e["gail"] for e in both])
+    return {
+        "gail": _mean([e["gail"] for e in both]),
+        "gailhf": _mean([e["gailhf"] for e in both]),
+        "mean_diff": test["mean_diff"],
+        "t": test["t"],
+        "p": test["p"],
+        "n_players": test["n_players"],
+    }
 
 
 def _brief(diagnostics: dict) -> dict:

@@ -53,11 +53,52 @@ def test_demonstrations_record_writes_a_multi_round_file_from_a_plugin(tmp_path,
             ["experiment", "preliminary", "--quick", "--players", "S9", "--out", "o"],
             "unknown simulated player",
         ),
+        (
+            ["train", "gailhf", "--simulate", "s1", "--teacher", "haru_lab:NotAPlayer", "--out", "m.zip"],
+            "not a TeacherRule subclass",
+        ),
+        (["experiment", "preliminary", "--quick", "--teacher", "no_lab:X", "--out", "o"], "cannot import"),
+        (
+            ["experiment", "preliminary", "--quick", "--teacher", "haru_lab:NotAPlayer", "--out", "o"],
+            "teacher 'haru_lab:NotAPlayer' is not a TeacherRule subclass",
+        ),
+        (
+            ["experiment", "preliminary", "--quick", "--measure", "waits_high", "--out", "o"],
+            "measure 'waits_high' must look like 'package.module:function_name'",
+        ),
+        (
+            ["experiment", "preliminary", "--quick", "--measure", "no_lab:f", "--out", "o"],
+            "measure 'no_lab:f': cannot import module 'no_lab'",
+        ),
+        (
+            ["experiment", "preliminary", "--quick", "--measure", "haru_lab:nope", "--out", "o"],
+            "module 'haru_lab' has no function 'nope'",
+        ),
+        (
+            ["experiment", "preliminary", "--quick", "--measure", "haru_lab:StayHome", "--out", "o"],
+            "'StayHome' in module 'haru_lab' is not a function",
+        ),
+        (
+            [
+                "experiment",
+                "preliminary",
+                "--quick",
+                "--measure",
+                "haru_lab:margin",
+                "--measure",
+                "haru_lab:margin",
+                "--out",
+                "o",
+            ],
+            "two measures are named 'margin'",
+        ),
     ],
 )
 def test_bad_names_are_refused_in_one_line(tmp_path, monkeypatch, args, message):
     monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(PLUGINS))
     run = _cli(*args)
     assert isinstance(run.exception, ValueError), (run.output, run.exception)
     text = str(run.exception)
     assert message in text and "\n" not in text
+    assert not (tmp_path / "o").exists() and not (tmp_path / "m.zip").exists()  # refused before any run

@@ -217,20 +217,42 @@ def test_cli_ppo_epochs_and_batch_size_change_what_is_learned_and_eval_every_doe
 
 
 @pytest.mark.slow
-def test_experiment_preliminary_quick(tmp_path):
-    """Issue 11's command from a fresh clone (the Ray tests run the random teacher)."""
-    run = _cli("experiment", "preliminary", "--quick", "--teacher", "skill", "--out", str(tmp_path))
+def test_experiment_preliminary_quick(tmp_path, monkeypatch):
+    """Issue 11's command from a fresh clone (the Ray tests run the random teacher), with issue 26's
+    measures: the shipped one and a plug-in (haru_lab:margin, a round's score, so its column and
+    its block must repeat the scores and gailhf_vs_gail)."""
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "plugins"))
+    measures = ["--measure", "study.learning.measures:waits_high", "--measure", "haru_lab:margin"]
+    run = _cli(
+        "experiment", "preliminary", "--quick", "--teacher", "skill", *measures, "--out", str(tmp_path)
+    )
     assert run.exit_code == 0, (run.output, run.exception)
     scores = (tmp_path / "scores.csv").read_text().splitlines()
-    assert scores[0] == "player,method,round,score"
-    methods = {line.split(",")[1] for line in scores[1:]}
-    assert methods == {"demonstrations", "gail", "gailhf"}
-    assert {line.split(",")[0] for line in scores[1:]} == {"S1", "P2"}
+    assert scores[0] == "player,method,round,score,waits_high,margin"
+    rows = [line.split(",") for line in scores[1:]]
+    assert {r[1] for r in rows} == {"demonstrations", "gail", "gailhf"}
+    assert {r[0] for r in rows} == {"S1", "P2"}
+    for _, method, _, score, waits, margin in rows:
+        if method == "demonstrations":
+            assert waits == margin == ""  # measured on Haru's test rounds only
+        else:
+            assert float(margin) == int(score) and (waits == "" or 0 <= float(waits) <= 1)
     assert (tmp_path / "curves.csv").read_text().startswith("method,strategy,seed,step,episode_reward")
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["simulated"] is True and summary["teacher"] == "skill"
+    assert (summary["frame_skip"], summary["steps"], summary["seeds"]) == (1, 384, 1)
     assert {"mean_diff", "t", "p", "test"} <= set(summary["gailhf_vs_gail"])
     assert summary["gailhf_vs_gail"]["n_players"] == 2
+    assert set(summary["measures"]) == {"waits_high", "margin"}
+    for block in summary["measures"].values():
+        assert {"gail", "gailhf", "mean_diff", "t", "p"} <= set(block) and block["n_players"] == 2
+    margin, players = summary["measures"]["margin"], summary["players"].values()
+    for method in ("gail", "gailhf"):
+        assert margin[method] == pytest.approx(np.mean([p[method] for p in players]))
+    assert margin["mean_diff"] == pytest.approx(summary["gailhf_vs_gail"]["mean_diff"])
+    assert all(p["measures"]["margin"]["gail"] == pytest.approx(p["gail"]) for p in players)
+    for side in (tmp_path / "models").glob("*.json"):  # the models were trained at the study's frame skip
+        assert json.loads(side.read_text())["frame_skip"] == summary["frame_skip"]
 
 
 def test_an_early_error_leaves_no_env_workers(monkeypatch, s1_demos):

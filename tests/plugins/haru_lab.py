@@ -1,7 +1,7 @@
 """A researcher's own simulated participant, as a plug-in (loaded by name in the tests).
 
-Put this folder on ``PYTHONPATH`` and name ``haru_lab:StayHome`` as a strategy or
-``haru_lab:LikesUp`` as a teacher.
+Put this folder on ``PYTHONPATH`` and name ``haru_lab:StayHome`` as a strategy,
+``haru_lab:LikesUp`` as a teacher or ``haru_lab:margin`` as a behaviour measure.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from study.game.players import ScriptedPlayer
 from study.game.pong import HOME_Y, Action
 from study.learning.teachers import FEEDBACK, TeacherRule
 
-__all__ = ["StayHome", "LikesUp", "NotAPlayer"]
+__all__ = ["StayHome", "LikesUp", "NotAPlayer", "margin"]
 
 
 class StayHome(ScriptedPlayer):
@@ -37,3 +37,9 @@ class LikesUp(TeacherRule):
 
 class NotAPlayer:
     """Neither a ScriptedPlayer nor a TeacherRule: refused by both loaders."""
+
+
+def margin(traj) -> int:
+    """A measure (``study.learning.measures.Measure``): Haru's points minus the opponent's (the score)."""
+    left, right = traj.final_score
+    return left - right
