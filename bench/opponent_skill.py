@@ -23,7 +23,7 @@ import subprocess
 import time
 
 from study.game.players import HUMANLIKE, PolicyActor, ScriptedConfig, make_player
-from study.learning.config import IMITATION_PPO, TrainConfig
+from study.learning.config import TrainConfig, defaults_for
 from study.learning.data import from_trajectories
 from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
@@ -85,17 +85,18 @@ def main() -> None:
         for r in own.values():
             _print(r)
         for method in args.methods.split(","):
+            defaults = defaults_for(method)  # haru train's per-method defaults
             cfg = TrainConfig(
                 method=method,
                 steps=args.steps,
                 seed=args.seed,
-                env=EnvConfig(opponents=("s1", "s2"), frame_skip=1),
-                ppo=IMITATION_PPO,
+                env=EnvConfig(opponents=defaults.opponents, frame_skip=defaults.frame_skip),
+                ppo=defaults.ppo,
                 feedback_strategy=strategy if method == "gailhf" else None,
                 eval_every=0,
             )
             result = train(cfg, demos)
-            haru = PolicyActor(result.model, 1, serve=result.config.env.serve, seed=0)
+            haru = PolicyActor(result.model, cfg.env.frame_skip, serve=result.config.env.serve, seed=0)
             for o in ("s1", "s2"):
                 r = _row(f"{method} from {spec}", o, evaluate(haru, o, ev))
                 _print(r)

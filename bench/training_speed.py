@@ -47,7 +47,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from study.game.pong import rom_folder
-from study.learning.config import IMITATION_PPO, PPOConfig, TrainConfig
+from study.learning.config import TrainConfig, defaults_for
 from study.learning.data import from_trajectories, serve_timing
 from study.learning.env import EnvConfig, PongEnv
 from study.learning.simulated import record_demonstrations
@@ -205,10 +205,8 @@ def train_config(
 ) -> TrainConfig:
     """The config ``haru train METHOD --simulate s1`` builds (30,000 steps, seed 0), evaluation off;
     ``workers`` and ``local`` lay out the env processes (``env.make_vec_env``)."""
-    if method == "ppo":
-        env, ppo, strategy = EnvConfig(opponents=("s1",), frame_skip=4), PPOConfig(), None
-    else:
-        env, ppo, strategy = EnvConfig(opponents=("s1", "s2"), frame_skip=1), IMITATION_PPO, "s1"
+    defaults = defaults_for(method)  # haru train's per-method defaults
+    env = EnvConfig(opponents=defaults.opponents, frame_skip=defaults.frame_skip)
     return TrainConfig(
         method=method,
         steps=30_000,
@@ -218,8 +216,8 @@ def train_config(
         workers=workers,
         local_envs=local,
         env=env,
-        ppo=ppo,
-        feedback_strategy=strategy,
+        ppo=defaults.ppo,
+        feedback_strategy=None if method == "ppo" else "s1",
         eval_every=0,
     )
 
