@@ -131,10 +131,14 @@ class ExperimentConfig:
 
     @classmethod
     def quick(cls) -> ExperimentConfig:
-        """A tiny budget that runs every step of the study in well under a minute."""
+        """A tiny budget that runs every step of the study in under a minute (2 cores).
+
+        Its 1280 steps are the fewest whole PPO rollouts (256) past ``max_frames``, so that at
+        frame skip 1 every run ends an episode and ``curves.csv`` has a point per run.
+        """
         return cls(
             players=("S1", "P2"),
-            steps=384,
+            steps=1280,
             seeds=1,
             test_rounds=2,
             demo_rounds=2,
@@ -273,10 +277,8 @@ def run_one(config: ExperimentConfig, name: str, method: str, seed: int, one_cor
         keep_trajectories=bool(config.measures),
     )
     complete = [t for t in res.trajectories if t.status == "complete"]  # the rounds ``scores`` lists
-    measures = {
-        measure_name(spec): [apply_measure(fn, spec, t) for t in complete]
-        for spec, fn in ((spec, load_measure(spec)) for spec in config.measures)
-    }
+    fns = {spec: load_measure(spec) for spec in config.measures}  # imported again in a Ray worker
+    measures = {measure_name(s): [apply_measure(fn, s, t) for t in complete] for s, fn in fns.items()}
     return {
         "player": name,
         "method": method,

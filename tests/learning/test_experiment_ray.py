@@ -3,7 +3,8 @@
 The Ray tests share one two-node cluster on loopback (``ray start --head`` and a second
 ``ray start`` on this machine, one CPU each), started once for the module and stopped
 whatever happens; the Ctrl-C test starts the command's own local Ray. Budgets are the
-smallest that still train (one PPO rollout of 256 steps, one test round). Under xdist the
+smallest that still train and end an episode at frame skip 1 (1280 steps, five PPO rollouts
+past the 1200-frame episode cap; one test round). Under xdist the
 whole module runs on one worker (``xdist_group``): one cluster, and no two Rays of these
 tests at once on the machine's cores.
 """
@@ -34,7 +35,7 @@ NEEDS_RAY = pytest.mark.skipif(
     reason="the cluster extra (Ray) is not installed: pip install -e '.[cluster]' (make test installs it)",
 )
 pytestmark = pytest.mark.xdist_group("ray")
-TINY = ["--quick", "--seeds", "1", "--steps", "256", "--rounds", "1", "--teacher", "random", "--no-progress"]
+TINY = ["--quick", "--seeds", "1", "--steps", "1280", "--rounds", "1", "--teacher", "random", "--no-progress"]
 MARK = f"haru-ray-test-{uuid.uuid4().hex[:8]}"  # in the environment of every Ray process these tests start
 
 

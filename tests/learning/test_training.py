@@ -237,10 +237,14 @@ def test_experiment_preliminary_quick(tmp_path, monkeypatch):
             assert waits == margin == ""  # measured on Haru's test rounds only
         else:
             assert float(margin) == int(score) and (waits == "" or 0 <= float(waits) <= 1)
-    assert (tmp_path / "curves.csv").read_text().startswith("method,strategy,seed,step,episode_reward")
+    curves = (tmp_path / "curves.csv").read_text().splitlines()
+    assert curves[0] == "method,strategy,seed,step,episode_reward"
+    assert {tuple(line.split(",")[:2]) for line in curves[1:]} == {  # every run ended an episode
+        (m, p) for m in ("gail", "gailhf") for p in ("S1", "P2")
+    }
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["simulated"] is True and summary["teacher"] == "skill"
-    assert (summary["frame_skip"], summary["steps"], summary["seeds"]) == (1, 384, 1)
+    assert (summary["frame_skip"], summary["steps"], summary["seeds"]) == (1, 1280, 1)
     assert {"mean_diff", "t", "p", "test"} <= set(summary["gailhf_vs_gail"])
     assert summary["gailhf_vs_gail"]["n_players"] == 2
     assert set(summary["measures"]) == {"waits_high", "margin"}
