@@ -22,7 +22,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from study.game.pong import observation
 from study.learning import adversarial
-from study.learning.config import BCConfig, PPOConfig, TrainConfig
+from study.learning.config import BCConfig, PPOConfig, TrainConfig, defaults_for
 from study.learning.data import decision_pairs, from_trajectories
 from study.learning.env import EnvConfig
 from study.learning.experiment import PLAYERS
@@ -90,7 +90,8 @@ def main() -> None:
     player = {p.name: p for p in PLAYERS}[args.player]
     trajs = record_demonstrations(player.strategy, rounds=4, seed=1, player_config=player.scripted())
     demos = from_trajectories(trajs)
-    probe = Probe(observation(decision_pairs(demos, 4)[0]))
+    env = EnvConfig(opponents=("s1", "s2"), frame_skip=defaults_for("gailhf").frame_skip)  # haru train's
+    probe = Probe(observation(decision_pairs(demos, env.frame_skip)[0]))
     # see the policy just before each rollout's anchor steps
     original = adversarial.AdversarialCallback._on_rollout_start
 
@@ -103,7 +104,7 @@ def main() -> None:
         method="gailhf",
         steps=args.steps,
         seed=args.seed,
-        env=EnvConfig(opponents=("s1", "s2")),
+        env=env,
         ppo=PPOConfig(learning_rate=args.lr, ent_coef=0.0),
         bc=BCConfig(anchor_steps=args.anchor_steps),
         feedback_strategy=player.strategy,
