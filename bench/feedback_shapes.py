@@ -1,0 +1,146 @@
+"""Does feedback teach a behaviour the demonstrations never show? GAIL against GAILHF, paired by seed.
+
+Issue 26's target 9a. The demonstrator is Strategy 1 (follows the ball, goes home to the middle
+after each return); it never waits high. The plug-in teacher ``WaitsHigh`` (below, as a person
+would teach it) rewards Haru for waiting in the upper third of the field while the ball comes
+towards it, and for moving up towards it from lower down; it punishes moving down or waiting
+below. Each seed trains GAIL and GAILHF from the same demonstrations; both are tested on the
+same rounds against Strategy 1, and the share of approaching-ball frames with Haru waiting high
+(``study.learning.measures:waits_high``) and the score are compared, paired by seed.
+
+Everything is simulated: the demonstrator, the teacher and the opponents.
+
+Usage: ``python bench/feedback_shapes.py [--seeds 5] [--steps 20000] [--human-weight 1]
+[--anchor-until F] [--out results/feedback_shapes]``. Prints one line per run and the paired
+test; with ``--out``, writes ``runs.csv`` and ``summary.json`` there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # this file is the teacher's module too
+
+from study.game.pong import PADDLE_HEIGHT, PLAY_HEIGHT  # noqa: E402
+from study.learning.teachers import FEEDBACK, TeacherRule, moving  # noqa: E402
+
+HIGH = PLAY_HEIGHT / 3  # the upper third, as ``measures.waits_high`` counts it
+
+
+class WaitsHigh(TeacherRule):
+    """A person teaching Haru to wait high: while the ball comes towards Haru, +0.1 for a paddle
+    in the upper third that stays there or for moving up from below it, -0.1 for moving down or
+    keeping still below it; no opinion while the ball goes away or is out of play."""
+
+    name = "waits_high"
+
+    def judge(self, state: np.ndarray, action: int) -> float | None:
+        if state[6] < 0.5 or state[2] >= 0:
+            return None
+        move = moving(action)
+        if state[4] < HIGH:
+            return FEEDBACK if move <= 0 or state[4] < HIGH - PADDLE_HEIGHT else -FEEDBACK
+        return FEEDBACK if move < 0 else -FEEDBACK
+
+
+def run(method: str, seed: int, args, demos) -> dict:
+    from study.game.players import PolicyActor
+    from study.learning.config import BCConfig, TrainConfig, defaults_for
+    from study.learning.env import EnvConfig
+    from study.learning.evaluate import EvalConfig, evaluate
+    from study.learning.human_reward import HumanRewardConfig
+    from study.learning.measures import waits_high
+    from study.learning.train import train
+
+    defaults = defaults_for(method)
+    bc = BCConfig() if args.anchor_until is None else BCConfig(anchor_until=args.anchor_until)
+    config = TrainConfig(
+        method=method,
+        steps=args.steps,
+        seed=seed,
+        n_envs=2,
+        env=EnvConfig(opponents=defaults.opponents, frame_skip=defaults.frame_skip),
+        ppo=defaults.ppo,
+        bc=bc,
+        human=HumanRewardConfig(weight=args.human_weight),
+        feedback_strategy="s1" if method == "gailhf" else None,
+        teacher="feedback_shapes:WaitsHigh",
+        eval_every=0,
+    )
+    t0 = time.perf_counter()
+    result = train(config, demos)
+    seconds = time.perf_counter() - t0
+    actor = PolicyActor(result.model, config.env.frame_skip, serve=result.config.env.serve)
+    res = evaluate(actor, "s1", EvalConfig(rounds=args.test_rounds, seed=1000 + seed), keep_trajectories=True)
+    shares = [waits_high(t) for t in res.trajectories if t.status == "complete"]
+    shares = [x for x in shares if x == x]
+    held = result.diagnostics.get("human_reward", {}).get("heldout", {})
+    return {
+        "method": method,
+        "seed": seed,
+        "waits_high": float(np.mean(shares)) if shares else float("nan"),
+        "score": float(res.mean_score) if res.scores else float("nan"),
+        "labels": result.feedback_labels,
+        "h_accuracy": held.get("accuracy"),
+        "h_majority": held.get("majority"),
+        "seconds": round(seconds, 1),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=20_000)
+    parser.add_argument("--test-rounds", type=int, default=4)
+    parser.add_argument("--human-weight", type=float, default=1.0, help="weight of r_h beside D's reward")
+    parser.add_argument("--anchor-until", type=float, default=None, help="fade the BC anchor by this share")
+    parser.add_argument("--out", type=Path, default=None, help="folder for runs.csv and summary.json")
+    args = parser.parse_args()
+    from scipy import stats
+
+    from study.learning.data import from_trajectories
+    from study.learning.simulated import record_demonstrations
+
+    demos = from_trajectories(record_demonstrations("s1", rounds=4, seed=1))
+    rows = []
+    for seed in range(args.seeds):
+        for method in ("gail", "gailhf"):
+            rows.append(run(method, seed, args, demos))
+            print(json.dumps(rows[-1]), flush=True)
+    by = {m: np.array([r["waits_high"] for r in rows if r["method"] == m]) for m in ("gail", "gailhf")}
+    score = {m: np.array([r["score"] for r in rows if r["method"] == m]) for m in ("gail", "gailhf")}
+    diff = by["gailhf"] - by["gail"]
+    test = stats.ttest_rel(by["gailhf"], by["gail"]) if len(diff) > 1 else None
+    summary = {
+        "simulated": True,
+        "teacher": "bench/feedback_shapes.py:WaitsHigh",
+        "demonstrator": "s1",
+        "frame_skip": 1,
+        "steps": args.steps,
+        "seeds": args.seeds,
+        "human_weight": args.human_weight,
+        "anchor_until": args.anchor_until,
+        "waits_high": {"gail": by["gail"].tolist(), "gailhf": by["gailhf"].tolist()},
+        "mean_diff_pp": float(100 * diff.mean()),
+        "every_seed_at_least_10pp": bool((diff >= 0.10).all()),
+        "t": None if test is None else float(test.statistic),
+        "p": None if test is None else float(test.pvalue),
+        "score": {"gail": float(score["gail"].mean()), "gailhf": float(score["gailhf"].mean())},
+    }
+    print(json.dumps(summary, indent=1))
+    if args.out:
+        args.out.mkdir(parents=True, exist_ok=True)
+        keys = list(rows[0])
+        lines = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
+        (args.out / "runs.csv").write_text("\n".join(lines) + "\n")
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
