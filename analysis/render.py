@@ -56,7 +56,7 @@ def table_view(df: pd.DataFrame) -> TableView:
 def _environment():
     import jinja2
 
-    return jinja2.Environment(
+    env = jinja2.Environment(
         loader=jinja2.PackageLoader("analysis", "templates"),
         autoescape=jinja2.select_autoescape(["html"]),
         trim_blocks=True,
@@ -64,6 +64,8 @@ def _environment():
         keep_trailing_newline=True,
         undefined=jinja2.StrictUndefined,
     )
+    env.filters["md"] = writers.markdown_text  # report.md's user text, escaped as report.html's
+    return env
 
 
 def _view(block: Block, out: Path) -> dict[str, object]:

@@ -6,11 +6,14 @@
 into ``out_dir`` (``analysis.sections``), and ``analysis.render`` writes a ``report.md``
 and a self-contained ``report.html`` from the templates. Whenever any participant or
 player is simulated, the report, its tables and its figures carry a SIMULATED DATA
-banner, and the ``Report`` returned says so.
+banner, and the ``Report`` returned says so. ``clear_outputs`` is the rule for a folder
+that holds an earlier report: refused unless forced, and then removed first, so that
+nothing is written through a link an earlier run (or anyone) left there.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,9 +24,32 @@ from analysis.prepare import prepare_learning_study, prepare_user_study
 from analysis.render import Block, render_report
 from analysis.sections import learning_study_blocks, user_study_blocks
 from analysis.stats import TESTS
-from study.store.files import private_dir
+from study.store.files import TargetExists, private_dir
 
-__all__ = ["Report", "write_report"]
+__all__ = ["Report", "write_report", "OUTPUTS", "clear_outputs"]
+
+# The stems of every file a report writes (each as .csv, .md, .tex, .png, .svg or .html).
+OUTPUTS = frozenset({"table1", "table1_tests", "table2", "table2_omnibus", "fig6", "fig7", "fig8", "report"})
+
+
+def clear_outputs(out: str | Path, *, force: bool) -> None:
+    """Refuse a folder holding an earlier report (``TargetExists``) unless ``force``; then remove its files.
+
+    Links count as files and are removed, never followed.
+    """
+    folder = Path(out)
+    if os.path.islink(folder):
+        raise ValueError(f"--out {folder} is a symbolic link; give the folder itself")
+    if not folder.is_dir():
+        return
+    earlier = sorted(p for p in folder.iterdir() if p.stem in OUTPUTS and (p.is_symlink() or p.is_file()))
+    if earlier and not force:
+        raise TargetExists(
+            f"--out {folder} holds an earlier report ({earlier[0].name} and {len(earlier) - 1} more); "
+            "give --force to replace it, or write into a new folder"
+        )
+    for path in earlier:
+        path.unlink()
 
 
 @dataclass(frozen=True)

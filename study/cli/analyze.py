@@ -2,7 +2,8 @@
 
 Thin: parse, call ``analysis``, print. pandas, pingouin and matplotlib are imported inside
 the commands so that ``haru --help`` answers at once. The report folder (when created) is
-``0700`` and every file written ``0600`` (``study.store.files``).
+``0700`` and every file written ``0600`` (``study.store.files``); a folder that holds an
+earlier report is refused unless ``--force`` (``analysis.report.clear_outputs``).
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ def analyze(
         help="The study's protocol YAML (conditions, items, scales); default: the protocol stored "
         "with the sessions (the database's, or protocols.csv beside --responses).",
     ),
+    force: bool = typer.Option(False, "--force", help="Replace an earlier report in --out."),
 ) -> None:
     """Analyse the user study (Table II, Fig 7, Fig 8) and/or the learning study (Table I, Fig 6)."""
     if db is not None and responses is not None:
@@ -58,16 +60,17 @@ def analyze(
         )
     from analysis.design import design_from_file
     from analysis.load import read_curves_csv, read_scores_csv
+    from analysis.report import OUTPUTS, clear_outputs
     from analysis.sources import report_from_db, report_from_files
     from study.store.db import database_errors, explain
     from study.store.files import private_files
 
     start = time.perf_counter()
     design = design_from_file(protocol) if protocol is not None else None
-    # pandas and matplotlib write the tables and figures: the umask makes new files 0600, and the
-    # outputs an earlier run left behind are made 0600 before they are written again.
+    # pandas and matplotlib write the tables and figures: the umask makes new files 0600; the
+    # outputs an earlier run left behind are removed first (--force), so none is written through a link.
+    clear_outputs(out, force=force)
     with private_files():
-        _private_outputs(out)
         try:
             if db is not None:
                 report = report_from_db(
@@ -95,21 +98,8 @@ def analyze(
             raise explain(exc, str(db), "cannot read") from exc
     path, banner = report.path, "  [SIMULATED DATA]" if report.simulated else ""
     typer.echo(f"wrote {path} ({time.perf_counter() - start:.1f} s){banner}")
-    for name in sorted(p.name for p in path.parent.iterdir() if p.stem in _OUTPUTS):
+    for name in sorted(p.name for p in path.parent.iterdir() if p.stem in OUTPUTS):
         typer.echo(f"  {path.parent / name}")
-
-
-def _private_outputs(out: Path) -> None:
-    """Make the outputs an earlier run left in ``out`` 0600 before they are written again."""
-    from study.store.files import make_private
-
-    if out.is_dir():
-        for p in out.iterdir():
-            if p.stem in _OUTPUTS and p.is_file() and not p.is_symlink():
-                make_private(p)
-
-
-_OUTPUTS = {"table1", "table1_tests", "table2", "table2_omnibus", "fig6", "fig7", "fig8", "report"}
 
 
 def power(

@@ -28,14 +28,20 @@ def export(
     simulated: bool = typer.Option(
         True, "--simulated/--no-simulated", help="Include simulated participants."
     ),
+    force: bool = typer.Option(
+        False, "--force", help="Replace an earlier export in --out (all its files go first)."
+    ),
 ) -> None:
-    """Write every table as tidy CSV (responses.csv, sessions.csv, rounds.csv, ...) plus codebook.md."""
+    """Write every table as tidy CSV (responses.csv, sessions.csv, rounds.csv, ...) plus codebook.md.
+
+    A folder that holds an earlier export is refused unless --force.
+    """
     from study.store.db import open_existing
     from study.store.export import export as run_export
 
     conn, _ = open_existing(db)
     try:
-        written = run_export(conn, out, parquet=parquet, simulated=simulated)
+        written = run_export(conn, out, parquet=parquet, simulated=simulated, force=force)
     finally:
         conn.close()
     csvs = [p for p in written if p.suffix == ".csv"]

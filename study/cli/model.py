@@ -19,14 +19,16 @@ def export(
     out: str = typer.Option(
         ..., "--out", help="The model file to write, e.g. p07.zip (its sidecar beside it)."
     ),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --out file and its sidecar."),
 ) -> None:
     """Write the newest model taught to PARTICIPANT, with its sidecar (provenance: rounds, labels, versions).
 
     The file can be a condition's agent in a later protocol, or go to 'haru evaluate'.
+    An existing --out is refused unless --force; the study's own model folder always is.
     """
     from study.learning.live import export_taught
 
-    meta = export_taught(db, participant, out)
+    meta = export_taught(db, participant, out, force=force)
     t = meta["data"]["teaching"]
     sim = " (simulated)" if t.get("simulated") else ""
     versions = len(t["exported"]["versions"])

@@ -147,10 +147,15 @@ class Trajectory:
         return int(self.score_left[-1]), int(self.score_right[-1])
 
     def save(self, path) -> None:
-        """Write the trajectory to a compressed ``.npz`` file (feedback included)."""
+        """Write the trajectory to a compressed ``.npz`` file ``0600``, no link followed."""
+        import io
+
+        from study.store.files import write_once
+
         fb = self.feedback
+        buf = io.BytesIO()
         np.savez_compressed(
-            path,
+            buf,
             **{name: getattr(self, name) for name in _COLUMNS},
             feedback_frame=np.array([e.frame for e in fb], dtype=np.int64),
             feedback_value=np.array([e.value for e in fb], dtype=np.float32),
@@ -164,6 +169,8 @@ class Trajectory:
             ),
             meta=np.array([self.left_name, self.right_name, self.status, str(int(self.right_simulated))]),
         )
+        path = str(path) if str(path).endswith(".npz") else f"{path}.npz"  # as numpy names it
+        write_once(path, buf.getvalue(), replace=True)
 
     @classmethod
     def load(cls, path) -> Trajectory:

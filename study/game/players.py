@@ -16,7 +16,6 @@ files, which are only ever read as arrays.
 from __future__ import annotations
 
 import collections
-import hashlib
 import importlib
 import json
 import threading
@@ -28,6 +27,7 @@ import numpy as np
 
 from study.game.pong import COAST_FRAMES, HOME_Y, PADDLE_HEIGHT, Action, intercept_one, observation
 from study.game.serve import SERVE_LIMIT_FRAMES, ServeTiming, Serving
+from study.store.files import file_sha256
 
 __all__ = [
     "Player",
@@ -230,15 +230,6 @@ class RandomPlayer:
 
 class ModelFileError(ValueError):
     """A model file that is missing, changed since it was made, or not a model."""
-
-
-def file_sha256(path: str | Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 class PolicyActor:

@@ -175,10 +175,15 @@ def feedback_from_trajectories(trajectories: Iterable[Trajectory]) -> Feedback:
 
 
 def save_npz(path: str | Path, demos: Demonstrations, feedback: Feedback | None = None) -> None:
-    """Write demonstrations (and feedback) to one ``.npz`` file."""
+    """Write demonstrations (and feedback) to one ``.npz`` file, ``0600``, never through a link."""
+    import io
+
+    from study.store.files import write_once
+
     fb = feedback or Feedback(np.zeros((0, STATE_DIM), np.float32), np.zeros(0, np.float32))
+    buf = io.BytesIO()
     np.savez_compressed(
-        path,
+        buf,
         states=demos.states,
         actions=demos.actions,
         round_starts=demos.round_starts,
@@ -186,6 +191,8 @@ def save_npz(path: str | Path, demos: Demonstrations, feedback: Feedback | None 
         feedback_states=fb.states,
         feedback_values=fb.values,
     )
+    name = str(path) if str(path).endswith(".npz") else f"{path}.npz"  # as numpy names it
+    write_once(name, buf.getvalue(), replace=True)
 
 
 def load_npz(path: str | Path) -> tuple[Demonstrations, Feedback]:

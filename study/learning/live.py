@@ -153,24 +153,53 @@ def run_learner(spec: LearnerSpec, stop=None, parent_pid: int | None = None, pol
     """Teach until stopped (``stop.is_set()``), ``spec.steps`` are spent or ``parent_pid`` is gone.
 
     The warm start is saved as version 1 as soon as it is made, so Haru plays what it has
-    learned from the first round within seconds. An error is one line on stderr
-    (the traceback in ``learner.log`` beside the versions); the session goes on with the
-    newest stored version. Returns the number of versions this call saved.
+    learned from the first round within seconds. An error is one line on stderr, in the
+    store (``learner_errors``, which the session shows) and in ``learner.log`` beside the
+    versions (with the traceback); the session goes on with the newest stored version.
+    Returns the number of versions this call saved.
     """
-    import sys
-    import traceback
-
     try:
         return _teach(spec, stop, parent_pid, poll_s)
     except Exception as exc:
-        out = Path(spec.out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "learner.log").write_text(traceback.format_exc())
-        print(
-            f"haru learner: error: {exc}; Haru keeps its newest version (details in {out / 'learner.log'})",
-            file=sys.stderr,
-        )
+        _report_failure(spec, exc)
         return 0
+
+
+def _report_failure(spec: LearnerSpec, exc: BaseException) -> None:
+    """The learner's failure as one line: on stderr, in the store and in ``learner.log``, each if it can."""
+    import sys
+    import traceback
+
+    from study.store.db import open_db
+    from study.store.files import append_private, private_dir
+    from study.store.records import add_learner_error
+
+    line = " ".join(f"{type(exc).__name__}: {exc}".split())
+    log = Path(spec.out_dir) / "learner.log"
+    where = []
+    try:
+        conn = open_db(spec.db, create=False)
+        try:
+            add_learner_error(conn, spec.session_id, line)
+        finally:
+            conn.close()
+        where.append("the study database")
+    except Exception as store_exc:  # the store may be what failed
+        line += f" (not stored: {' '.join(str(store_exc).split())})"
+    try:
+        private_dir(log.parent)
+        details = "".join("  " + t for t in traceback.format_exception(exc))
+        stamp = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        append_private(log, f"{stamp} session {spec.session_id}: {line}\n{details}")
+        where.append(str(log))
+    except Exception as log_exc:  # a blocked folder: the line above still goes out
+        line += f" (no learner.log: {' '.join(str(log_exc).split())})"
+    print(
+        f"haru learner: error: {line}; Haru keeps its newest version"
+        + (f" (recorded in {' and '.join(where)})" if where else ""),
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def _teach(spec: LearnerSpec, stop, parent_pid: int | None, poll_s: float) -> int:
@@ -266,7 +295,6 @@ class _Learner:
     def save(self, version: int) -> None:
         """The policy as version ``version``: files first (renamed into place), then the store's row."""
         from study.learning.data import serve_timing
-        from study.learning.train import save_model
         from study.store.db import open_db
         from study.store.records import add_model
 
@@ -287,20 +315,15 @@ class _Learner:
             "seed": self.spec.seed,
             "simulated": self.spec.simulated,
         }
-        out = Path(self.spec.out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        final = out / f"v{version:04d}.zip"
-        tmp = out / f".v{version:04d}.tmp.zip"
         result.feedback_labels = self.labels
-        meta = save_model(
+        final = Path(self.spec.out_dir) / f"v{version:04d}.zip"
+        meta = _save_once(
             result,
-            tmp,
+            final,
             name=f"{self.spec.participant} taught v{version}",
             data={"teaching": teaching, **self.spec.extra},
             command=self.spec.command,
         )
-        os.replace(tmp.with_suffix(".json"), final.with_suffix(".json"))
-        os.replace(tmp, final)
         conn = open_db(self.spec.db, create=False)
         try:
             add_model(
@@ -316,18 +339,50 @@ class _Learner:
             conn.close()
 
 
-def export_taught(db: str, participant: str, out: str | Path) -> dict:
+def _save_once(result, final: Path, **kwargs: Any) -> dict:
+    """``save_model`` into a fresh private folder beside ``final``, then put both files in place.
+
+    A stored version is written once: an existing ``final`` (or its sidecar) is refused, and
+    nothing is written through a link. The folder is ``0700``, the files ``0600``.
+    """
+    import shutil
+
+    from study.learning.train import save_model
+    from study.store.files import private_dir, private_temp_dir, publish
+
+    folder = private_dir(final.parent)
+    sidecar = final.with_suffix(".json")
+    for path in (final, sidecar):
+        if os.path.lexists(path):
+            raise FileExistsError(
+                f"taught version {path} already exists; a stored version is never replaced "
+                "(another study or session wrote into this folder: move it away, then resume)"
+            )
+    tmp = private_temp_dir(folder)
+    try:
+        meta = save_model(result, tmp / final.name, **kwargs)
+        publish(tmp / sidecar.name, sidecar)
+        publish(tmp / final.name, final)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return meta
+
+
+def export_taught(db: str, participant: str, out: str | Path, *, force: bool = False) -> dict:
     """Copy the newest model taught to ``participant`` to ``out`` (a .zip) with its sidecar; the sidecar.
 
     The file must still be the one the store recorded (sha256); the sidecar gains the whole
     provenance: the database, every version's number, sha256 and labels, and the export's
-    time. ``ValueError`` (one line) when the participant has no taught model.
+    time. ``ValueError`` (one line) when the participant has no taught model. An existing ``out``
+    (or its sidecar) is refused unless ``force``, and so is any ``out`` inside a study's
+    model folder, which only the learner writes. The files are ``0600``, never written
+    through a link.
     """
     import json
-    import shutil
 
     from study.game.model_check import verify_file
     from study.store.db import open_existing
+    from study.store.files import private_dir, refuse_existing, write_once
     from study.store.lookups import taught_versions
 
     out = Path(out)
@@ -344,6 +399,13 @@ def export_taught(db: str, participant: str, out: str | Path) -> dict:
             f"(haru session run --protocol protocols/teach.yaml --participant {participant})"
         )
     newest = versions[-1]
+    for folder in {Path(v["path"]).resolve().parent.parent for v in versions}:
+        if folder == out.resolve().parent or folder in out.resolve().parents:
+            raise ValueError(
+                f"--out {out} is inside the study's model folder {folder}, which only the learner "
+                "writes; export elsewhere"
+            )
+    refuse_existing([out, out.with_suffix(".json")], force=force)
     source = Path(newest["path"])
     if not source.is_file() or not source.with_suffix(".json").is_file():
         raise ValueError(
@@ -364,7 +426,7 @@ def export_taught(db: str, participant: str, out: str | Path) -> dict:
             for v in versions
         ],
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(source, out)
-    out.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    private_dir(out.parent)
+    write_once(out, source.read_bytes(), replace=force)
+    write_once(out.with_suffix(".json"), (json.dumps(meta, indent=2) + "\n").encode("utf-8"), replace=True)
     return meta

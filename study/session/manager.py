@@ -420,8 +420,15 @@ class SessionRunner:
         else:
             player, sha256, path = self.teaching.haru(condition.role)
             agent = Agent(player, TAUGHT, sha256, path)
+        stand_in = condition.role != "teach" and agent.sha256 is None  # said on screen, flagged by db check
+        warning = "NO TAUGHT VERSION: Haru plays at random | " if stand_in else ""
+
+        def failed() -> str:
+            return "LEARNER FAILED (see the console) | " if self.teaching.error() else ""
+
         if condition.role == "test":
-            return agent, {"feedback": False}
+            said = {"status": lambda: (failed() + warning).removesuffix(" | ")} if stand_in else {}
+            return agent, {"feedback": False, **said}
         counter = LabelCounter(self.teaching.labels())
         need = self.teaching.teaching.threshold
         version = self.teaching.version_of(agent.sha256) if condition.role == "watch" else None
@@ -432,7 +439,7 @@ class SessionRunner:
                 f"labels {given} of {need}" if given < need else f"{given} labels: Haru predicts the rest"
             )
             shown = f" | Haru version {version}" if version is not None else " | you show Haru how"
-            return f"{labels} | round {step.round_index} of {rounds}{shown}"
+            return f"{failed()}{warning}{labels} | round {step.round_index} of {rounds}{shown}"
 
         extra: dict[str, Any] = {"status": status, "feedback": condition.role == "watch"}
         if condition.role == "watch":

@@ -8,6 +8,12 @@ labels judge it; the test conditions first stop the learner (waiting up to
 ``teaching.version_wait`` seconds for its last version), then play the newest version.
 The process ends however the session ends: ``close`` stops it, and the learner ends itself
 when the session's process is gone (a ``kill -9``).
+
+Each study owns its model folder, ``models_dir``: ``taught_models/<study id>/<participant>``
+beside a SQLite file (in the working folder for PostgreSQL), refused unless it resolves under
+``taught_models``. A learner's failure is stored (``learner_errors``); ``error`` reads it so
+the session can say so at once, and a watch or test round without a taught version says it
+plays a random stand-in.
 """
 
 from __future__ import annotations
@@ -15,21 +21,32 @@ from __future__ import annotations
 import multiprocessing
 import os
 import shlex
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from study.definition.protocol import Protocol
 
-__all__ = ["LiveTeaching", "models_dir"]
+__all__ = ["LiveTeaching", "models_dir", "MODELS_BASE"]
+
+MODELS_BASE = "taught_models"
+ERROR_POLL_S = 2.0  # how often the window's status line looks for a learner failure in the store
 
 
-def models_dir(db: str, participant: str) -> Path:
-    """Where a session's taught versions are written: beside a SQLite file, else ``./taught_models``."""
-    if "://" in db:
-        return Path("taught_models") / participant
-    path = Path(db)
-    return path.with_name(f"{path.stem}_taught") / participant
+def models_dir(db: str, study: str, participant: str) -> Path:
+    """The folder of ``participant``'s taught versions in the study ``study`` (its id), resolved.
+
+    ``taught_models/<study>/<participant>`` beside a SQLite file, or in the working folder
+    for a PostgreSQL study. ``ValueError`` unless it resolves under ``taught_models``.
+    """
+    from study.definition.ids import check_safe_id
+    from study.store.db import is_url
+    from study.store.files import inside
+
+    check_safe_id(participant)
+    base = Path(MODELS_BASE) if is_url(db) else Path(db).resolve().parent / MODELS_BASE
+    return inside(base, base / study / participant, "the taught models' folder")
 
 
 class LiveTeaching:
@@ -45,6 +62,8 @@ class LiveTeaching:
         self.process: multiprocessing.process.BaseProcess | None = None
         self.stop = None
         self.frozen: Any = None  # the version the test rounds play, once the learner has stopped
+        self._error: tuple[float, str | None] = (float("-inf"), None)  # (when read, last failure)
+        self._told: set[int] = set()  # learner failures already shown on the console
 
     def spec(self):
         from study.learning.live import LearnerSpec
@@ -59,7 +78,7 @@ class LiveTeaching:
             participant=who,
             conditions=teach,
             label_conditions=watch,
-            out_dir=str(models_dir(self.db, who).resolve()),
+            out_dir=str(self.folder()),
             method=t.method,
             steps=t.steps,
             chunk=t.chunk,
@@ -74,6 +93,31 @@ class LiveTeaching:
             f"--db {shlex.quote(self.db)}",
             extra={"protocol": self.protocol.name, "protocol_version": self.protocol.version},
         )
+
+    def folder(self) -> Path:
+        """This session's folder of taught versions (``models_dir``)."""
+        from study.store.lookups import study_id
+
+        return models_dir(self.db, study_id(self.conn), self.session.participant)
+
+    def error(self) -> str | None:
+        """The learner's last stored failure in this session (read at most every 2 s), or None.
+
+        A failure not yet told is printed on the console, once.
+        """
+        from study.store.lookups import learner_errors
+
+        read_at, last = self._error
+        if time.monotonic() - read_at < ERROR_POLL_S:
+            return last
+        errors = learner_errors(self.conn, session_id=self.session.id)
+        for ident, _, message, _ in errors:
+            if ident not in self._told:
+                self._told.add(ident)
+                print(f"haru session: the learner failed: {message}", file=sys.stderr, flush=True)
+        last = errors[-1][2] if errors else None
+        self._error = (time.monotonic(), last)
+        return last
 
     def start(self) -> None:
         """Start the learner process (once; again after it ended only if not stopped on purpose)."""
@@ -133,6 +177,15 @@ class LiveTeaching:
                 versions = self.versions()
             newest = versions[-1] if versions else None
         if newest is None:
+            self._error = (float("-inf"), None)
+            why = self.error()
+            print(
+                f"haru session: no taught version for this {role} round: Haru plays a random stand-in"
+                + (f" (the learner failed: {why})" if why else " (the learner has stored none yet)")
+                + "; haru db check flags the round",
+                file=sys.stderr,
+                flush=True,
+            )
             return make_player("random", seed=self.session.seed), None, "random"
         from study.game.model_check import check_sha256
 

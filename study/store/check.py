@@ -4,14 +4,24 @@ A file too damaged to read (``open_db`` refuses most on open, after ``PRAGMA qui
 raises ``StoreError`` saying how to get the data back, never a raw SQLite error. On a
 PostgreSQL server the server checks its own pages and enforces every foreign key, so the
 integrity line reports the server instead of a journal.
+
+The files around the store are checked too: every model file the ``models`` table records
+is hashed against its sha256 (a relative path is looked for from the working folder, the
+database's folder and the project's), every watch or test round that a random stand-in
+played for want of a taught version is a problem, and so (with ``strict``) is every
+failure the live learner stored.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from study.store.db import Connection, database_errors, db_path, explain, schema_version
 from study.store.db import _backend as backend_of
+from study.store.files import file_sha256
+from study.store.lookups import learner_errors
 from study.store.read import table_counts
 from study.store.recovery import recover_interrupted, stale_rounds
 
@@ -37,6 +47,8 @@ class CheckReport:
     problems: list[str] = field(default_factory=list)
     stalled: list[int] = field(default_factory=list)  # ended for lack of progress
     capped: list[int] = field(default_factory=list)  # stopped at their frame limit
+    stand_ins: list[int] = field(default_factory=list)  # watch/test rounds without a taught version
+    learner_failures: list[tuple[int, str]] = field(default_factory=list)  # (session id, message)
 
     def lines(self) -> list[str]:
         """The report as printable lines."""
@@ -56,6 +68,10 @@ class CheckReport:
         ):
             if ids:
                 out.append(f"{status} rounds: {_ids(ids)}")
+        if self.stand_ins:
+            out.append(f"rounds played by a random stand-in (no taught version): {_ids(self.stand_ins)}")
+        for sid, message in self.learner_failures:
+            out.append(f"learner failed in session #{sid}: {message}")
         if self.recovered:
             out.append(
                 f"recovered: rounds {_ids(self.recovered)} were left running by a process that is gone; "
@@ -118,7 +134,19 @@ def _check(conn: Connection, *, recover: bool, strict: bool, other_hosts: bool) 
             "WHERE status IN ('registered', 'running', 'paused') ORDER BY id"
         )
     ]
-    problems = []
+    problems = _model_problems(conn)
+    stand_ins = [
+        int(r[0])
+        for r in conn.execute("SELECT id FROM rounds WHERE agent = 'taught' AND model_id IS NULL ORDER BY id")
+    ]
+    if stand_ins:
+        problems.append(
+            f"rounds {_ids(stand_ins)} were watch or test rounds played by a random stand-in, no taught "
+            "version; leave them out of the analysis or run those participants' sessions again"
+        )
+    failures = [(sid, message) for _, sid, message, _ in learner_errors(conn)]
+    if strict and failures:
+        problems.append(f"{len(failures)} learner failures (--strict); the lines above say what failed")
     if integrity != ["ok"]:
         problems.append(
             "integrity check failed: " + "; ".join(integrity[:5]) + "; restore the file from a backup"
@@ -149,4 +177,30 @@ def _check(conn: Connection, *, recover: bool, strict: bool, other_hosts: bool) 
         problems=problems,
         stalled=ended["stalled"],
         capped=ended["capped"],
+        stand_ins=stand_ins,
+        learner_failures=failures,
     )
+
+
+def _model_problems(conn: Connection) -> list[str]:
+    """A problem for every model file the store records that is missing or not its recorded sha256."""
+    here = db_path(conn)
+    roots = [Path.cwd(), Path(__file__).resolve().parents[2]]
+    if backend_of(conn).NAME == "sqlite" and here != ":memory:":
+        roots.insert(1, Path(here).resolve().parent)
+    problems = []
+    for model_id, kind, path, sha256 in conn.execute("SELECT id, kind, path, sha256 FROM models ORDER BY id"):
+        if kind == "scripted" or not sha256:
+            continue
+        candidates = [Path(path)] if os.path.isabs(path) else [root / path for root in roots]
+        found = next((p for p in candidates if p.is_file()), None)
+        if found is None:
+            problems.append(
+                f"model {model_id} file {path} is missing; restore it from a backup (sha256 {sha256[:12]})"
+            )
+        elif (actual := file_sha256(found)) != sha256:
+            problems.append(
+                f"model {model_id} file {found} changed since it was stored (sha256 {actual[:12]} != "
+                f"{sha256[:12]}); restore it from a backup"
+            )
+    return problems

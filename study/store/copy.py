@@ -23,6 +23,7 @@ TABLES: dict[str, tuple[str, ...]] = {
     "protocols": ("id",),
     "participants": ("participant",),
     "sessions": ("id",),
+    "learner_errors": ("id",),
     "session_steps": ("session_id", "step"),
     "agents": ("session_id", "condition"),
     "models": ("id",),
@@ -85,7 +86,7 @@ def table_digest(conn: Connection, table: str) -> tuple[int, str]:
 
 
 def _check_tables(conn: Connection) -> None:
-    unknown = sorted(set(table_names(conn)) - set(TABLES) - {"schema_migrations"})
+    unknown = sorted(set(table_names(conn)) - set(TABLES) - {"schema_migrations", "study"})
     if unknown:
         raise StoreError(
             f"{db_path(conn)} has tables this haru does not copy ({', '.join(unknown)}); "
@@ -119,6 +120,8 @@ def copy_study(source: Connection, target: Connection) -> CopyReport:
             cur = source.execute(f'SELECT {names} FROM "{table}" ORDER BY {", ".join(key)}')
             while batch := cur.fetchmany(BATCH):
                 target.executemany(insert, [tuple(r) for r in batch])
+        # the copy is the same study: its taught models' folder goes with it
+        target.execute("UPDATE study SET id = ?, created_at = ?", tuple(_study_row(source)))
         backend_of(target).after_copy(target, [t for t, key in TABLES.items() if key == ("id",)])
         for table in TABLES:
             want, got = table_digest(source, table), table_digest(target, table)
@@ -133,3 +136,7 @@ def copy_study(source: Connection, target: Connection) -> CopyReport:
 
 def _count(conn: Connection, table: str) -> int:
     return int(conn.execute(f'SELECT COUNT(*) FROM "{table}"').fetchone()[0])
+
+
+def _study_row(conn: Connection) -> Any:
+    return conn.execute("SELECT id, created_at FROM study").fetchone()

@@ -245,6 +245,8 @@ def open_db(
     mode; None keeps the file's (WAL when new). A new file is created ``0600``; a damaged one
     (``PRAGMA quick_check``) is refused with ``StoreError`` before anything is written into it.
     """
+    if postgres.is_conninfo(path):
+        postgres.check_conninfo(str(path))
     if is_url(path):
         if journal is not None:
             raise StoreError(f"journal={journal!r} is for SQLite files; a PostgreSQL server keeps its own")

@@ -5,20 +5,23 @@ or pandas reads for the questionnaire analysis. The store holds no names. The ho
 process id and start time of the process writing each round (``rounds.writer_host``,
 ``writer_pid``, ``writer_start``) are kept for crash recovery only: they stay in the
 database file and are never exported. The export folder (when created) is ``0700`` and
-every file written ``0600`` (``study.store.files``).
+every file written ``0600`` (``study.store.files``), never through a link. A folder that
+holds any file of an earlier export is refused, unless ``force``: then every such file is
+removed first, so that a folder never mixes two exports.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from pathlib import Path
 
 from study.state import STATE_FIELDS
 from study.store import read
 from study.store.db import Connection, StoreError, database_errors, db_path, explain, snapshot
-from study.store.files import private_dir, private_open
+from study.store.files import TargetExists, private_dir, private_open
 
-__all__ = ["export", "CODEBOOK", "EXPORTS", "RECOVERY_ONLY", "describe", "codebook_text"]
+__all__ = ["export", "CODEBOOK", "EXPORTS", "RECOVERY_ONLY", "describe", "codebook_text", "export_files"]
 
 _STATE = {f: d for f, d in zip(STATE_FIELDS, (
     "ball centre x in play-area pixels, seen from this side (own paddle on the left)",
@@ -248,17 +251,37 @@ def _snapshot(conn: Connection) -> dict:
         return {name: fn(conn) for name, fn in EXPORTS.items()}
 
 
+def export_files(folder: Path) -> list[Path]:
+    """The files (or links) of an earlier export in ``folder``: any table's CSV or Parquet, the codebook."""
+    names = ["codebook.md"] + [f"{t}.{ext}" for t in EXPORTS for ext in ("csv", "parquet")]
+    return [folder / n for n in names if os.path.lexists(folder / n)]
+
+
 def export(
-    conn: Connection, out: str | Path, *, parquet: bool | None = None, simulated: bool = True
+    conn: Connection,
+    out: str | Path,
+    *,
+    parquet: bool | None = None,
+    simulated: bool = True,
+    force: bool = False,
 ) -> list[Path]:
     """Write every table as ``<out>/<table>.csv`` (and ``.parquet``) plus ``codebook.md``; the paths.
 
     ``parquet=None`` writes Parquet when pyarrow is installed; ``simulated=False``
-    leaves simulated participants (ids ``SIM...``) out of every file.
+    leaves simulated participants (ids ``SIM...``) out of every file. A folder holding an
+    earlier export is refused (``TargetExists``) unless ``force``, which removes it first.
     """
     folder = Path(out)
+    if os.path.islink(folder):
+        raise StoreError(f"--out {folder} is a symbolic link; give the folder itself")
     if folder.exists() and not folder.is_dir():
         raise StoreError(f"--out {folder} is a file; give a folder to write the exports into")
+    earlier = export_files(folder) if folder.is_dir() else []
+    if earlier and not force:
+        raise TargetExists(
+            f"--out {folder} holds an earlier export ({earlier[0].name} and {len(earlier) - 1} more); "
+            "give --force to replace it all, or export into a new folder"
+        )
     if parquet is None:
         try:
             import pyarrow  # noqa: F401
@@ -292,21 +315,23 @@ def export(
     written: list[Path] = []
     columns: dict[str, list[str]] = {}
     try:
+        for path in earlier:  # --force: the whole earlier export goes (a link is removed, not followed)
+            path.unlink()
         for name, df in tables.items():
             df = df.drop(columns=[c for c in RECOVERY_ONLY if c in df.columns])
             missing = [c for c in df.columns if describe(name, c) is None]
             assert not missing, f"codebook lacks {name}.{missing}"
             path = folder / f"{name}.csv"
-            with private_open(path, "w", encoding="utf-8", newline="") as fh:
+            with private_open(path, "w", exclusive=True, encoding="utf-8", newline="") as fh:
                 df.to_csv(fh, index=False)
             written.append(path)
             if parquet:
-                with private_open(folder / f"{name}.parquet", "wb") as fh:
+                with private_open(folder / f"{name}.parquet", "wb", exclusive=True) as fh:
                     df.to_parquet(fh, index=False)
                 written.append(folder / f"{name}.parquet")
             columns[name] = list(df.columns)
         path = folder / "codebook.md"
-        with private_open(path, "w", encoding="utf-8") as fh:
+        with private_open(path, "w", exclusive=True, encoding="utf-8") as fh:
             fh.write(codebook_text(columns, parquet=bool(parquet)))
         written.append(path)
     except OSError as exc:

@@ -24,6 +24,8 @@ __all__ = [
     "model_id_for",
     "session_outcomes",
     "taught_versions",
+    "study_id",
+    "learner_errors",
 ]
 
 
@@ -143,3 +145,20 @@ def taught_versions(
             }
         )
     return out
+
+
+def study_id(conn: Connection) -> str:
+    """The study's own id: made once with the study, kept by ``haru db copy``."""
+    return str(conn.execute("SELECT id FROM study").fetchone()[0])
+
+
+def learner_errors(conn: Connection, *, session_id: int | None = None) -> list[tuple[int, int, str, str]]:
+    """(id, session_id, message, created_at) of every live learner failure stored, oldest first."""
+    if session_id is None:
+        rows = conn.execute("SELECT id, session_id, message, created_at FROM learner_errors ORDER BY id")
+    else:
+        rows = conn.execute(
+            "SELECT id, session_id, message, created_at FROM learner_errors WHERE session_id = ? ORDER BY id",
+            (int(session_id),),
+        )
+    return [(int(r[0]), int(r[1]), str(r[2]), str(r[3])) for r in rows]

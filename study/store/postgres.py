@@ -32,7 +32,7 @@ from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 from study.store.errors import StoreError
-from study.store.schema import _ROUND_STATUSES_V3, _V1, _V2, _V3, _V4, _in
+from study.store.schema import _ROUND_STATUSES_V3, _V1, _V2, _V3, _V4, _V5_ERRORS, _V5_STUDY, _in
 
 __all__ = [
     "NAME",
@@ -43,6 +43,10 @@ __all__ = [
     "Row",
     "is_url",
     "check_url",
+    "mask",
+    "is_conninfo",
+    "check_conninfo",
+    "SECRET_PARAMS",
     "open_db",
     "connect",
     "explain",
@@ -100,6 +104,15 @@ MIGRATIONS: list[tuple[str, list[str]]] = [
         ],
     ),
     ("registered agents in their own table", [_ddl(_V4[0])]),
+    (
+        "the study's identity; learner errors",
+        [
+            _ddl(_V5_STUDY),
+            "INSERT INTO study (id, created_at) VALUES (md5(random()::text || clock_timestamp()::text), "
+            "to_char(clock_timestamp() AT TIME ZONE 'UTC', 'YYYY-MM-DD\"T\"HH24:MI:SS.MS\"Z\"'))",
+            _ddl(_V5_ERRORS),
+        ],
+    ),
 ]
 REBUILDS: frozenset[int] = frozenset()
 
@@ -125,25 +138,62 @@ def is_url(target: object) -> bool:
     return isinstance(target, str) and target.split("://", 1)[0].lower() in SCHEMES and "://" in target
 
 
+# libpq's parameters that carry a secret or name a file of secrets: never in --db.
+SECRET_PARAMS = frozenset({"password", "sslpassword", "passfile", "sslkey"})
+# libpq's key=value parameters: a --db made of these is a connection string, not a file name.
+CONNINFO_KEYS = frozenset(
+    {"host", "hostaddr", "port", "dbname", "user", "password", "passfile", "sslmode", "sslpassword",
+     "service", "options", "connect_timeout", "application_name", "sslkey", "sslcert", "sslrootcert"}
+)  # fmt: skip
+
+
+def mask(url: str) -> str:
+    """``url`` with any password (``user:secret@``) and every secret parameter's value as ``***``."""
+    shown = re.sub(r"(://[^/?#@]*?:)[^/?#@]*@", r"\1***@", str(url))
+    keys = "|".join(sorted(SECRET_PARAMS))
+    return re.sub(rf"([?&](?:{keys})=)[^&#]*", r"\1***", shown, flags=re.IGNORECASE)
+
+
+def is_conninfo(target: object) -> bool:
+    """Whether ``--db`` is a libpq ``key=value`` connection string (``host=... dbname=...``)."""
+    if not isinstance(target, str) or "://" in target:
+        return False
+    words = target.split()
+    return bool(words) and any(w.split("=", 1)[0].lower() in CONNINFO_KEYS and "=" in w for w in words)
+
+
+def check_conninfo(target: str) -> None:
+    """Refuse a libpq ``key=value`` string with one line that never shows its values."""
+    keys = [w.split("=", 1)[0] for w in target.split() if "=" in w]
+    raise StoreError(
+        f"--db looks like a libpq connection string ({', '.join(k + '=...' for k in keys)}), which haru "
+        f"does not take; {URL_FORM} (password in ~/.pgpass)"
+    )
+
+
 def check_url(url: str) -> str:
-    """Refuse a malformed URL or one holding a password; the URL to show (as given)."""
+    """Refuse a malformed URL or one holding a secret; the URL to show (its secrets masked)."""
+    shown = mask(url)
     try:
         parts = urlsplit(url)
+        password = parts.password
         port = parts.port
     except ValueError as exc:
-        raise StoreError(f"--db {url}: {exc}; {URL_FORM}") from None
-    query = parse_qs(parts.query)
-    if parts.password is not None or "password" in query:
-        shown = url.replace(f":{parts.password}@", ":***@") if parts.password else "the URL"
+        raise StoreError(f"--db {shown}: {mask(str(exc))}; {URL_FORM}") from None
+    query = {k.lower() for k in parse_qs(parts.query, keep_blank_values=True)}
+    secrets = sorted(query & SECRET_PARAMS)
+    if password is not None or secrets:
+        what = "a password" if password is not None else f"the secret parameter {secrets[0]}"
         raise StoreError(
-            f"--db {shown} holds a password: never put it in --db (command lines and logs show it); "
-            "put it in ~/.pgpass (host:port:dbname:user:password, chmod 600) or PGPASSWORD"
+            f"--db {shown} holds {what}: never put it in --db (command lines and logs show it); "
+            "put the password in ~/.pgpass (host:port:dbname:user:password, chmod 600) or PGPASSWORD, "
+            "and a client key in PGSSLKEY or ~/.postgresql/postgresql.key"
         )
     if not parts.path.strip("/") and "dbname" not in query and not os.environ.get("PGDATABASE"):
-        raise StoreError(f"--db {url} names no database; {URL_FORM} (or set PGDATABASE)")
+        raise StoreError(f"--db {shown} names no database; {URL_FORM} (or set PGDATABASE)")
     if port is not None and not 0 < port < 65536:
-        raise StoreError(f"--db {url}: port {port} is out of range; {URL_FORM}")
-    return url
+        raise StoreError(f"--db {shown}: port {port} is out of range; {URL_FORM}")
+    return shown
 
 
 @lru_cache(maxsize=512)

@@ -35,6 +35,7 @@ __all__ = [
     "add_model",
     "add_training_run",
     "add_curve_points",
+    "add_learner_error",
     "IDENTIFYING_KEYS",
     "state_blob",
     "recover_interrupted",
@@ -269,3 +270,14 @@ def add_curve_points(conn: Connection, run_id: int, rows: list[tuple[int, float]
             "ON CONFLICT (run_id, step) DO UPDATE SET episode_reward = excluded.episode_reward",
             data,
         )
+
+
+def add_learner_error(conn: Connection, session_id: int, message: str) -> int:
+    """Record that the session's live learner failed, ``message`` on one line; its id."""
+    line = " ".join(str(message).split())[:2000]
+    with write(conn):
+        cur = conn.execute(
+            "INSERT INTO learner_errors (session_id, message, created_at) VALUES (?, ?, ?) RETURNING id",
+            (int(session_id), line, _now()),
+        )
+        return int(cur.fetchall()[0][0])

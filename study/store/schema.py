@@ -211,11 +211,29 @@ _V4 = [
     f"DELETE FROM session_steps AS t WHERE {_MOVABLE}",
 ]
 
+# Version 5: the study's own identity (a random id made once, with the study: each study's
+# taught models have their own folder, ``teaching.models_dir``), and the live learner's
+# failures, one line each, kept with the session they broke (``haru db check`` shows them).
+_V5_STUDY = "CREATE TABLE study (id TEXT PRIMARY KEY, created_at TEXT NOT NULL)"
+_V5_ERRORS = """CREATE TABLE learner_errors (
+        id INTEGER PRIMARY KEY,
+        session_id INTEGER NOT NULL REFERENCES sessions(id),
+        message TEXT NOT NULL,
+        created_at TEXT NOT NULL
+    )"""
+_V5 = [
+    _V5_STUDY,
+    "INSERT INTO study (id, created_at) "
+    "VALUES (lower(hex(randomblob(16))), strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))",
+    _V5_ERRORS,
+]
+
 MIGRATIONS: list[tuple[str, list[str]]] = [
     ("initial schema", _V1),
     ("rounds record their writer process", _V2),
     ("rounds may end stalled or capped; serves", _V3),
     ("registered agents in their own table", _V4),
+    ("the study's identity; learner errors", _V5),
 ]
 # Versions whose migration rebuilds a table: ``db.migrate`` applies them with foreign keys
 # off (they cannot be switched inside a transaction) and refuses new foreign-key violations.

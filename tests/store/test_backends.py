@@ -52,6 +52,10 @@ def target(request, tmp_path: Path) -> str:
     return request.getfixturevalue("pg_url")
 
 
+# db check hashes every recorded model file: the fake model these tests record is missing.
+MISSING_M_ZIP = "model 1 file m.zip is missing; restore it from a backup (sha256 efefefefefef)"
+
+
 def _columns(conn, table: str) -> list[str]:
     return [d[0] for d in conn.execute(f'SELECT * FROM "{table}" WHERE 1 = 0').description]
 
@@ -143,7 +147,8 @@ def test_records_written_on_either_backend_read_back_the_same(target):
     with pytest.raises(StoreError, match="check the ids given"), write(conn):  # the same id twice
         conn.execute(twice)
     report = check_db(conn)
-    assert report.problems == [] and report.integrity == ["ok"] and report.counts["frames"] == 50
+    assert report.problems == [MISSING_M_ZIP]  # the only problem: the recorded model m.zip is no file
+    assert report.integrity == ["ok"] and report.counts["frames"] == 50
     assert report.lines()[0].startswith(f"{target}: schema version {SCHEMA_VERSION}, ")
     conn.close()
 
@@ -157,7 +162,7 @@ def test_db_check_recovers_a_round_left_running_by_a_dead_station(target):
         conn.execute("UPDATE rounds SET writer_pid = ?, writer_start = ? WHERE id = ?", (2**22 + 7, "", dead))
     report = check_db(conn)
     assert report.recovered == [dead] and report.rounds_by_status == {"complete": 1, "interrupted": 1}
-    assert check_db(conn).problems == []
+    assert check_db(conn).problems == [MISSING_M_ZIP]  # nothing else: the fake model m.zip is no file
     conn.close()
 
 

@@ -216,7 +216,11 @@ def test_db_check_recovers_a_round_whose_writer_died(study_db, tmp_path):
     assert f"rounds {round_id} were left running by a process that died" in first.stdout
     assert read.rounds(conn).set_index("round_id").loc[round_id, "status"] == "interrupted"
     second = _haru("db", "check", "--db", str(path))
-    assert second.returncode == 0 and f"interrupted rounds: {round_id}" in second.stdout
+    assert f"interrupted rounds: {round_id}" in second.stdout
+    # what is left is the fixture's fake model file, which db check hashes and finds missing
+    assert second.returncode == 1 and second.stdout.splitlines()[-1] == (
+        "problems: model 1 file models/g.zip is missing; restore it from a backup (sha256 cdcdcdcdcdcd)"
+    )
 
 
 def test_codebook_numbers_rounds_as_the_session_plan_does():

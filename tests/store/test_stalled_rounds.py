@@ -174,7 +174,7 @@ def _version_2(path) -> dict[str, list[tuple]]:
 def test_version_2_database_migrates_keeping_every_row(db_path):
     before = _version_2(db_path)
     conn = open_db(db_path)
-    assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4
+    assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 5
     assert conn.execute("PRAGMA foreign_keys").fetchone()[0] == 1  # back on after the rebuild
     for table, rows in before.items():
         if table != "schema_migrations":
