@@ -347,7 +347,6 @@ def _save_once(result, final: Path, **kwargs: Any) -> dict:
     """
     import shutil
 
-    from study.learning.train import save_model
     from study.store.files import private_dir, private_temp_dir, publish
 
     folder = private_dir(final.parent)
@@ -358,6 +357,8 @@ def _save_once(result, final: Path, **kwargs: Any) -> dict:
                 f"taught version {path} already exists; a stored version is never replaced "
                 "(another study or session wrote into this folder: move it away, then resume)"
             )
+    from study.learning.train import save_model
+
     tmp = private_temp_dir(folder)
     try:
         meta = save_model(result, tmp / final.name, **kwargs)
