@@ -134,6 +134,10 @@ class LiveTeaching:
         )
         self.process.start()
 
+    def _learning(self) -> bool:
+        """Whether a version may still come: the learner runs and has stored no failure."""
+        return self.process is not None and self.process.is_alive() and self.error() is None
+
     def prepare(self, steps: list) -> None:
         """Start the learner ahead of a teach or watch round to come (it waits for the first round)."""
         roles = {self.protocol.condition(s.condition).role for s in steps if s.kind == "round"}
@@ -172,7 +176,7 @@ class LiveTeaching:
             self.start()
             versions = self.versions()
             waited = time.monotonic() + self.teaching.version_wait
-            while not versions and self.process is not None and time.monotonic() < waited:
+            while not versions and self._learning() and time.monotonic() < waited:
                 time.sleep(0.25)  # the first version comes soon after the first demonstration round
                 versions = self.versions()
             newest = versions[-1] if versions else None
