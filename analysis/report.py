@@ -24,7 +24,7 @@ from analysis.prepare import prepare_learning_study, prepare_user_study
 from analysis.render import Block, render_report
 from analysis.sections import learning_study_blocks, user_study_blocks
 from analysis.stats import TESTS
-from study.store.files import TargetExists, private_dir
+from study.store.files import TargetExists, private_dir, refuse_model_folder
 
 __all__ = ["Report", "write_report", "OUTPUTS", "clear_outputs"]
 
@@ -38,6 +38,7 @@ def clear_outputs(out: str | Path, *, force: bool) -> None:
     Links count as files and are removed, never followed.
     """
     folder = Path(out)
+    refuse_model_folder(folder, "--out")
     if os.path.islink(folder):
         raise ValueError(f"--out {folder} is a symbolic link; give the folder itself")
     if not folder.is_dir():

@@ -41,7 +41,9 @@ def record_cmd(
     from study.game.players import ScriptedConfig
     from study.learning.data import from_trajectories, save_npz
     from study.learning.simulated import record_demonstrations
+    from study.store.files import refuse_model_folder
 
+    refuse_model_folder(out, "--out")
     if out.suffix != ".npz":
         raise ValueError(f"--out {out}: give a file name ending in .npz, e.g. demos.npz")
     if not out.parent.is_dir():

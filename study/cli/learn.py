@@ -157,7 +157,9 @@ def train_cmd(
 
     from study.learning.config import IMITATION_PPO, METHODS, PPOConfig, TrainConfig
     from study.learning.env import EnvConfig
+    from study.store.files import refuse_model_folder
 
+    refuse_model_folder(out, "--out")
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
     if steps < 1:

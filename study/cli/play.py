@@ -93,7 +93,10 @@ def play(
 
 def _check_save(save: str) -> None:
     """Refuse a --save path that could not be written, before anything is played (one line)."""
+    from study.store.files import refuse_model_folder
+
     path = Path(save)
+    refuse_model_folder(path, "--save")
     if path.suffix != ".npz":
         raise ValueError(f"--save {save}: give a file name ending in .npz, e.g. me.npz")
     folder = path.parent

@@ -383,7 +383,7 @@ def export_taught(db: str, participant: str, out: str | Path, *, force: bool = F
 
     from study.game.model_check import verify_file
     from study.store.db import open_existing
-    from study.store.files import private_dir, refuse_existing, write_once
+    from study.store.files import private_dir, refuse_existing, refuse_model_folder, write_once
     from study.store.lookups import taught_versions
 
     out = Path(out)
@@ -406,6 +406,7 @@ def export_taught(db: str, participant: str, out: str | Path, *, force: bool = F
                 f"--out {out} is inside the study's model folder {folder}, which only the learner "
                 "writes; export elsewhere"
             )
+    refuse_model_folder(out, "--out")
     refuse_existing([out, out.with_suffix(".json")], force=force)
     source = Path(newest["path"])
     if not source.is_file() or not source.with_suffix(".json").is_file():

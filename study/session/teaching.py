@@ -27,10 +27,10 @@ from pathlib import Path
 from typing import Any
 
 from study.definition.protocol import Protocol
+from study.store.files import MODELS_BASE
 
 __all__ = ["LiveTeaching", "models_dir", "MODELS_BASE"]
 
-MODELS_BASE = "taught_models"
 ERROR_POLL_S = 2.0  # how often the window's status line looks for a learner failure in the store
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 from study.state import STATE_FIELDS
 from study.store import read
 from study.store.db import Connection, StoreError, database_errors, db_path, explain, snapshot
-from study.store.files import TargetExists, private_dir, private_open
+from study.store.files import TargetExists, private_dir, private_open, refuse_model_folder
 
 __all__ = ["export", "CODEBOOK", "EXPORTS", "RECOVERY_ONLY", "describe", "codebook_text", "export_files"]
 
@@ -276,6 +276,7 @@ def export(
         raise StoreError(f"--out {folder} is a symbolic link; give the folder itself")
     if folder.exists() and not folder.is_dir():
         raise StoreError(f"--out {folder} is a file; give a folder to write the exports into")
+    refuse_model_folder(folder, "--out")
     earlier = export_files(folder) if folder.is_dir() else []
     if earlier and not force:
         raise TargetExists(

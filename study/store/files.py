@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -40,7 +41,12 @@ __all__ = [
     "private_temp_dir",
     "inside",
     "file_sha256",
+    "MODELS_BASE",
+    "refuse_model_folder",
 ]
+
+MODELS_BASE = "taught_models"  # <base>/<study id>/<participant>/: each study's taught versions
+_STUDY_ID = re.compile(r"[0-9a-f]{32}")
 
 FILE_MODE = 0o600
 DIR_MODE = 0o700
@@ -203,3 +209,14 @@ def file_sha256(path: str | Path) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+def refuse_model_folder(path: str | Path, what: str) -> None:
+    """Refuse (``ValueError``) a ``path`` inside a study's model folder: only the learner writes there."""
+    resolved = Path(os.path.abspath(path))
+    with contextlib.suppress(OSError):
+        resolved = Path(path).resolve()
+    for folder in (resolved, *resolved.parents):
+        if folder.parent.name == MODELS_BASE and _STUDY_ID.fullmatch(folder.name):
+            raise ValueError(f"{what} {path} is inside the study's model folder {folder}, which only the "
+                             "learner writes; write elsewhere")  # fmt: skip

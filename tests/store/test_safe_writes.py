@@ -196,6 +196,16 @@ def test_model_export_refuses_an_existing_file_and_the_study_s_own_folder(tmp_pa
     own = haru(*export, str(model), "--force")
     assert own.returncode == 2 and "inside the study's model folder" in own.stderr
     assert model.read_bytes() == b"PK a model"
+    inside = model.parent / "exports"
+    for args in (("export", "--db", str(db), "--out", str(inside)),
+                 ("demonstrations", "record", "--rounds", "1", "--out", str(inside / "d.npz")),
+                 ("train", "ppo", "--steps", "64", "--out", str(model.parent.parent / "m.zip"))):  # fmt: skip
+        refused = haru(*args)
+        assert refused.returncode == 2 and "which only the learner writes" in refused.stderr, args
+    assert not inside.exists() and sorted(p.name for p in model.parent.iterdir()) == [
+        "v0001.json",
+        "v0001.zip",
+    ]
     assert haru("db", "check", "--db", str(db)).returncode == 0
 
 
