@@ -53,13 +53,18 @@ DIR_MODE = 0o700
 
 
 def private_dir(path: str | Path) -> Path:
-    """Create the folder ``path`` and its missing parents ``0700``; an existing folder is left as it is."""
+    """Create the folder ``path`` and its missing parents ``0700``; an existing folder is left as it is.
+
+    A file (or anything else) at ``path`` is refused with ``NotADirectoryError``.
+    """
     folder = Path(path)
     missing: list[Path] = []
     here = folder
     while not here.exists() and here != here.parent:
         missing.append(here)
         here = here.parent
+    if not missing and not folder.is_dir():
+        raise NotADirectoryError(f"{folder} exists and is not a folder; move it away or choose another")
     for part in reversed(missing):
         try:
             part.mkdir(mode=DIR_MODE)

@@ -36,7 +36,8 @@ def test_a_blocked_model_folder_is_reported_and_every_stand_in_round_flagged(tmp
     assert run.returncode == 0, run.stderr
     assert "Traceback" not in run.stderr
     failed = [line for line in run.stderr.splitlines() if line.startswith("haru learner: error: ")]
-    assert failed and "Not a directory" in failed[0] and "recorded in the study database" in failed[0]
+    assert failed and "exists and is not a folder" in failed[0]
+    assert "recorded in the study database" in failed[0]
     assert "haru session: the learner failed: NotADirectoryError" in run.stderr
     said = [line for line in run.stderr.splitlines() if "Haru plays a random stand-in" in line]
     assert len(said) == 2  # the watch round and the test round
