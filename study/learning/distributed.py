@@ -259,7 +259,9 @@ def unpack_model(path: str | Path, blob: bytes, meta: dict) -> None:
     """Write a packed model and its sidecar at ``path`` (the driver's side of ``pack_model``)."""
     import json
 
+    from study.store.files import private_dir, write_once
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(blob)
-    path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    private_dir(path.parent)
+    write_once(path.with_suffix(".json"), (json.dumps(meta, indent=2) + "\n").encode("utf-8"), replace=True)
+    write_once(path, blob, replace=True)

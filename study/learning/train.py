@@ -397,11 +397,31 @@ def save_model(
     metrics: dict | None = None,
     command: str = "",
 ) -> dict:
-    """Write the model zip and its sidecar ``<path>.json``; the sidecar as a dict."""
-    path = Path(path)
-    if path.suffix != ".zip":
-        raise ValueError(f"--out {path} must end in .zip")
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write the model zip and its sidecar ``<path>.json``; the sidecar as a dict.
+
+    Both are ``0600``, written in a fresh private folder beside ``path`` and renamed into
+    place, so nothing is written through a link there (``study.store.files``).
+    """
+    import shutil
+
+    from study.store.files import private_dir, private_temp_dir, publish
+
+    final = Path(path)
+    if final.suffix != ".zip":
+        raise ValueError(f"--out {final} must end in .zip")
+    tmp = private_temp_dir(private_dir(final.parent))
+    try:
+        meta = _save_files(result, tmp / final.name, name=name, data=data, metrics=metrics, command=command)
+        publish(tmp / final.with_suffix(".json").name, final.with_suffix(".json"), replace=True)
+        publish(tmp / final.name, final, replace=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return meta
+
+
+def _save_files(
+    result: TrainResult, path: Path, *, name: str, data: dict, metrics: dict | None, command: str
+) -> dict:
     result.model.save(
         path,
         exclude=[
@@ -492,4 +512,6 @@ def write_curve_csv(
     """The learning curve as CSV: ``method,strategy,seed,step,episode_reward``."""
     lines = ["method,strategy,seed,step,episode_reward"]
     lines += [f"{method},{strategy},{seed},{s},{r:g}" for s, r in curve]
-    Path(path).write_text("\n".join(lines) + "\n")
+    from study.store.files import write_once
+
+    write_once(path, ("\n".join(lines) + "\n").encode("utf-8"), replace=True)

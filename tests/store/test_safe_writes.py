@@ -359,6 +359,20 @@ def test_demonstrations_and_play_saves_never_write_through_a_link(tmp_path: Path
     assert _untouched(victim) and not saved.is_symlink() and _mode(saved) == 0o600
 
 
+def test_a_participant_s_trained_model_is_private_and_never_written_through_a_link(
+    tmp_path: Path, victim: Path
+):
+    from study.learning.distributed import unpack_model
+
+    out = tmp_path / "cohort" / "P07.zip"  # haru train --batch: one model per participant, named after them
+    out.parent.mkdir()
+    out.symlink_to(victim)
+    out.with_suffix(".json").symlink_to(victim)
+    unpack_model(out, b"PK a model", {"data": {"participants": ["P07"]}})
+    assert _untouched(victim) and not out.is_symlink() and out.read_bytes() == b"PK a model"
+    assert _mode(out) == _mode(out.with_suffix(".json")) == 0o600
+
+
 # 7. No secret in any output.
 
 
