@@ -135,8 +135,8 @@ class LiveTeaching:
         self.process.start()
 
     def _learning(self) -> bool:
-        """Whether a version may still come: the learner runs and has stored no failure."""
-        return self.process is not None and self.process.is_alive() and self.error() is None
+        """Whether a version may still come: the learner runs (a failed one has ended)."""
+        return self.process is not None and self.process.is_alive()
 
     def prepare(self, steps: list) -> None:
         """Start the learner ahead of a teach or watch round to come (it waits for the first round)."""

@@ -29,6 +29,8 @@ from study.store.records import (
 
 PYTHON = sys.executable
 YAML = "name: main\nconditions:\n  - imitated\n  - self_learned\n"
+# db check hashes every recorded model file: the fixture's fake model is no file
+MISSING_G_ZIP = "model 1 file models/g.zip is missing; restore it from a backup (sha256 cdcdcdcdcdcd)"
 
 
 class EveryFortieth:
@@ -175,11 +177,12 @@ def test_cli_export_and_db_check(study_db, tmp_path):
     assert done.returncode == 0, done.stderr
     assert "exported 14 tables" in done.stdout and (tmp_path / "e" / "responses.csv").exists()
     done = _haru("db", "check", "--db", str(study_db))
-    assert done.returncode == 0, done.stdout + done.stderr
+    # the one problem: the fixture's fake model file, which db check hashes and finds missing
+    assert done.returncode == 1, done.stdout + done.stderr
     assert (
         "integrity ok" in done.stdout
         and "rounds: 2 complete" in done.stdout
-        and "problems: none" in done.stdout
+        and done.stdout.splitlines()[-1] == f"problems: {MISSING_G_ZIP}"
     )
     assert "unfinished sessions: 2" in done.stdout
     assert _haru("db", "check", "--db", str(study_db), "--strict").returncode == 1
@@ -218,9 +221,7 @@ def test_db_check_recovers_a_round_whose_writer_died(study_db, tmp_path):
     second = _haru("db", "check", "--db", str(path))
     assert f"interrupted rounds: {round_id}" in second.stdout
     # what is left is the fixture's fake model file, which db check hashes and finds missing
-    assert second.returncode == 1 and second.stdout.splitlines()[-1] == (
-        "problems: model 1 file models/g.zip is missing; restore it from a backup (sha256 cdcdcdcdcdcd)"
-    )
+    assert second.returncode == 1 and second.stdout.splitlines()[-1] == f"problems: {MISSING_G_ZIP}"
 
 
 def test_codebook_numbers_rounds_as_the_session_plan_does():

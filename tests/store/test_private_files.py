@@ -110,21 +110,16 @@ def test_haru_export_and_haru_analyze_write_only_private_files(
     assert code == 0, out + err
     code, out, err = haru(monkeypatch, capsys, "analyze", "--db", str(db), "--out", str(tmp_path / "report"))
     assert code == 0, out + err
-    # an existing report folder whose files an earlier haru made 0644
+    # an existing report folder whose files an earlier haru made 0644: refused, then replaced (--force)
     again = tmp_path / "again"
     again.mkdir()
     (again / "table2.csv").write_text("old")
     (again / "report.html").write_text("old")
     (again / "notes.txt").write_text("mine")
-    code, out, err = haru(
-        monkeypatch,
-        capsys,
-        "analyze",
-        "--responses",
-        str(tmp_path / "export" / "responses.csv"),
-        "--out",
-        str(again),
-    )
+    args = ("analyze", "--responses", str(tmp_path / "export" / "responses.csv"), "--out", str(again))
+    code, out, err = haru(monkeypatch, capsys, *args)
+    assert code == 2 and f"{again} holds an earlier report (report.html and 1 more)" in err
+    code, out, err = haru(monkeypatch, capsys, *args, "--force")
     assert code == 0, out + err
     for folder in ("export", "report"):
         assert _mode(tmp_path / folder) == 0o700, folder
