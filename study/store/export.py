@@ -176,6 +176,13 @@ CODEBOOK: dict[str, dict[str, str]] = {
         "run_id": "training run id (training_runs.csv)",
         "model_id": "model the run produced; empty if none",
     },
+    "learner_failures": {
+        "participant": _P,
+        "session_id": "session whose live learner failed",
+        "message": "what failed, one line (the traceback is in learner.log beside the taught versions); "
+        "watch and test rounds without a taught version have agent taught and an empty model_id",
+        "created_at": f"{_T} the failure was recorded",
+    },
     "protocols": {
         "protocol_id": "protocol id",
         "name": "protocol name",
@@ -208,6 +215,7 @@ EXPORTS: dict[str, Callable] = {
     "models": read.models,
     "training_runs": read.training_runs,
     "curves": read.curves,
+    "learner_failures": read.learner_failures,
     "protocols": read.protocols,
 }
 

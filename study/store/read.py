@@ -39,6 +39,7 @@ __all__ = [
     "models",
     "training_runs",
     "protocols",
+    "learner_failures",
     "table_counts",
     "states_from_blobs",
     "ORDER_SEP",
@@ -293,6 +294,15 @@ def serves(conn: Connection, round_ids: list[int] | None = None) -> pd.DataFrame
         f"JOIN rounds r ON r.id = v.round_id JOIN sessions s ON s.id = r.session_id{where} "
         "ORDER BY v.round_id, v.frame",
         params,
+    )
+
+
+def learner_failures(conn: Connection) -> pd.DataFrame:
+    """One row per live learner failure: ``participant, session_id, message, created_at``."""
+    return _frame(
+        conn,
+        "SELECT s.participant, e.session_id, e.message, e.created_at FROM learner_errors e "
+        "JOIN sessions s ON s.id = e.session_id ORDER BY e.id",
     )
 
 

@@ -215,7 +215,7 @@ def test_db_copy_moves_a_study_both_ways_and_the_exports_are_identical(pg_url, t
         export(conn, exports[name], parquet=False)
         conn.close()
     files = sorted(p.name for p in exports["sqlite"].iterdir())
-    assert len(files) == 15
+    assert len(files) == 16  # 15 tables and the codebook
     for other in ("postgresql", "back"):
         match, mismatch, errors = filecmp.cmpfiles(exports["sqlite"], exports[other], files, shallow=False)
         assert mismatch == [] and errors == [], (other, mismatch, errors)

@@ -175,7 +175,7 @@ def _haru(*args: str) -> subprocess.CompletedProcess:
 def test_cli_export_and_db_check(study_db, tmp_path):
     done = _haru("export", "--db", str(study_db), "--out", str(tmp_path / "e"))
     assert done.returncode == 0, done.stderr
-    assert "exported 14 tables" in done.stdout and (tmp_path / "e" / "responses.csv").exists()
+    assert "exported 15 tables" in done.stdout and (tmp_path / "e" / "responses.csv").exists()
     done = _haru("db", "check", "--db", str(study_db))
     # the one problem: the fixture's fake model file, which db check hashes and finds missing
     assert done.returncode == 1, done.stdout + done.stderr

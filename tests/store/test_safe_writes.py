@@ -252,6 +252,9 @@ def test_a_failing_learner_leaves_one_line_in_the_store_and_the_log(tmp_path: Pa
                                 out_dir=str(linked)), ValueError("again"))  # fmt: skip
     assert _untouched(victim) and "no learner.log:" in capsys.readouterr().err
     assert len(learner_errors(conn)) == 3
+    from study.store.read import learner_failures  # what haru export writes as learner_failures.csv
+
+    assert list(learner_failures(conn)["participant"]) == ["SIM01"] * 3
     conn.close()
 
 
