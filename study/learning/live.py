@@ -161,45 +161,10 @@ def run_learner(spec: LearnerSpec, stop=None, parent_pid: int | None = None, pol
     try:
         return _teach(spec, stop, parent_pid, poll_s)
     except Exception as exc:
-        _report_failure(spec, exc)
+        from study.learning.live_files import report_failure
+
+        report_failure(spec, exc)
         return 0
-
-
-def _report_failure(spec: LearnerSpec, exc: BaseException) -> None:
-    """The learner's failure as one line: on stderr, in the store and in ``learner.log``, each if it can."""
-    import sys
-    import traceback
-
-    from study.store.db import open_db
-    from study.store.files import append_private, private_dir
-    from study.store.records import add_learner_error
-
-    line = " ".join(f"{type(exc).__name__}: {exc}".split())
-    log = Path(spec.out_dir) / "learner.log"
-    where = []
-    try:
-        conn = open_db(spec.db, create=False)
-        try:
-            add_learner_error(conn, spec.session_id, line)
-        finally:
-            conn.close()
-        where.append("the study database")
-    except Exception as store_exc:  # the store may be what failed
-        line += f" (not stored: {' '.join(str(store_exc).split())})"
-    try:
-        private_dir(log.parent)
-        details = "".join("  " + t for t in traceback.format_exception(exc))
-        stamp = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-        append_private(log, f"{stamp} session {spec.session_id}: {line}\n{details}")
-        where.append(str(log))
-    except Exception as log_exc:  # a blocked folder: the line above still goes out
-        line += f" (no learner.log: {' '.join(str(log_exc).split())})"
-    print(
-        f"haru learner: error: {line}; Haru keeps its newest version"
-        + (f" (recorded in {' and '.join(where)})" if where else ""),
-        file=sys.stderr,
-        flush=True,
-    )
 
 
 def _teach(spec: LearnerSpec, stop, parent_pid: int | None, poll_s: float) -> int:
@@ -295,6 +260,7 @@ class _Learner:
     def save(self, version: int) -> None:
         """The policy as version ``version``: files first (renamed into place), then the store's row."""
         from study.learning.data import serve_timing
+        from study.learning.live_files import save_once
         from study.store.db import open_db
         from study.store.records import add_model
 
@@ -317,7 +283,7 @@ class _Learner:
         }
         result.feedback_labels = self.labels
         final = Path(self.spec.out_dir) / f"v{version:04d}.zip"
-        meta = _save_once(
+        meta = save_once(
             result,
             final,
             name=f"{self.spec.participant} taught v{version}",
@@ -337,36 +303,6 @@ class _Learner:
             )
         finally:
             conn.close()
-
-
-def _save_once(result, final: Path, **kwargs: Any) -> dict:
-    """``save_model`` into a fresh private folder beside ``final``, then put both files in place.
-
-    A stored version is written once: an existing ``final`` (or its sidecar) is refused, and
-    nothing is written through a link. The folder is ``0700``, the files ``0600``.
-    """
-    import shutil
-
-    from study.store.files import private_dir, private_temp_dir, publish
-
-    folder = private_dir(final.parent)
-    sidecar = final.with_suffix(".json")
-    for path in (final, sidecar):
-        if os.path.lexists(path):
-            raise FileExistsError(
-                f"taught version {path} already exists; a stored version is never replaced "
-                "(another study or session wrote into this folder: move it away, then resume)"
-            )
-    from study.learning.train import save_model
-
-    tmp = private_temp_dir(folder)
-    try:
-        meta = save_model(result, tmp / final.name, **kwargs)
-        publish(tmp / sidecar.name, sidecar)
-        publish(tmp / final.name, final)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return meta
 
 
 def export_taught(db: str, participant: str, out: str | Path, *, force: bool = False) -> dict:

@@ -145,15 +145,13 @@ def test_a_copied_study_keeps_its_identity(tmp_path: Path):
 
 
 def test_a_stored_version_is_never_replaced(tmp_path: Path):
-    from study.learning.live import _save_once
+    from study.learning.live_files import save_once
     from study.store.files import publish
 
     final = tmp_path / "v0001.zip"
     final.write_bytes(b"the first study's version")
     with pytest.raises(FileExistsError, match="already exists; a stored version is never replaced"):
-        _save_once(
-            None, final, name="x", data={}, command=""
-        )  # refused before anything is trained or written
+        save_once(None, final, name="x", data={}, command="")  # refused before anything is trained or written
     tmp = tmp_path / ".new"
     tmp.write_bytes(b"another version")
     with pytest.raises(FileExistsError):
@@ -224,7 +222,8 @@ def test_export_refuses_a_folder_with_an_earlier_export_and_force_replaces_it_wh
 
 
 def test_a_failing_learner_leaves_one_line_in_the_store_and_the_log(tmp_path: Path, capsys, victim: Path):
-    from study.learning.live import LearnerSpec, _report_failure
+    from study.learning.live import LearnerSpec
+    from study.learning.live_files import report_failure
     from study.store.lookups import learner_errors
 
     db = tmp_path / "study.db"
@@ -235,12 +234,12 @@ def test_a_failing_learner_leaves_one_line_in_the_store_and_the_log(tmp_path: Pa
     spec = LearnerSpec(
         db=str(db), session_id=sid, participant="SIM01", conditions=("t",), out_dir=str(blocked / "x")
     )
-    _report_failure(spec, FileExistsError("v0001.zip\nexists"))  # the handler itself must not fail
+    report_failure(spec, FileExistsError("v0001.zip\nexists"))  # the handler itself must not fail
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("haru learner: error: FileExistsError: v0001.zip exists")
     assert [m for _, _, m, _ in learner_errors(conn)][0].startswith("FileExistsError: v0001.zip exists")
     folder = tmp_path / "models"
-    _report_failure(LearnerSpec(db=str(db), session_id=sid, participant="SIM01", conditions=("t",),
+    report_failure(LearnerSpec(db=str(db), session_id=sid, participant="SIM01", conditions=("t",),
                                 out_dir=str(folder)), ValueError("no"))  # fmt: skip
     assert _mode(folder) == 0o700 and _mode(folder / "learner.log") == 0o600
     assert (folder / "learner.log").read_text().splitlines()[0].endswith(f"session {sid}: ValueError: no")
@@ -248,7 +247,7 @@ def test_a_failing_learner_leaves_one_line_in_the_store_and_the_log(tmp_path: Pa
     linked.mkdir()
     (linked / "learner.log").symlink_to(victim)  # a planted log: the error still goes out, never through it
     capsys.readouterr()
-    _report_failure(LearnerSpec(db=str(db), session_id=sid, participant="SIM01", conditions=("t",),
+    report_failure(LearnerSpec(db=str(db), session_id=sid, participant="SIM01", conditions=("t",),
                                 out_dir=str(linked)), ValueError("again"))  # fmt: skip
     assert _untouched(victim) and "no learner.log:" in capsys.readouterr().err
     assert len(learner_errors(conn)) == 3
@@ -322,14 +321,14 @@ def test_export_and_report_never_write_through_a_link(tmp_path: Path, victim: Pa
 
 
 def test_taught_models_exports_and_logs_never_write_through_a_link(tmp_path: Path, victim: Path, haru):
-    from study.learning.live import _save_once
+    from study.learning.live_files import save_once
     from study.store.files import append_private
 
     db, model = _taught_study(tmp_path)
     planted = model.with_name("v0002.zip")
     planted.symlink_to(victim)
     with pytest.raises(FileExistsError):
-        _save_once(None, planted, name="x", data={}, command="")
+        save_once(None, planted, name="x", data={}, command="")
     out = tmp_path / "out.zip"
     out.symlink_to(victim)
     assert (
