@@ -157,7 +157,9 @@ def train_cmd(
 
     from study.learning.config import TrainConfig, defaults_for
     from study.learning.env import EnvConfig
+    from study.store.files import refuse_model_folder
 
+    refuse_model_folder(out, "--out")
     defaults = defaults_for(method)  # refuses an unknown method
     if steps < 1:
         raise ValueError(f"--steps {steps} must be a positive number of env steps")

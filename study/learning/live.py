@@ -153,23 +153,17 @@ def run_learner(spec: LearnerSpec, stop=None, parent_pid: int | None = None, pol
     """Teach until stopped (``stop.is_set()``), ``spec.steps`` are spent or ``parent_pid`` is gone.
 
     The warm start is saved as version 1 as soon as it is made, so Haru plays what it has
-    learned from the first round within seconds. An error is one line on stderr
-    (the traceback in ``learner.log`` beside the versions); the session goes on with the
-    newest stored version. Returns the number of versions this call saved.
+    learned from the first round within seconds. An error is one line on stderr, in the
+    store (``learner_errors``, which the session shows) and in ``learner.log`` beside the
+    versions (with the traceback); the session goes on with the newest stored version.
+    Returns the number of versions this call saved.
     """
-    import sys
-    import traceback
-
     try:
         return _teach(spec, stop, parent_pid, poll_s)
     except Exception as exc:
-        out = Path(spec.out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "learner.log").write_text(traceback.format_exc())
-        print(
-            f"haru learner: error: {exc}; Haru keeps its newest version (details in {out / 'learner.log'})",
-            file=sys.stderr,
-        )
+        from study.learning.live_files import report_failure
+
+        report_failure(spec, exc)
         return 0
 
 
@@ -266,7 +260,7 @@ class _Learner:
     def save(self, version: int) -> None:
         """The policy as version ``version``: files first (renamed into place), then the store's row."""
         from study.learning.data import serve_timing
-        from study.learning.train import save_model
+        from study.learning.live_files import save_once
         from study.store.db import open_db
         from study.store.records import add_model
 
@@ -287,20 +281,15 @@ class _Learner:
             "seed": self.spec.seed,
             "simulated": self.spec.simulated,
         }
-        out = Path(self.spec.out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        final = out / f"v{version:04d}.zip"
-        tmp = out / f".v{version:04d}.tmp.zip"
         result.feedback_labels = self.labels
-        meta = save_model(
+        final = Path(self.spec.out_dir) / f"v{version:04d}.zip"
+        meta = save_once(
             result,
-            tmp,
+            final,
             name=f"{self.spec.participant} taught v{version}",
             data={"teaching": teaching, **self.spec.extra},
             command=self.spec.command,
         )
-        os.replace(tmp.with_suffix(".json"), final.with_suffix(".json"))
-        os.replace(tmp, final)
         conn = open_db(self.spec.db, create=False)
         try:
             add_model(
@@ -316,18 +305,21 @@ class _Learner:
             conn.close()
 
 
-def export_taught(db: str, participant: str, out: str | Path) -> dict:
+def export_taught(db: str, participant: str, out: str | Path, *, force: bool = False) -> dict:
     """Copy the newest model taught to ``participant`` to ``out`` (a .zip) with its sidecar; the sidecar.
 
     The file must still be the one the store recorded (sha256); the sidecar gains the whole
     provenance: the database, every version's number, sha256 and labels, and the export's
-    time. ``ValueError`` (one line) when the participant has no taught model.
+    time. ``ValueError`` (one line) when the participant has no taught model. An existing ``out``
+    (or its sidecar) is refused unless ``force``, and so is any ``out`` inside a study's
+    model folder, which only the learner writes. The files are ``0600``, never written
+    through a link.
     """
     import json
-    import shutil
 
     from study.game.model_check import verify_file
     from study.store.db import open_existing
+    from study.store.files import private_dir, refuse_existing, refuse_model_folder, write_once
     from study.store.lookups import taught_versions
 
     out = Path(out)
@@ -344,6 +336,14 @@ def export_taught(db: str, participant: str, out: str | Path) -> dict:
             f"(haru session run --protocol protocols/teach.yaml --participant {participant})"
         )
     newest = versions[-1]
+    for folder in {Path(v["path"]).resolve().parent.parent for v in versions}:
+        if folder == out.resolve().parent or folder in out.resolve().parents:
+            raise ValueError(
+                f"--out {out} is inside the study's model folder {folder}, which only the learner "
+                "writes; export elsewhere"
+            )
+    refuse_model_folder(out, "--out")
+    refuse_existing([out, out.with_suffix(".json")], force=force)
     source = Path(newest["path"])
     if not source.is_file() or not source.with_suffix(".json").is_file():
         raise ValueError(
@@ -364,7 +364,7 @@ def export_taught(db: str, participant: str, out: str | Path) -> dict:
             for v in versions
         ],
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(source, out)
-    out.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    private_dir(out.parent)
+    write_once(out, source.read_bytes(), replace=force)
+    write_once(out.with_suffix(".json"), (json.dumps(meta, indent=2) + "\n").encode("utf-8"), replace=True)
     return meta

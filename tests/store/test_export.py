@@ -29,6 +29,8 @@ from study.store.records import (
 
 PYTHON = sys.executable
 YAML = "name: main\nconditions:\n  - imitated\n  - self_learned\n"
+# db check hashes every recorded model file: the fixture's fake model is no file
+MISSING_G_ZIP = "model 1 file models/g.zip is missing; restore it from a backup (sha256 cdcdcdcdcdcd)"
 
 
 class EveryFortieth:
@@ -173,13 +175,14 @@ def _haru(*args: str) -> subprocess.CompletedProcess:
 def test_cli_export_and_db_check(study_db, tmp_path):
     done = _haru("export", "--db", str(study_db), "--out", str(tmp_path / "e"))
     assert done.returncode == 0, done.stderr
-    assert "exported 14 tables" in done.stdout and (tmp_path / "e" / "responses.csv").exists()
+    assert "exported 15 tables" in done.stdout and (tmp_path / "e" / "responses.csv").exists()
     done = _haru("db", "check", "--db", str(study_db))
-    assert done.returncode == 0, done.stdout + done.stderr
+    # the one problem: the fixture's fake model file, which db check hashes and finds missing
+    assert done.returncode == 1, done.stdout + done.stderr
     assert (
         "integrity ok" in done.stdout
         and "rounds: 2 complete" in done.stdout
-        and "problems: none" in done.stdout
+        and done.stdout.splitlines()[-1] == f"problems: {MISSING_G_ZIP}"
     )
     assert "unfinished sessions: 2" in done.stdout
     assert _haru("db", "check", "--db", str(study_db), "--strict").returncode == 1
@@ -216,7 +219,9 @@ def test_db_check_recovers_a_round_whose_writer_died(study_db, tmp_path):
     assert f"rounds {round_id} were left running by a process that died" in first.stdout
     assert read.rounds(conn).set_index("round_id").loc[round_id, "status"] == "interrupted"
     second = _haru("db", "check", "--db", str(path))
-    assert second.returncode == 0 and f"interrupted rounds: {round_id}" in second.stdout
+    assert f"interrupted rounds: {round_id}" in second.stdout
+    # what is left is the fixture's fake model file, which db check hashes and finds missing
+    assert second.returncode == 1 and second.stdout.splitlines()[-1] == f"problems: {MISSING_G_ZIP}"
 
 
 def test_codebook_numbers_rounds_as_the_session_plan_does():
