@@ -98,13 +98,15 @@ class FeedbackEvent:
     """Evaluative feedback on Haru: +0.1 or -0.1 pressed at a frame, with the ego state it labels.
 
     ``state`` is Haru's state at the frame the credit rule picks (``study.game.feedback``),
-    the paper's s' of the sample [s', r_h]; ``frame`` is the frame of the press.
+    the paper's s' of the sample [s', r_h]; ``frame`` is the frame of the press and
+    ``credited_frame`` the frame whose state it labels (None where that was not recorded).
     """
 
     frame: int
     value: float
     state: np.ndarray
     simulated: bool = False
+    credited_frame: int | None = None
 
 
 @dataclass
@@ -345,7 +347,8 @@ def play_match(
                 value = source.poll(frame, sl, al)
                 if value:
                     labelled = history.credited(frame)
-                    event = FeedbackEvent(frame, float(value), labelled, bool(source.simulated))
+                    credited = cfg.credit.credited_frame(frame, 0)  # every frame is pushed, from 0
+                    event = FeedbackEvent(frame, float(value), labelled, bool(source.simulated), credited)
                     feedback.append(event)
                     for listener in listeners:
                         listener.on_feedback(event)

@@ -205,7 +205,10 @@ def migrate(conn: Any, target: int = SCHEMA_VERSION) -> list[int]:
                 before = backend.foreign_key_violations(conn) if rebuild else 0
                 name, statements = backend.MIGRATIONS[version]
                 for statement in statements:
-                    conn.execute(statement)
+                    if callable(statement):  # a step SQL alone cannot do (it still writes with SQL)
+                        statement(conn)
+                    else:
+                        conn.execute(statement)
                 if rebuild and backend.foreign_key_violations(conn) > before:
                     raise StoreError(
                         f"cannot migrate {path} to version {version + 1}: rebuilding a table left rows "

@@ -95,10 +95,16 @@ CODEBOOK: dict[str, dict[str, str]] = {
         "session_id": "session id",
         "condition": "condition id the round was played in",
         "round": "round index within the condition, from 1 (a replayed round keeps its index)",
+        "opponent": "who played the right paddle against Haru: participant (the participant, also a "
+        "simulated one), or the scripted player Haru played while the participant watched and judged "
+        "(a teaching session's watch rounds, e.g. s1 = Strategy 1, simulated)",
         "score_haru": "Haru's (left paddle's) points; a finished score only when status is complete, "
         "else the last committed score",
-        "score_human": "the human's (right paddle's) points",
-        "winner": "haru, human or tie (by score); empty when no score was recorded",
+        "score_opponent": "the right paddle's points, whoever played it (see opponent)",
+        "score_human": "the participant's points; empty when the participant did not play the round "
+        "(opponent is not participant)",
+        "winner": "haru, participant (the participant played and won), opponent (a scripted opponent "
+        "won a round the participant watched) or tie, by score; empty when no score was recorded",
         "status": "complete (played to its points), interrupted (cut short: Esc, window closed, crash or "
         "kill), stalled (ended for lack of progress: no serve for 10 s after a point, or no point for "
         "3 min), capped (stopped at its frame limit) or running (playing); only complete rounds are "
@@ -106,6 +112,8 @@ CODEBOOK: dict[str, dict[str, str]] = {
         "round_id": "round id (frames.csv and feedback.csv refer to it)",
         "agent": "what played Haru: a scripted strategy name or a model",
         "model_id": "model that played Haru (models.csv); empty for scripted play",
+        "model_version": "the taught model's version number within its teaching session (1, 2, ...); "
+        "empty for any other Haru",
         "model_sha256": "sha256 of the model file that played",
         "frames": "frames stored for the round",
         "feedback": "feedback events stored for the round",
@@ -128,11 +136,17 @@ CODEBOOK: dict[str, dict[str, str]] = {
     "feedback": {
         "participant": _P,
         "round_id": "round id (rounds.csv)",
-        "frame": "frame index the feedback was given at",
+        "press_frame": "frame index of the round at which the key was pressed (60 frames a second)",
+        "credited_frame": "frame index whose state the press labels: press_frame - 39 (a person presses "
+        "0.3 to 1 s after what they judge, the middle of that window), or the round's first frame (0) "
+        "when the press came earlier; empty for labels stored before haru recorded it (schema 5)",
         "value": "evaluative feedback on Haru: +0.1 good, -0.1 bad",
         "simulated": "True when a simulated evaluator gave it",
         "given_at": f"{_T} the feedback was given",
-        **{f"haru_{k}": f"Haru's ego state when it was given: {v}" for k, v in _STATE.items()},
+        **{
+            f"haru_{k}": f"Haru's ego state at credited_frame (not at the press): {v}"
+            for k, v in _STATE.items()
+        },
     },
     "serves": {
         "participant": _P,
@@ -227,7 +241,8 @@ def codebook_text(columns: dict[str, list[str]], *, parquet: bool) -> str:
         "",
         "One CSV per table of the study database"
         + (", each also as Parquet (same columns)." if parquet else "."),
-        "Empty cells are missing values. True/False are booleans. Left paddle = Haru, right = the human.",
+        "Empty cells are missing values. True/False are booleans. Left paddle = Haru; right = its opponent:",
+        "the participant, or in a teaching session's watch rounds a scripted player (rounds.opponent).",
         "No names or contact details are stored or exported: participants are pseudonymous ids;",
         "consent times and the demographics the protocol asks for are the only personal data.",
         "The database file also keeps, for crash recovery only, the host name, process id and start",

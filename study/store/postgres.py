@@ -32,7 +32,19 @@ from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 from study.store.errors import StoreError
-from study.store.schema import _ROUND_STATUSES_V3, _V1, _V2, _V3, _V4, _in
+from study.store.schema import (
+    _ROUND_STATUSES_V3,
+    _V1,
+    _V2,
+    _V3,
+    _V4,
+    _V5_FEEDBACK,
+    _V5_OLD_WINNER,
+    PARTICIPANT,
+    WINNERS,
+    _in,
+    mark_watch_rounds,
+)
 
 __all__ = [
     "NAME",
@@ -84,8 +96,8 @@ def _ddl(statement: str) -> str:
 
 
 # The same versions, names and resulting tables as ``schema.MIGRATIONS``. Version 1, 2 and the new
-# tables of 3 and 4 are SQLite's statements in PostgreSQL's types; version 3 alters the CHECK in
-# place (SQLite rebuilds the table). Version 4 moves no ``agents=`` steps: every PostgreSQL study
+# tables of 3 and 4 are SQLite's statements in PostgreSQL's types; versions 3 and 5 alter the CHECK
+# in place (SQLite rebuilds the table). Version 4 moves no ``agents=`` steps: every PostgreSQL study
 # was made by a haru that has version 4, so none holds such a step.
 MIGRATIONS: list[tuple[str, list[str]]] = [
     ("initial schema", [_ddl(s) for s in _V1]),
@@ -100,6 +112,17 @@ MIGRATIONS: list[tuple[str, list[str]]] = [
         ],
     ),
     ("registered agents in their own table", [_ddl(_V4[0])]),
+    (
+        "rounds record their opponent; winner participant or opponent; feedback's credited frame",
+        [
+            "ALTER TABLE rounds DROP CONSTRAINT rounds_winner_check",
+            f"UPDATE rounds SET winner = {_V5_OLD_WINNER}",
+            f"ALTER TABLE rounds ADD CONSTRAINT rounds_winner_check CHECK (winner IN {_in(WINNERS)})",
+            _ddl(f"ALTER TABLE rounds ADD COLUMN opponent TEXT NOT NULL DEFAULT '{PARTICIPANT}'"),
+            _ddl(_V5_FEEDBACK),
+            mark_watch_rounds,
+        ],
+    ),
 ]
 REBUILDS: frozenset[int] = frozenset()
 

@@ -130,20 +130,48 @@ def participants(conn: Connection) -> pd.DataFrame:
 def rounds(conn: Connection) -> pd.DataFrame:
     """One row per round.
 
-    Returns columns ``participant, session_id, condition, round, score_haru,
-    score_human, winner`` (haru|human|tie, empty before a score), ``status,
-    round_id, agent, model_id, model_sha256, frames, feedback, started_at, finished_at``.
+    Returns columns ``participant, session_id, condition, round, opponent`` (who played
+    the right paddle: ``participant``, or a scripted player such as ``s1`` in a watch round),
+    ``score_haru, score_opponent`` (the right paddle's points, whoever played it),
+    ``score_human`` (the participant's points; empty when the participant did not play),
+    ``winner`` (haru|participant|opponent|tie, empty before a score), ``status, round_id,
+    agent, model_id, model_version`` (a taught model's version in its session, else empty),
+    ``model_sha256, frames, feedback, started_at, finished_at``.
     Every round is listed: only those with status ``complete`` have a finished score.
     """
-    return _frame(
+    from study.store.schema import PARTICIPANT
+
+    df = _frame(
         conn,
-        "SELECT s.participant, r.session_id, r.condition, r.round_index AS round, "
-        "r.score_left AS score_haru, "
-        "r.score_right AS score_human, r.winner, r.status, r.id AS round_id, r.agent, r.model_id, "
+        "SELECT s.participant, r.session_id, r.condition, r.round_index AS round, r.opponent, "
+        "r.score_left AS score_haru, r.score_right AS score_opponent, "
+        f"CASE WHEN r.opponent = '{PARTICIPANT}' THEN r.score_right END AS score_human, "
+        "r.winner, r.status, r.id AS round_id, r.agent, r.model_id, m.data AS model_data, "
         "r.model_sha256, (SELECT COUNT(*) FROM frames f WHERE f.round_id = r.id) AS frames, "
         "(SELECT COUNT(*) FROM feedback b WHERE b.round_id = r.id) AS feedback, r.started_at, r.finished_at "
-        "FROM rounds r JOIN sessions s ON s.id = r.session_id ORDER BY r.id",
+        "FROM rounds r JOIN sessions s ON s.id = r.session_id LEFT JOIN models m ON m.id = r.model_id "
+        "ORDER BY r.id",
     )
+    versions = [_taught_version(d) for d in df.pop("model_data")]
+    df.insert(df.columns.get_loc("model_id") + 1, "model_version", _nullable_ints(versions))
+    return df
+
+
+def _taught_version(data: object) -> int | None:
+    """A model's version in its teaching session (its ``data.teaching.version``), else None."""
+    if not isinstance(data, str) or not data:
+        return None
+    try:
+        version = (json.loads(data).get("teaching") or {}).get("version")
+    except (ValueError, AttributeError):
+        return None
+    return int(version) if isinstance(version, int) else None
+
+
+def _nullable_ints(values: list[int | None]):
+    import pandas as pd
+
+    return pd.array(values, dtype="Int64")
 
 
 def answers_for(conn: Connection, session_id: int) -> dict[tuple[str, str], int]:
@@ -297,17 +325,21 @@ def serves(conn: Connection, round_ids: list[int] | None = None) -> pd.DataFrame
 
 
 def feedback_events(conn: Connection) -> pd.DataFrame:
-    """One row per feedback event: ``participant, round_id, frame, value, simulated, given_at``
-    and Haru's ego state as ``haru_<field>``."""
+    """One row per feedback event: ``participant, round_id, press_frame`` (the frame of the
+    press), ``credited_frame`` (the frame whose state it labels; empty where not recorded),
+    ``value, simulated, given_at`` and Haru's ego state at the credited frame as ``haru_<field>``."""
     from study.state import STATE_FIELDS
 
     df = _frame(
         conn,
-        "SELECT s.participant, b.round_id, b.frame, b.value, b.simulated, b.given_at, b.state "
-        "FROM feedback b "
+        "SELECT s.participant, b.round_id, b.frame AS press_frame, b.credited_frame, b.value, b.simulated, "
+        "b.given_at, b.state FROM feedback b "
         "JOIN rounds r ON r.id = b.round_id JOIN sessions s ON s.id = r.session_id ORDER BY b.round_id, b.id",
     )
     states = states_from_blobs(list(df.pop("state")))
+    df["credited_frame"] = _nullable_ints(
+        [None if v is None or v != v else int(v) for v in df["credited_frame"]]
+    )
     df["simulated"] = df["simulated"].astype(bool)
     for j, name in enumerate(STATE_FIELDS):
         df[f"haru_{name}"] = states[:, j]

@@ -19,7 +19,7 @@ import numpy as np
 from study.store.db import Connection, StoreError, check_choice, db_path, found, reopen, write
 from study.store.db import now as _now
 from study.store.recovery import process_identity
-from study.store.schema import ROUND_STATUSES
+from study.store.schema import PARTICIPANT, ROUND_STATUSES
 
 ROUND_ENDS = tuple(s for s in ROUND_STATUSES if s != "running")
 
@@ -40,16 +40,21 @@ def start_round(
     model_id: int | None,
     model_sha256: str | None,
     agent: str,
+    opponent: str = PARTICIPANT,
 ) -> int:
-    """A new round, status ``running``, owned by this process; its id."""
+    """A new round, status ``running``, owned by this process; its id.
+
+    ``opponent`` is who plays the right paddle against Haru: ``participant``, or the name of the
+    scripted player of a watch round (``s1``).
+    """
     pid, host, start = process_identity()
     with write(conn):
         if conn.execute("SELECT 1 FROM sessions WHERE id = ?", (int(session_id),)).fetchone() is None:
             raise StoreError(f"no session {session_id} in the database; start_session first")
         cur = conn.execute(
             "INSERT INTO rounds (session_id, condition, round_index, agent, model_id, model_sha256, "
-            "status, started_at, writer_pid, writer_host, writer_start) "
-            "VALUES (?, ?, ?, ?, ?, ?, 'running', ?, ?, ?, ?) RETURNING id",
+            "status, started_at, writer_pid, writer_host, writer_start, opponent) "
+            "VALUES (?, ?, ?, ?, ?, ?, 'running', ?, ?, ?, ?, ?) RETURNING id",
             (
                 int(session_id),
                 condition,
@@ -61,13 +66,19 @@ def start_round(
                 pid,
                 host,
                 start,
+                str(opponent),
             ),
         )
         return int(cur.fetchall()[0][0])  # to the end: the statement is done
 
 
-def _winner(score_left: int, score_right: int) -> str:
-    return "haru" if score_left > score_right else "human" if score_right > score_left else "tie"
+def _winner(score_left: int, score_right: int, opponent: str) -> str:
+    """haru, participant (who played the right paddle), opponent (a scripted one) or tie."""
+    if score_left == score_right:
+        return "tie"
+    if score_left > score_right:
+        return "haru"
+    return PARTICIPANT if opponent == PARTICIPANT else "opponent"
 
 
 def finish_round(
@@ -79,7 +90,7 @@ def finish_round(
     status: str,
     serves: Iterable = (),
 ) -> None:
-    """Close a round with its final scores (left = Haru, right = human), how it ended and its serves.
+    """Close a round with its final scores (left = Haru, right = its opponent), how it ended, its serves.
 
     ``status`` is one of ``ROUND_ENDS``; ``serves`` are ``match.Serve`` records (``frame,
     side, delay_frames, source``), written in the same transaction.
@@ -87,13 +98,15 @@ def finish_round(
     check_choice(status, ROUND_ENDS, "round status")
     rows = [(int(round_id), int(v.frame), str(v.side), int(v.delay_frames), str(v.source)) for v in serves]
     with write(conn):
+        row = conn.execute("SELECT opponent FROM rounds WHERE id = ?", (int(round_id),)).fetchone()
+        opponent = PARTICIPANT if row is None else str(row[0])
         cur = conn.execute(
             "UPDATE rounds SET score_left = ?, score_right = ?, winner = ?, status = ?, finished_at = ? "
             "WHERE id = ?",
             (
                 int(score_left),
                 int(score_right),
-                _winner(score_left, score_right),
+                _winner(score_left, score_right, opponent),
                 status,
                 _now(),
                 int(round_id),
@@ -173,8 +186,8 @@ def _insert(
             conn.executemany("INSERT INTO frames VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", batch)
         if feedback is not None:
             conn.execute(
-                "INSERT INTO feedback (round_id, frame, value, state, simulated, given_at) "
-                "VALUES (?, ?, ?, ?, ?, ?)",
+                "INSERT INTO feedback (round_id, frame, value, state, simulated, given_at, credited_frame) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?)",
                 feedback,
             )
         conn.execute("UPDATE rounds SET score_left = ?, score_right = ? WHERE id = ?", (*score, round_id))
@@ -276,6 +289,7 @@ class RoundRecorder:
             state_blob(event.state),
             int(bool(getattr(event, "simulated", False))),
             _now(),
+            None if getattr(event, "credited_frame", None) is None else int(event.credited_frame),
         )
         self._hand_over(feedback, wait=True)
         self._raise_failure()

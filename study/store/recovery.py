@@ -12,6 +12,7 @@ import socket
 
 from study.store.db import Connection, write
 from study.store.db import now as _now
+from study.store.schema import winner_case
 
 __all__ = ["process_identity", "process_alive", "recover_interrupted", "stale_rounds"]
 
@@ -96,9 +97,8 @@ def recover_interrupted(conn: Connection, *, other_hosts: bool = False) -> list[
         marked = []
         for round_id in dead:
             cur = conn.execute(
-                "UPDATE rounds SET status = 'interrupted', finished_at = ?, winner = CASE "
-                "WHEN score_left > score_right THEN 'haru' WHEN score_right > score_left THEN 'human' "
-                "WHEN score_left IS NULL THEN NULL ELSE 'tie' END WHERE id = ? AND status = 'running'",
+                f"UPDATE rounds SET status = 'interrupted', finished_at = ?, winner = {winner_case()} "
+                "WHERE id = ? AND status = 'running'",
                 (stamp, round_id),
             )
             if cur.rowcount:

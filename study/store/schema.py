@@ -1,6 +1,7 @@
 """The schema as a list of migrations: version ``i + 1`` is ``MIGRATIONS[i]``.
 
-Never edit a migration that has shipped; add a new one at the end. Times are ISO 8601
+Never edit a migration that has shipped; add a new one at the end. A migration is SQL
+statements, or a function of the connection for a step SQL alone cannot do. Times are ISO 8601
 UTC text. Ego states (``study.game.pong.STATE_FIELDS``) are stored as 7 little-endian
 float32 values in one BLOB (28 bytes). Identifying data is never stored: participants
 are pseudonymous ids, and no names are asked for.
@@ -8,7 +9,17 @@ are pseudonymous ids, and no names are asked for.
 
 from __future__ import annotations
 
-__all__ = ["MIGRATIONS", "REBUILDS", "SESSION_STATUSES", "ROUND_STATUSES", "MODEL_KINDS"]
+__all__ = [
+    "MIGRATIONS",
+    "REBUILDS",
+    "SESSION_STATUSES",
+    "ROUND_STATUSES",
+    "MODEL_KINDS",
+    "WINNERS",
+    "PARTICIPANT",
+    "winner_case",
+    "mark_watch_rounds",
+]
 
 SESSION_STATUSES = ("registered", "running", "paused", "complete", "abandoned")
 _ROUND_STATUSES_V1 = ("running", "complete", "interrupted")  # as versions 1 and 2 shipped them
@@ -16,6 +27,12 @@ _ROUND_STATUSES_V3 = (*_ROUND_STATUSES_V1, "stalled", "capped")
 # ``running`` while played, then how it ended (``study.game.match.ROUND_ENDS``).
 ROUND_STATUSES = _ROUND_STATUSES_V3
 MODEL_KINDS = ("scripted", "ppo", "gail", "gailhf")
+# Who played the right paddle against Haru: the participant, or a scripted opponent by name.
+PARTICIPANT = "participant"
+# Version 5 on: who won a round, never to be misread. ``participant`` only when the participant
+# played the right paddle; ``opponent`` when a scripted opponent did (a teaching session's watch
+# rounds). Versions 1 to 4 said ``human`` for the right paddle, whoever played it.
+WINNERS = ("haru", PARTICIPANT, "opponent", "tie")
 
 
 def _in(values: tuple[str, ...]) -> str:
@@ -211,12 +228,86 @@ _V4 = [
     f"DELETE FROM session_steps AS t WHERE {_MOVABLE}",
 ]
 
-MIGRATIONS: list[tuple[str, list[str]]] = [
+
+def winner_case(left: str = "score_left", right: str = "score_right", opponent: str = "opponent") -> str:
+    """SQL for a round's ``winner`` from its scores and its ``opponent`` column (NULL without a score)."""
+    return (
+        f"CASE WHEN {left} IS NULL OR {right} IS NULL THEN NULL WHEN {left} > {right} THEN 'haru' "
+        f"WHEN {left} = {right} THEN 'tie' WHEN {opponent} = '{PARTICIPANT}' THEN '{PARTICIPANT}' "
+        "ELSE 'opponent' END"
+    )
+
+
+# Version 5: a round records who played the right paddle (``opponent``: the participant, or the
+# scripted player of a teaching session's watch round), ``winner`` says ``participant`` or
+# ``opponent`` instead of ``human``, and a feedback row records the frame its press credits
+# (``credited_frame``; NULL for rows stored before: the rule was not recorded with them). The
+# watch rounds stored before are found from their session's protocol (``mark_watch_rounds``).
+_V5_ROUNDS = f"""CREATE TABLE rounds_v5 (
+        id INTEGER PRIMARY KEY,
+        session_id INTEGER NOT NULL REFERENCES sessions(id),
+        condition TEXT NOT NULL,
+        round_index INTEGER NOT NULL,
+        agent TEXT NOT NULL,
+        model_id INTEGER REFERENCES models(id),
+        model_sha256 TEXT,
+        score_left INTEGER,
+        score_right INTEGER,
+        winner TEXT CHECK (winner IN {_in(WINNERS)}),
+        status TEXT NOT NULL CHECK (status IN {_in(_ROUND_STATUSES_V3)}),
+        started_at TEXT NOT NULL,
+        finished_at TEXT,
+        writer_pid INTEGER,
+        writer_host TEXT,
+        writer_start TEXT,
+        opponent TEXT NOT NULL DEFAULT '{PARTICIPANT}'
+    )"""
+_V5_OLD_WINNER = f"CASE winner WHEN 'human' THEN '{PARTICIPANT}' ELSE winner END"
+_V5_FEEDBACK = "ALTER TABLE feedback ADD COLUMN credited_frame INTEGER"
+
+
+def mark_watch_rounds(conn) -> None:
+    """Record the rounds of watch conditions stored before version 5 as what they were.
+
+    A watch condition's right paddle was its protocol's ``opponent`` (``role: watch``), never
+    the participant: the rounds of those conditions get that opponent and a winner to match.
+    """
+    import yaml
+
+    for protocol_id, text in conn.execute("SELECT id, yaml_text FROM protocols").fetchall():
+        try:
+            conditions = (yaml.safe_load(text) or {}).get("conditions") or ()
+        except yaml.YAMLError:
+            continue
+        for cond in conditions:
+            if not isinstance(cond, dict) or cond.get("role") != "watch" or not cond.get("opponent"):
+                continue
+            conn.execute(
+                f"UPDATE rounds SET opponent = ?, winner = {winner_case(opponent='?')} WHERE condition = ? "
+                "AND session_id IN (SELECT id FROM sessions WHERE protocol_id = ?)",
+                (str(cond["opponent"]), str(cond["opponent"]), str(cond["id"]), int(protocol_id)),
+            )
+
+
+_V5 = [
+    _V5_ROUNDS,
+    f"INSERT INTO rounds_v5 ({_ROUND_COLUMNS}) SELECT "
+    f"{_ROUND_COLUMNS.replace('winner', _V5_OLD_WINNER)} FROM rounds",
+    "DROP TABLE rounds",
+    "ALTER TABLE rounds_v5 RENAME TO rounds",
+    "CREATE INDEX rounds_session ON rounds(session_id)",
+    "CREATE INDEX rounds_status ON rounds(status)",
+    _V5_FEEDBACK,
+    mark_watch_rounds,
+]
+
+MIGRATIONS: list[tuple[str, list]] = [
     ("initial schema", _V1),
     ("rounds record their writer process", _V2),
     ("rounds may end stalled or capped; serves", _V3),
     ("registered agents in their own table", _V4),
+    ("rounds record their opponent; winner participant or opponent; feedback's credited frame", _V5),
 ]
 # Versions whose migration rebuilds a table: ``db.migrate`` applies them with foreign keys
 # off (they cannot be switched inside a transaction) and refuses new foreign-key violations.
-REBUILDS = frozenset({3})
+REBUILDS = frozenset({3, 5})

@@ -109,4 +109,4 @@ def test_a_finished_round_after_the_kills_is_complete(conn, db_path, session_id)
     last = table.iloc[1]
     assert last["frames"] == handed
     assert max(last["score_haru"], last["score_human"]) == 2
-    assert last["winner"] == ("haru" if last["score_haru"] > last["score_human"] else "human")
+    assert last["winner"] == ("haru" if last["score_haru"] > last["score_human"] else "participant")

@@ -41,13 +41,14 @@ def _version_1(path) -> None:
 def test_version_1_database_migrates_and_keeps_its_data(db_path):
     _version_1(db_path)
     conn = open_db(db_path)
-    assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4
+    assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 5
     names = [tuple(r) for r in conn.execute("SELECT version, name FROM schema_migrations ORDER BY version")]
     assert names == [
         (1, "initial schema"),
         (2, "rounds record their writer process"),
         (3, "rounds may end stalled or capped; serves"),
         (4, "registered agents in their own table"),
+        (5, "rounds record their opponent; winner participant or opponent; feedback's credited frame"),
     ]
     columns = {r[1] for r in conn.execute("PRAGMA table_info(rounds)")}
     assert {"writer_pid", "writer_host", "writer_start"} <= columns
@@ -59,7 +60,7 @@ def test_version_1_database_migrates_and_keeps_its_data(db_path):
     table = read.rounds(conn)
     assert table[["status", "winner", "score_human"]].values.tolist() == [
         ["complete", "haru", 9],
-        ["interrupted", "human", 5],
+        ["interrupted", "participant", 5],
     ]
     assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     conn.close()
@@ -107,7 +108,7 @@ def _version_3(path) -> list[tuple]:
 def test_version_3_agents_steps_move_into_the_agents_table(db_path, tmp_path):
     before = _version_3(db_path)
     conn = open_db(db_path)
-    assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4
+    assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 5
     for sid, agents in OLD_AGENTS.items():
         assert read.agents_for(conn, sid) == agents
         assert read.session_steps(conn, sid) == ["registered:slot=0", "briefing"]

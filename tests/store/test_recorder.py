@@ -83,7 +83,9 @@ def test_stored_round_equals_the_trajectory(conn, db_path, session_id):
     row = read.rounds(conn).iloc[0]
     assert (row["score_haru"], row["score_human"]) == trajectory.final_score
     assert row["status"] == "complete" and row["frames"] == len(trajectory)
-    assert row["winner"] == ("haru" if trajectory.final_score[0] > trajectory.final_score[1] else "human")
+    assert row["winner"] == (
+        "haru" if trajectory.final_score[0] > trajectory.final_score[1] else "participant"
+    )
     assert read.demonstrations(conn, participant="SIM002")[0].shape == (0, 7)
     with pytest.raises(StoreError, match="already complete"):
         RoundRecorder(conn, round_id)

@@ -124,7 +124,7 @@ def test_rounds_scores_and_winner(conn, session_id):
     table = read.rounds(conn)
     assert table[["round", "score_haru", "score_human", "winner", "status"]].values.tolist() == [
         [0, 21, 3, "haru", "complete"],
-        [1, 4, 21, "human", "complete"],
+        [1, 4, 21, "participant", "complete"],
         [2, 2, 2, "tie", "interrupted"],
     ]
     with pytest.raises(StoreError, match="not one of"):

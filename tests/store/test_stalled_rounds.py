@@ -174,11 +174,14 @@ def _version_2(path) -> dict[str, list[tuple]]:
 def test_version_2_database_migrates_keeping_every_row(db_path):
     before = _version_2(db_path)
     conn = open_db(db_path)
-    assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4
+    assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 5
     assert conn.execute("PRAGMA foreign_keys").fetchone()[0] == 1  # back on after the rebuild
     for table, rows in before.items():
         if table != "schema_migrations":
-            assert [tuple(r) for r in conn.execute(f"SELECT * FROM {table} ORDER BY 1, 2")] == rows, table
+            now = [tuple(r)[: len(rows[0])] for r in conn.execute(f"SELECT * FROM {table} ORDER BY 1, 2")]
+            if table == "rounds":  # version 5 names the right paddle's win for who played it
+                rows = [tuple("participant" if v == "human" else v for v in r) for r in rows]
+            assert now == rows, table
     assert [tuple(r) for r in conn.execute("PRAGMA foreign_key_check")] == [("feedback", 3, "rounds", 0)]
     assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     indexes = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'index'")}
