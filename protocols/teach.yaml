@@ -1,11 +1,15 @@
 # A teaching session (issue 10): a person teaches Haru live by GAILHF. Rounds take turns:
 # the person plays a demonstration round against a skilled Haru (the self-learned model,
 # so that the person has balls to return), then watches Haru's newest taught version play
-# Strategy 1 and presses P (good) or N (bad) on what it does. A learner process beside the
-# game trains Haru from the stored demonstration rounds and labels all the while. Raw
+# Strategy 1 (simulated, a new seed each round) for 80 s and presses P (good) or N (bad) on
+# what it does. A learner process beside the game trains Haru from the stored demonstration
+# rounds and labels until the test rounds: each finished teach round grants round_steps
+# steps and each label label_steps, and a new version is saved every chunk steps. Raw
 # labels are rewards until 200 exist, then the human reward network H(s') predicts them
-# (the paper's Section II). The session ends with test rounds against the taught Haru,
-# learning stopped. Export the taught model for a later study:
+# (the paper's Section II). 4 watch rounds of 80 s give 320 s to judge: 200 labels at one
+# press every 1.6 s (bench/teaching.py measures it with a simulated teacher). The session
+# ends with test rounds against the taught Haru, learning stopped. Export the taught model
+# for a later study:
 #   haru model export --db DB --participant P07 --out p07.zip
 name: teach
 title: Teaching Haru to play Pong, live
@@ -22,12 +26,14 @@ conditions:
     agent: taught
     role: watch
     opponent: s1
+    seconds: 80
     rounds: 4
-    note: the newest taught Haru plays Strategy 1; the person labels it with P/N
+    note: the newest taught Haru plays Strategy 1 (simulated) for 80 s; the person labels it with P/N
     instruction: |
-      After each of your rounds, watch Haru play what it has learned so far (the orange
-      paddle, on the left). Press P when Haru does something good and N when it does
-      something bad. The line under the field shows how many labels you have given.
+      Haru (the orange paddle, on the left) plays what it has learned so far. Press P when
+      Haru does something good and N when it does something bad, as often as you like:
+      about one press every second or two helps most. The line under the field counts your
+      labels; from 200 on, Haru has learned how you judge.
   - id: final_test
     agent: taught
     role: test
@@ -41,7 +47,8 @@ points: 5
 feedback: true
 teaching:
   method: gailhf
-  steps: 200000
+  round_steps: 60000
+  label_steps: 200
   chunk: 2048
   n_envs: 2
   opponents: [s1, s2]
@@ -61,7 +68,7 @@ demographics:
     max: 99
 consent: |
   You are invited to teach the robot Haru to play the video game Pong. It takes
-  about 15 minutes. Your game play and the feedback you give are stored under a
+  about 20 minutes. Your game play and the feedback you give are stored under a
   code, never with your name. You may stop at any time.
 briefing: |
   Welcome, and thank you for teaching Haru!
@@ -71,5 +78,9 @@ briefing: |
   you watch Haru play what it has learned and tell it how it does: P = good, N = bad.
 condition_briefing: |
   Next you will play {rounds} rounds with {haru}. The game window opens next.
+watch_briefing: |
+  After each of your rounds you watch {haru} play a computer player for {seconds}
+  seconds, {rounds} times in all. You do not play these rounds: you judge Haru,
+  P = good, N = bad.
 debriefing: |
   Thank you! You have taught Haru to play your way.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import shlex
 import sys
@@ -312,7 +313,11 @@ def evaluate_cmd(
         5, "--points", help="points that end a round (rounds are also capped at 18000 frames)"
     ),
     seed: int = typer.Option(0, "--seed", help="seed of the test rounds (round r uses seed*100003 + r)"),
-    as_json: bool = typer.Option(False, "--json", help="end with one JSON line"),
+    as_json: bool = typer.Option(
+        False,
+        "--json",
+        help="write one JSON object to stdout (null where nothing was measured), text to stderr",
+    ),
 ) -> None:
     """Play test rounds and print per-round scores (Haru minus opponent), mean and sd."""
     from study.game.players import PolicyPlayer
@@ -321,24 +326,33 @@ def evaluate_cmd(
     config = EvalConfig(rounds=rounds, points=points, seed=seed)
     haru = PolicyPlayer(model)
     result = evaluate(haru, opponent, config)
+    say = functools.partial(typer.echo, err=as_json)  # with --json, stdout holds the JSON alone
     for i, (status, (own, other), label) in enumerate(
         zip(result.statuses, result.points, result.labels, strict=True)
     ):
         outcome = f"score {own - other:+d}" if status == "complete" else f"{status.upper()}, no score"
-        typer.echo(f"round {i + 1}: {own}-{other} {outcome} ({label})")
+        say(f"round {i + 1}: {own}-{other} {outcome} ({label})")
     fr = ", ".join(f"{k} {v:.2f}" for k, v in result.strategy_fractions().items())
     k = result.skill()
     left_out = len(result.statuses) - len(result.scores)
-    typer.echo(
-        f"mean {result.mean_score:+.2f} sd {result.sd:.2f} over {len(result.scores)} complete rounds"
+    mean = f"mean {result.mean_score:+.2f} sd {result.sd:.2f}" if result.scores else "no mean"
+    say(
+        f"{mean} over {len(result.scores)} complete rounds"
         + (f" ({left_out} capped or stalled, left out)" if left_out else "")
         + f"; strategies: {fr}"
     )
-    typer.echo(
-        f"skill: {k['points_won']:.2f} won / {k['points_lost']:.2f} lost per round, "
-        f"{k['returned_share']:.0%} of balls returned, {k['serves']} serves "
-        f"(mean {k['serve_delay_s']:.2f} s, {k['serves_within_2s']:.0%} within 2 s)"
+    if k["points_won"] != k["points_won"]:  # nan: no complete round
+        per_round = "no complete round"
+    else:
+        per_round = f"{k['points_won']:.2f} won / {k['points_lost']:.2f} lost per round"
+    share = k["returned_share"]
+    returned = "no ball returned or lost" if share != share else f"{share:.0%} of balls returned"
+    serves = (
+        f"{k['serves']} serves (mean {k['serve_delay_s']:.2f} s, {k['serves_within_2s']:.0%} within 2 s)"
+        if k["serves"]
+        else "no serves"
     )
+    say(f"skill: {per_round}, {returned}, {serves}")
     if as_json:
         typer.echo(json.dumps({"model": str(model), "opponent": opponent, **result.summary()}))
 

@@ -6,7 +6,8 @@ per condition, the points to win, the counterbalancing, the demographics asked, 
 participant-facing texts, the questionnaire given after each condition and the
 pattern of its participant ids (``participant_id_pattern``, by default 1 to 4 capital
 letters then 1 to 4 digits, like P07). Texts the participant reads may use ``{haru}``
-(the neutral label, "Haru A"), ``{rounds}`` and ``{points}``; they are checked never to
+(the neutral label, "Haru A"), ``{rounds}``, ``{points}`` and, in a watch condition's
+``watch_briefing``, ``{seconds}``; they are checked never to
 name a condition, a model or a method. Demographics are refused on load when they are
 free text or ask for a name or contact detail.
 """
@@ -14,6 +15,7 @@ free text or ask for a name or contact detail.
 from __future__ import annotations
 
 import re
+import warnings
 from pathlib import Path
 from typing import Any, Literal
 
@@ -125,6 +127,13 @@ class Condition(Strict):
     opponent: str | None = Field(
         default=None, description="watch rounds: the scripted player Haru plays (s1, s2, random)"
     )
+    seconds: int | None = Field(
+        default=None,
+        ge=10,
+        le=600,
+        description="watch rounds: how long Haru plays while the person judges it; the round ends then "
+        "(stored capped) or at 21 points, not at the protocol's points",
+    )
 
 
 class Teaching(Strict):
@@ -132,13 +141,19 @@ class Teaching(Strict):
 
     The learner trains by ``method`` from the session's stored teach rounds and labels, in
     chunks of ``chunk`` steps, each saved as a new model version; Haru plays the newest one.
-    ``steps`` caps the training; the training envs play ``opponents`` (scripted players) at
-    ``frame_skip`` and ``points`` per episode, with ``n_envs`` envs in one process. Labels
-    are raw feedback until ``threshold`` of them exist, then H(s') predicts them.
+    It keeps pace with the data: each finished teach round grants ``round_steps`` steps and
+    each label ``label_steps``; with the grant spent it waits for more, and it stops at the
+    first test round. ``steps``, when set, caps the training (a warning says when the cap
+    would end learning before the last teach round). The training envs play ``opponents``
+    (scripted players) at ``frame_skip`` and ``points`` per episode, with ``n_envs`` envs in
+    one process. Labels are raw feedback until ``threshold`` of them exist, then H(s')
+    predicts them.
     """
 
     method: Literal["gailhf", "gail"] = "gailhf"
-    steps: int = Field(default=200_000, ge=256)
+    steps: int | None = Field(default=None, ge=256, description="a cap on the steps trained (none: no cap)")
+    round_steps: int = Field(default=60_000, ge=256, description="steps each finished teach round grants")
+    label_steps: int = Field(default=200, ge=0, description="steps each label grants")
     chunk: int = Field(default=2048, ge=256)
     n_envs: int = Field(default=2, ge=1, le=8)
     opponents: tuple[str, ...] = Field(default=("s1", "s2"), min_length=1)
@@ -193,6 +208,10 @@ class Protocol(Strict):
     briefing: str = Field(min_length=1)
     condition_briefing: str = (
         "Next you will play {rounds} round(s) with {haru}. The first to {points} points wins."
+    )
+    watch_briefing: str = (
+        "After each of your rounds you watch {haru} play a computer player for {seconds} seconds, "
+        "{rounds} times in all. You do not play these rounds: judge what Haru does, P = good, N = bad."
     )
     debriefing: str = Field(min_length=1)
     instrument: Instrument | None = None
@@ -314,6 +333,27 @@ class Protocol(Strict):
                 )
         if "test" in roles and roles.index("test") < roles.index("teach"):
             raise ValueError("test conditions come after the teach conditions they test")
+        for cond in self.conditions:
+            if cond.seconds is not None and cond.role != "watch":
+                raise ValueError(
+                    f"condition {cond.id!r}: 'seconds' goes with role watch (how long Haru plays)"
+                )
+        self._cap_warning()
+
+    def _cap_warning(self) -> None:
+        """Warn when ``teaching.steps`` would end learning before the last teach round is learned from."""
+        t = self.teaching
+        assert t is not None
+        teach_rounds = sum(self.rounds(c.id) for c in self.conditions if c.role == "teach")
+        needed = t.round_steps * teach_rounds  # the grant of the teach rounds, labels not counted
+        if t.steps is not None and t.steps < needed:
+            warnings.warn(
+                f"teaching.steps {t.steps} ends learning before the last of the {teach_rounds} teach rounds "
+                f"has its grant (round_steps {t.round_steps} each, {needed} in all): remove teaching.steps "
+                f"(no cap) or set it to at least {needed}",
+                UserWarning,
+                stacklevel=2,
+            )
 
     @property
     def teaches(self) -> bool:
@@ -328,6 +368,8 @@ class Protocol(Strict):
         """(field, text) of everything the participant reads."""
         texts = [("consent", self.consent), ("briefing", self.briefing)]
         texts += [("condition_briefing", self.condition_briefing), ("debriefing", self.debriefing)]
+        if any(c.role == "watch" for c in self.conditions):
+            texts.append(("watch_briefing", self.watch_briefing))
         texts += [(f"labels[{i}]", label) for i, label in enumerate(self.labels)]
         texts += [(f"conditions[{c.id}].instruction", c.instruction) for c in self.conditions]
         if self.instrument is not None:
@@ -381,10 +423,13 @@ class Protocol(Strict):
         """The neutral label of the condition played in ``position`` (0-based) of a session's order."""
         return self.labels[position]
 
-    def fill(self, text: str, *, label: str = "", rounds: int | None = None) -> str:
-        """A participant-facing text with its placeholders filled."""
+    def fill(
+        self, text: str, *, label: str = "", rounds: int | None = None, seconds: int | None = None
+    ) -> str:
+        """A participant-facing text with its placeholders filled (``{seconds}``: a watch round's time)."""
         return (
             text.replace("{haru}", label)
+            .replace("{seconds}", str(seconds) if seconds is not None else "")
             .replace("{rounds}", str(rounds or self.rounds_per_condition))
             .replace("{points}", str(self.points))
         )

@@ -5,11 +5,17 @@ starts it). It waits for the session's first finished teach round, warm-starts t
 from it by behaviour cloning (or, on resume, from the newest stored version), then loops:
 learn ``chunk`` steps, save the policy as the next model version (zip and sidecar, then
 the store's ``models`` row, so a version in the store is always a whole file), read the
-rounds and labels stored since, and go on. Labels come in at once, from rounds still
-being played too: before ``threshold`` (200) they are raw feedback on the training steps
-that match the states they judged (``HumanRewardConfig.match_radius``), from then on
-H(s') predicts them, as the paper has it. It stops when asked, when ``steps`` are spent,
-or when the session's process is gone; a stop saves the last version first.
+rounds and labels stored since, and go on. Training keeps pace with the data: each
+finished teach round grants ``round_steps`` steps and each label ``label_steps``
+(``budget``); with the grant spent it waits for more data, so what comes late is learned
+from as much as what came early. Labels come in at once, from rounds still being played
+too: before ``threshold`` (200) they are raw feedback on the training steps that match the
+states they judged (``HumanRewardConfig.match_radius``), from then on H(s') predicts them,
+as the paper has it. It stops when asked (the session's first test round), at the cap
+``steps`` if one is set, or when the session's process is gone; a stop first takes in the
+data stored since the last version, fits H(s') once the threshold is reached, and saves
+that as the last version. Every version records the rounds and labels it has seen. Each
+learner process is one row of ``training_runs`` (its ``model_id`` the newest version).
 Everything the learner knows comes from the store, so a new learner after a crash goes on
 from the newest version and all that was stored.
 """
@@ -25,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["LearnerSpec", "run_learner", "export_taught", "MATCH_RADIUS"]
+__all__ = ["LearnerSpec", "run_learner", "export_taught", "budget", "MATCH_RADIUS"]
 
 MATCH_RADIUS = 0.5  # feature distance (paddle heights, 4-pixel moves) within which a label judges a step
 WARM_START_EPOCHS = 20  # behaviour cloning of the first round: version 1 within seconds (offline: 60)
@@ -42,7 +48,9 @@ class LearnerSpec:
     out_dir: str
     label_conditions: tuple[str, ...] = ()  # the watch conditions: their labels judged Haru's versions
     method: str = "gailhf"
-    steps: int = 200_000
+    steps: int | None = None  # a cap on the steps trained (None: none)
+    round_steps: int = 60_000  # steps each finished teach round grants
+    label_steps: int = 200  # steps each label grants
     chunk: int = 2048
     n_envs: int = 2
     opponents: tuple[str, ...] = ("s1", "s2")
@@ -62,7 +70,7 @@ class LearnerSpec:
 
         return TrainConfig(
             method=self.method,
-            steps=self.steps,
+            steps=self.steps or self.chunk,  # the trainer's own budget is unused: ``budget`` rules
             seed=self.seed,
             n_envs=self.n_envs,
             subproc=False,  # one process: the game loop keeps the other core
@@ -73,6 +81,13 @@ class LearnerSpec:
             eval_every=0,
             init=init,
         )
+
+
+def budget(spec: LearnerSpec, rounds: int, labels: int) -> int:
+    """The steps the data stored so far grant: ``round_steps`` per teach round, ``label_steps``
+    per label, at most the cap ``steps`` when one is set."""
+    granted = spec.round_steps * int(rounds) + spec.label_steps * int(labels)
+    return granted if spec.steps is None else min(granted, spec.steps)
 
 
 def _warm_imports() -> None:
@@ -104,7 +119,8 @@ def _stop_callback(should_stop):
 
 
 def _data(spec: LearnerSpec):
-    """(demonstrations of the finished teach rounds or None, their round ids, label states, values).
+    """(demonstrations of the finished teach rounds or None, their round ids, label states, values,
+    the ids of the rounds the labels came from).
 
     Labels are read from every round of the label conditions, those still being played too.
     """
@@ -122,6 +138,7 @@ def _data(spec: LearnerSpec):
         parts = [demonstrations(conn, round_ids=[i]) for i in ids]
         judged = table[table["condition"].isin(list(spec.label_conditions))]
         states, values = feedback(conn, round_ids=[int(i) for i in judged["round_id"]])
+        labelled = [int(i) for i in judged.loc[judged["feedback"] > 0, "round_id"]]
     finally:
         conn.close()
     demos = None
@@ -134,7 +151,7 @@ def _data(spec: LearnerSpec):
             simulated=spec.simulated,
             source=f"{spec.db} session {spec.session_id} rounds {ids}",
         )
-    return demos, ids, np.asarray(states, np.float32), np.asarray(values, np.float32)
+    return demos, ids, np.asarray(states, np.float32), np.asarray(values, np.float32), labelled
 
 
 def _newest(spec: LearnerSpec) -> dict | None:
@@ -150,7 +167,7 @@ def _newest(spec: LearnerSpec) -> dict | None:
 
 
 def run_learner(spec: LearnerSpec, stop=None, parent_pid: int | None = None, poll_s: float = 0.5) -> int:
-    """Teach until stopped (``stop.is_set()``), ``spec.steps`` are spent or ``parent_pid`` is gone.
+    """Teach until stopped (``stop.is_set()``) or ``parent_pid`` is gone, as the data's grant allows.
 
     The warm start is saved as version 1 as soon as it is made, so Haru plays what it has
     learned from the first round within seconds. An error is one line on stderr
@@ -187,30 +204,42 @@ def _teach(spec: LearnerSpec, stop, parent_pid: int | None, poll_s: float) -> in
 
     while True:  # the first finished teach round
         stopping = should_stop()
-        demos, ids, states, values = _data(spec)
-        if demos is not None:
+        data = _data(spec)
+        if data[0] is not None:
             break
         if stopping:
             return 0
         time.sleep(poll_s)
     newest = _newest(spec)
-    learner = _Learner(spec, demos, init=newest["path"] if newest else None)
+    learner = _Learner(spec, data[0], init=newest["path"] if newest else None)
     version = newest["teaching"]["version"] if newest else 0
     saved = 0
-    learner.update(demos, ids, states, values)
+    learner.update(*data)
     if version == 0:  # the warm start (behaviour cloning of the first round) is version 1 at once
         version = saved = 1
         learner.save(1)
-    while not should_stop() and learner.steps < spec.steps:
-        before = learner.steps
-        learner.learn(min(spec.chunk, spec.steps - learner.steps), should_stop)
-        if learner.steps == before:
-            break
+    seen = learner.seen()
+    while not should_stop():
+        left = budget(spec, len(learner.round_ids), learner.labels) - learner.steps
+        capped = spec.steps is not None and learner.steps >= spec.steps
+        if left > 0 and not capped:
+            before = learner.steps
+            learner.learn(min(spec.chunk, left), should_stop)
+            if learner.steps == before:
+                break
+            version += 1
+            learner.save(version)
+            saved += 1
+            seen = learner.seen()
+        else:
+            time.sleep(poll_s)  # the grant is spent: wait for new rounds and labels
+        learner.update(*_data(spec))
+    learner.update(*_data(spec))  # what came since the last version, then H(s') when it is due
+    learner.fit_human()
+    if learner.seen() != seen:
         version += 1
         learner.save(version)
         saved += 1
-        demos, ids, states, values = _data(spec)
-        learner.update(demos, ids, states, values)
     return saved
 
 
@@ -236,13 +265,28 @@ class _Learner:
             self.base_steps = int(meta.get("data", {}).get("teaching", {}).get("steps", 0))
         self.round_ids: list[int] = []
         self.labels = 0
+        self.labelled: list[int] = []  # the rounds the labels came from
         self.demos = demos
+        self.run_id = _start_run(spec, config)
 
     @property
     def steps(self) -> int:
         return self.base_steps + int(self.trainer.model.num_timesteps)
 
-    def update(self, demos, ids: list[int], states: np.ndarray, values: np.ndarray) -> None:
+    def seen(self) -> tuple:
+        """What a version records having seen: the teach rounds, the labels, H's state."""
+        human = self.trainer.reward_env.human
+        return tuple(self.round_ids), self.labels, bool(human is not None and human.predicting)
+
+    def fit_human(self) -> None:
+        """Fit H(s') now if its threshold is reached and it is not fitted yet (the last version)."""
+        human = self.trainer.reward_env.human
+        if human is not None and not human.predicting and len(human) >= human.config.threshold:
+            human.fit(4 * human.config.steps_per_fit)  # the first fit at the switch, as in training
+
+    def update(
+        self, demos, ids: list[int], states: np.ndarray, values: np.ndarray, labelled: list[int] = ()
+    ) -> None:
         """Take in the rounds and labels stored since the last call."""
         from study.learning.data import decision_observations
 
@@ -255,6 +299,7 @@ class _Learner:
         if human is not None and len(values) > self.labels:
             human.add(states[self.labels :], values[self.labels :])
             self.labels = len(values)
+        self.labelled = list(labelled)
 
     def learn(self, steps: int, should_stop) -> None:
         self.trainer.callbacks.append(_stop_callback(should_stop))
@@ -268,7 +313,7 @@ class _Learner:
         from study.learning.data import serve_timing
         from study.learning.train import save_model
         from study.store.db import open_db
-        from study.store.records import add_model
+        from study.store.records import add_model, set_run_model
 
         result = self.trainer.result
         config = result.config
@@ -282,8 +327,11 @@ class _Learner:
             "version": version,
             "rounds": self.round_ids,
             "labels": self.labels,
+            "labelled_rounds": self.labelled,
+            "threshold": self.spec.threshold,
             "human_reward": "H(s')" if human is not None and human.predicting else "raw",
             "steps": self.steps,
+            "granted": budget(self.spec, len(self.round_ids), self.labels),
             "seed": self.spec.seed,
             "simulated": self.spec.simulated,
         }
@@ -303,7 +351,7 @@ class _Learner:
         os.replace(tmp, final)
         conn = open_db(self.spec.db, create=False)
         try:
-            add_model(
+            model_id = add_model(
                 conn,
                 kind=meta["kind"],
                 path=str(final),
@@ -312,8 +360,31 @@ class _Learner:
                 data=meta["data"],
                 metrics=meta["metrics"],
             )
+            set_run_model(conn, self.run_id, model_id)
         finally:
             conn.close()
+
+
+def _start_run(spec: LearnerSpec, config) -> int:
+    """This learner process's row of ``training_runs``: the session, its budgets, the config."""
+    from study.learning.config import to_dict
+    from study.store.db import open_db
+    from study.store.records import add_training_run
+
+    live = {"session": spec.session_id, "participant": spec.participant, "live": True, "cap": spec.steps}
+    live.update(round_steps=spec.round_steps, label_steps=spec.label_steps, chunk=spec.chunk)
+    conn = open_db(spec.db, create=False)
+    try:
+        return add_training_run(
+            conn,
+            model_id=None,
+            method=spec.method,
+            strategy=None,
+            seed=spec.seed,
+            config={"teaching": live, "train": to_dict(config)},
+        )
+    finally:
+        conn.close()
 
 
 def export_taught(db: str, participant: str, out: str | Path) -> dict:

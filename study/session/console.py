@@ -182,9 +182,14 @@ class Console(QuestionnairePrompt):
             )
         except KeyboardInterrupt:
             return None
-        if not trajectory.interrupted:
-            haru_score, you = trajectory.final_score
-            self.say(f"{caption} finished: Haru {haru_score} - {you} you.")
+        haru_score, right = trajectory.final_score
+        if opponent is not None and trajectory.status in ("complete", "capped"):  # a watch round's end
+            name = getattr(opponent, "name", "the opponent")
+            self.say(
+                f"{caption} finished: Haru {haru_score} - {right} opponent {name} (simulated; you judged)."
+            )
+        elif not trajectory.interrupted:
+            self.say(f"{caption} finished: Haru {haru_score} - {right} you.")
         return trajectory
 
     def replay_interrupted(self, description: str) -> bool:

@@ -17,7 +17,7 @@ import contextlib
 import shlex
 import sqlite3
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 from typing import Protocol as TypingProtocol
 
@@ -29,6 +29,7 @@ from study.definition.protocol import (
     Protocol,
 )
 from study.store.schema import MODEL_KINDS as _MODEL_KINDS
+from study.store.schema import PARTICIPANT
 
 __all__ = [
     "Step",
@@ -44,6 +45,8 @@ __all__ = [
     "STALLED",
     "RESTORE",
     "stall_description",
+    "label_status",
+    "watch_opponent",
 ]
 
 RESTORE = "restore the file the session started with"
@@ -217,6 +220,27 @@ def plan(protocol: Protocol, order: tuple[str, ...] | list[str]) -> list[Step]:
     return steps
 
 
+def label_status(given: int, need: int) -> str:
+    """The status line's label count, saying what it counts towards (H(s') trains at ``need``)."""
+    if given < need:
+        return f"your labels: {given} (Haru learns how you judge from {need})"
+    return f"your labels: {given} (Haru has learned how you judge)"
+
+
+def watch_opponent(spec: str, seed: int) -> Any:
+    """The scripted player Haru plays in a watch round, its own game from ``seed``: every watch
+    round has its own serve timing, slips and aim, so two rounds are never one replayed rally."""
+    import numpy as np
+
+    from study.game.players import ScriptedConfig, make_player
+
+    rng = np.random.default_rng([seed, 30])
+    config = ScriptedConfig(
+        seed=seed, serve_frames=int(rng.integers(15, 61)), aim_sd=float(rng.uniform(1, 4))
+    )
+    return make_player(spec, seed=seed, config=config)
+
+
 def stall_description(where: str, trajectory: Any, fps: float = 60.0) -> str:
     """One line on why a round stalled, e.g. 'round 2 of 2 with Haru B stalled: no serve for 10 s'."""
     import numpy as np
@@ -337,18 +361,29 @@ class SessionRunner:
         elif step.kind == "debriefing":
             self.frontend.show("Thank you", p.fill(p.debriefing))
         elif step.kind == "intro":
-            label = p.label(step.position)
-            rounds = p.rounds(step.condition)
-            text = p.fill(p.condition_briefing, label=label, rounds=rounds)
-            instruction = p.condition(step.condition).instruction
-            if instruction:
-                text = p.fill(instruction, label=label, rounds=rounds).rstrip() + "\n\n" + text
-            self.frontend.show(label, text)
+            self.frontend.show(p.label(step.position), self._intro(step))
         elif step.kind == "round":
             self._round(step)
         else:
             self._questionnaire(step)
         records.log_step(self.conn, self.session.id, step.key)
+
+    def _intro(self, step: Step) -> str:
+        """A condition's introduction; a watch condition's says the person watches and judges.
+
+        Before a test condition the teaching ends (the learner saves its last version), and the
+        introduction ends with what Haru learned from: the labels, and whether H(s') was trained.
+        """
+        p = self.protocol
+        cond = p.condition(step.condition)
+        label, rounds = p.label(step.position), p.rounds(step.condition)
+        briefing = p.watch_briefing if cond.role == "watch" else p.condition_briefing
+        text = p.fill(briefing, label=label, rounds=rounds, seconds=cond.seconds)
+        if cond.instruction:
+            text = p.fill(cond.instruction, label=label, rounds=rounds).rstrip() + "\n\n" + text
+        if cond.role == "test" and self.teaching is not None:
+            text = text.rstrip() + "\n\n" + self.teaching.finish_summary()
+        return text
 
     def _round_seed(self, step: Step) -> int:
         return (self.session.seed * 7919 + step.position * 101 + step.round_index) % (2**31)
@@ -359,6 +394,9 @@ class SessionRunner:
 
         condition = self.protocol.condition(step.condition)
         config = MatchConfig(points=self.protocol.points, paced=True, seed=self._round_seed(step))
+        timed = condition.role == "watch" and condition.seconds is not None
+        if timed:  # Haru plays for the set time (the ROM ends a game at 21 points)
+            config = replace(config, points=21, max_frames=int(condition.seconds * config.fps))
         label = self.protocol.label(step.position)
         caption = f"{label} - round {step.round_index} of {self.protocol.rounds(step.condition)}"
         while True:
@@ -376,6 +414,7 @@ class SessionRunner:
                 model_id=self._model_id(agent),
                 model_sha256=agent.sha256,
                 agent=agent.spec,
+                opponent=condition.opponent or PARTICIPANT,
             )
             # Headless simulated rounds run far faster than real time: commit in larger batches.
             batch = 600 if self.frontend.simulated else 30
@@ -393,7 +432,9 @@ class SessionRunner:
                 )
             finally:
                 stored = self._close_round(round_id, recorder)
-            if trajectory is not None and not trajectory.interrupted:
+            if trajectory is not None and (
+                not trajectory.interrupted or (timed and trajectory.status == "capped")
+            ):
                 return
             if stored == "stalled" and trajectory is not None:
                 where = stall_description(step.describe(self.protocol), trajectory, config.fps)
@@ -406,13 +447,12 @@ class SessionRunner:
         """Haru and the round's teaching extras for a teach, watch or test round.
 
         Teach: the condition's own agent, the person demonstrates (no labels), the learner runs.
-        Watch: the newest taught version plays ``condition.opponent``; the person labels it.
-        Test: the learner's last version, learning stopped, no labels. The window's status line
-        says where the teaching is (labels given, round, version).
+        Watch: the newest taught version plays ``condition.opponent`` (seeded by the round); the
+        person labels it. Test: the learner's last version, learning stopped, no labels. The
+        window's status line says where the teaching is (labels given and what they count
+        towards, round, version).
         """
         assert self.teaching is not None
-        from study.game.players import make_player
-
         rounds = self.protocol.rounds(step.condition)
         if condition.role == "teach":
             self.teaching.start()
@@ -427,18 +467,17 @@ class SessionRunner:
         version = self.teaching.version_of(agent.sha256) if condition.role == "watch" else None
 
         def status() -> str:
-            given = counter.count
-            labels = (
-                f"labels {given} of {need}" if given < need else f"{given} labels: Haru predicts the rest"
+            return (
+                label_status(counter.count, need)
+                + f" | round {step.round_index} of {rounds}"
+                + (f" | Haru version {version}" if version is not None else " | you show Haru how")
             )
-            shown = f" | Haru version {version}" if version is not None else " | you show Haru how"
-            return f"{labels} | round {step.round_index} of {rounds}{shown}"
 
         extra: dict[str, Any] = {"status": status, "feedback": condition.role == "watch"}
         if condition.role == "watch":
             assert condition.opponent is not None  # the protocol's rule
             extra.update(
-                opponent=make_player(condition.opponent, seed=self._round_seed(step)), listeners=(counter,)
+                opponent=watch_opponent(condition.opponent, self._round_seed(step)), listeners=(counter,)
             )
         return agent, extra
 

@@ -30,22 +30,27 @@ class OrderStatus:
     stalled: int = 0  # stalled rounds in these sessions
 
 
-def _conditions(yaml_text: str) -> tuple[str, ...]:
+def _orders(yaml_text: str) -> list[tuple[str, ...]]:
+    """The condition orders a stored protocol can give: its one order under ``scheme: fixed``
+    (a teaching session's too), every order under permuted blocks; none if it cannot be read."""
     try:
         data = yaml.safe_load(yaml_text) or {}
-        return tuple(str(c["id"]) for c in data.get("conditions", ()))
+        conditions = tuple(str(c["id"]) for c in data.get("conditions", ()))
+        scheme = (data.get("counterbalance") or {}).get("scheme", "permuted_blocks")
     except (yaml.YAMLError, TypeError, KeyError, AttributeError):
-        return ()
+        return []
+    if not conditions:
+        return []
+    return [conditions] if scheme == "fixed" else all_orders(conditions)
 
 
 def study_status(conn: sqlite3.Connection) -> list[OrderStatus]:
-    """One row per (protocol, order), every possible order listed, counts of sessions by outcome."""
+    """One row per (protocol, order), every order the protocol can give listed, counts of sessions
+    by outcome (an order a session has though its protocol cannot give it is listed too)."""
     counts: dict[tuple[str, tuple[str, ...]], dict[str, list[str]]] = {}
     for name, yaml_text in protocol_texts(conn):
-        conditions = _conditions(yaml_text)
-        if conditions:
-            for order in all_orders(conditions):
-                counts.setdefault((name, order), {"complete": [], "in_progress": [], "abandoned": []})
+        for order in _orders(yaml_text):
+            counts.setdefault((name, order), {"complete": [], "in_progress": [], "abandoned": []})
     stalled: dict[tuple[str, tuple[str, ...]], int] = {}
     for row in session_outcomes(conn):
         key = (row["protocol"], row["order"])

@@ -2,10 +2,11 @@
 
 ``LiveTeaching`` runs ``study.learning.live.run_learner`` in its own process (spawned, one
 torch thread), so the 60 Hz game loop never waits for training; it starts with the first
-teach round, whose rounds are the demonstrations. Haru's watch rounds play the newest
-model version stored for the session (the random player before the first), and their
-labels judge it; the test conditions first stop the learner (waiting up to
-``teaching.version_wait`` seconds for its last version), then play the newest version.
+teach round, whose rounds are the demonstrations, and learns from every round and label
+until the test conditions. Haru's watch rounds play the newest model version stored for
+the session (the random player before the first), and their labels judge it; the test
+conditions first stop the learner (waiting up to ``teaching.version_wait`` seconds for its
+last version, which has seen every label), then play that version.
 The process ends however the session ends: ``close`` stops it, and the learner ends itself
 when the session's process is gone (a ``kill -9``).
 """
@@ -62,6 +63,8 @@ class LiveTeaching:
             out_dir=str(models_dir(self.db, who).resolve()),
             method=t.method,
             steps=t.steps,
+            round_steps=t.round_steps,
+            label_steps=t.label_steps,
             chunk=t.chunk,
             n_envs=t.n_envs,
             opponents=t.opponents,
@@ -142,6 +145,20 @@ class LiveTeaching:
             name, player.sha256, newest["sha256"], since="the learner stored it", fix="resume the session"
         )
         return player, newest["sha256"], newest["path"]
+
+    def finish_summary(self) -> str:
+        """Stop the learner (its last version saved) and say in one line what Haru learned from."""
+        self.finish()
+        versions = self.versions()
+        if not versions:
+            return "Teaching has ended before Haru learned anything: no version was saved."
+        t = versions[-1]["teaching"]
+        need, labels = self.teaching.threshold, int(t.get("labels", 0))
+        rounds = len(t.get("rounds", []))
+        head = f"Teaching has ended: Haru learned from {rounds} of your rounds and {labels} labels"
+        if t.get("human_reward") == "H(s')":
+            return f"{head}; its reward network H(s') was trained on them."
+        return f"{head}, fewer than the {need} that train its reward network H(s'): they were raw rewards."
 
     def finish(self) -> None:
         """Ask the learner to save its last version and stop; wait up to ``version_wait`` seconds."""

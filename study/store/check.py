@@ -55,7 +55,7 @@ class CheckReport:
             ("capped", self.capped),
         ):
             if ids:
-                out.append(f"{status} rounds: {_ids(ids)}")
+                out.append(f"{status} rounds: {len(ids)} (round{'s' if len(ids) > 1 else ''} {_ids(ids)})")
         if self.recovered:
             out.append(
                 f"recovered: rounds {_ids(self.recovered)} were left running by a process that is gone; "

@@ -35,6 +35,7 @@ __all__ = [
     "add_model",
     "add_training_run",
     "add_curve_points",
+    "set_run_model",
     "IDENTIFYING_KEYS",
     "state_blob",
     "recover_interrupted",
@@ -256,6 +257,13 @@ def add_training_run(
             (model_id, method, strategy, int(seed), _json(config, "config"), _now()),
         )
         return int(cur.fetchall()[0][0])  # to the end: the statement is done
+
+
+def set_run_model(conn: Connection, run_id: int, model_id: int) -> None:
+    """Record ``model_id`` as the newest model a (live) training run has produced."""
+    with write(conn):
+        cur = conn.execute("UPDATE training_runs SET model_id = ? WHERE id = ?", (int(model_id), int(run_id)))
+        found(cur, "training run", run_id)
 
 
 def add_curve_points(conn: Connection, run_id: int, rows: list[tuple[int, float]]) -> None:

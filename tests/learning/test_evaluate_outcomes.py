@@ -42,3 +42,19 @@ def test_training_evaluations_play_to_the_test_rounds_cap_not_the_episodes():
     short = TrainConfig(method="ppo", env=EnvConfig(opponents=("random",), points=1, max_frames=60))
     out = quick_eval(model, short)
     assert out["rounds"] == short.eval_rounds and out["mean_score"] is not None
+
+
+def test_evaluate_json_writes_json_alone_to_stdout_with_null_where_nothing_was_measured():
+    """Issue 30: the text goes to stderr, and a 1-point round has no serve to time (null, not nan)."""
+    from typer.testing import CliRunner
+
+    from study.cli import app
+
+    model = str(ROOT / "models" / "haru_ppo.zip")
+    args = ["evaluate", model, "--opponent", "s1", "--rounds", "1", "--points", "1", "--json"]
+    run = CliRunner().invoke(app, args)
+    assert run.exit_code == 0, run.output
+    out = json.loads(run.stdout)
+    assert out["rounds"] == 1 and out["serves"] == 0
+    assert out["serve_delay_s"] is None and out["serves_within_2s"] is None
+    assert "round 1:" in run.stderr and "no serves" in run.stderr and "nan" not in run.stderr

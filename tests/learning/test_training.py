@@ -184,7 +184,8 @@ def test_cli_train_then_evaluate_json(tmp_path, monkeypatch, s1_demos):
     assert out.with_suffix(".csv").read_text().startswith("method,strategy,seed,step,episode_reward")
     ev = _cli("evaluate", str(out), "--opponent", "s2", "--rounds", "2", "--points", "1", "--json")
     assert ev.exit_code == 0, (ev.output, ev.exception)
-    last = json.loads(ev.stdout.strip().splitlines()[-1])
+    last = json.loads(ev.stdout)  # stdout is the JSON alone; the text went to stderr
+    assert "round 1:" in ev.stderr and "round 1:" not in ev.stdout
     assert last["rounds"] == 2 and {"mean_score", "sd", "strategy_fractions"} <= set(last)
     assert abs(sum(last["strategy_fractions"].values()) - 1) < 1e-9
 

@@ -91,7 +91,9 @@ def test_a_stalled_round_is_stored_stalled_replayed_a_bounded_number_of_times_an
 
     report = check_db(conn)
     assert report.stalled == stalled["round_id"].tolist() and not report.problems
-    assert f"stalled rounds: {', '.join(str(i) for i in report.stalled)}" in report.lines()
+    n = len(report.stalled)
+    named = f"round{'s' if n > 1 else ''} {', '.join(str(i) for i in report.stalled)}"
+    assert f"stalled rounds: {n} ({named})" in report.lines()
 
     status = study_status(conn)
     row = next(r for r in status if r.order == tuple(session.order))

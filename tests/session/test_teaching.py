@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -32,14 +33,21 @@ from study.store.lookups import taught_versions
 
 
 def tiny_teach(
-    folder: Path, *, rounds: int = 2, test_rounds: int = 1, steps: int = 768, chunk: int = 256
+    folder: Path,
+    *,
+    rounds: int = 2,
+    test_rounds: int = 1,
+    round_steps: int = 512,
+    label_steps: int = 8,
+    chunk: int = 256,
+    seconds: int = 10,
 ) -> Path:
     """protocols/teach.yaml at a tiny budget; the partner Haru is random (short rounds, no model load)."""
     data = yaml.safe_load((ROOT / "protocols" / "teach.yaml").read_text())
     data["conditions"][0].update(rounds=rounds, agent="random")
-    data["conditions"][1]["rounds"] = rounds
+    data["conditions"][1].update(rounds=rounds, seconds=seconds)
     data["conditions"][2]["rounds"] = test_rounds
-    data["teaching"].update(steps=steps, chunk=chunk, version_wait=60)
+    data["teaching"].update(round_steps=round_steps, label_steps=label_steps, chunk=chunk, version_wait=60)
     path = folder / "teach_tiny.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
@@ -105,7 +113,7 @@ def test_a_simulated_teaching_session_end_to_end(tmp_path: Path):
     """Versions come from the learner; watch rounds play them and every label's round names the
     version it judged; the test rounds play the last version; the learner process is gone; the
     model exports."""
-    protocol = load_protocol(tiny_teach(tmp_path, rounds=2, steps=1024))
+    protocol = load_protocol(tiny_teach(tmp_path, rounds=2))
     db = tmp_path / "t.db"
     conn = open_db(db)
     protocol = protocol.model_copy(update={"points": 2})
@@ -120,7 +128,7 @@ def test_a_simulated_teaching_session_end_to_end(tmp_path: Path):
     assert all(Path(v["path"]).is_file() and v["teaching"]["simulated"] for v in versions)
     rounds = read.rounds(conn)
     assert list(rounds["condition"]) == ["demonstration", "watching"] * 2 + ["final_test"]
-    assert (rounds["status"] == "complete").all()
+    assert (rounds["status"] == rounds["condition"].map({"watching": "capped"}).fillna("complete")).all()
     teach, watch = rounds[rounds["condition"] == "demonstration"], rounds[rounds["condition"] == "watching"]
     assert teach["model_id"].map(pd_none).all() and (teach["agent"] == "random").all()  # the partner
     by_id = {v["model_id"]: v for v in versions}
@@ -133,7 +141,25 @@ def test_a_simulated_teaching_session_end_to_end(tmp_path: Path):
     stored_with = dict(zip(rounds["round_id"], rounds["model_id"], strict=True))
     assert all(int(stored_with[r]) in by_id for r in labels["round_id"])
     last = versions[-1]["teaching"]
-    assert last["rounds"] and set(last["rounds"]) <= set(int(i) for i in teach["round_id"])
+    # Haru learned from everything the person gave: the last version has seen every teach round
+    # and every label, and training went on after each teach round (issue 30, item 1).
+    assert last["rounds"] == [int(i) for i in teach["round_id"]]
+    assert last["labels"] == len(labels) and last["labelled_rounds"] == sorted(set(labels["round_id"]))
+    for k in range(1, len(teach) + 1):
+        steps = [v["teaching"]["steps"] for v in versions if len(v["teaching"]["rounds"]) == k]
+        before = [v["teaching"]["steps"] for v in versions if len(v["teaching"]["rounds"]) < k]
+        assert steps and max(steps) > max(before, default=0), f"no training after teach round {k}"
+    assert rounds["model_version"].dropna().astype(int).tolist() == [
+        by_id[int(m)]["teaching"]["version"] for m in rounds["model_id"].dropna()
+    ]
+    runs = read.training_runs(conn)
+    assert len(runs) == 1 and int(runs["model_id"].iloc[0]) == versions[-1]["model_id"]
+    # Watch rounds are Haru against the protocol's opponent, for their set time (items 2 and 4).
+    assert watch["opponent"].tolist() == ["s1"] * len(watch)
+    assert (teach["opponent"] == "participant").all() and watch["score_human"].isna().all()
+    assert set(watch["winner"]) <= {"haru", "opponent", "tie"}
+    assert ((watch["frames"] == 10 * 60) | (watch[["score_haru", "score_opponent"]].max(axis=1) == 21)).all()
+    assert set(rounds["winner"]) <= {"haru", "participant", "opponent", "tie"}
     conn.close()
     out = tmp_path / "taught.zip"
     export = [sys.executable, "-m", "study.cli", "model", "export", "--db", str(db), "--out", str(out)]
@@ -153,7 +179,7 @@ def pd_none(value) -> bool:
 
 @pytest.mark.slow
 def test_kill_9_mid_training_then_resume_goes_on_from_the_last_version(tmp_path: Path, env: dict[str, str]):
-    path = tiny_teach(tmp_path, rounds=3, steps=200_000, chunk=256)
+    path = tiny_teach(tmp_path, rounds=3, round_steps=200_000, chunk=256)
     db = tmp_path / "t.db"
     cmd = [sys.executable, "-m", "study.cli", "simulate", "--protocol", str(path), "--participants", "1",
            "--seed", "4", "--db", str(db), "--points", "3", "--no-progress"]  # fmt: skip
@@ -210,7 +236,7 @@ def test_the_learner_stops_when_the_session_is_paused(tmp_path: Path):
     from study.session.registration import register
     from study.session.simulate import SimulatedParticipant
 
-    protocol = load_protocol(tiny_teach(tmp_path, rounds=3, steps=100_000))
+    protocol = load_protocol(tiny_teach(tmp_path, rounds=3, round_steps=100_000))
     protocol = protocol.model_copy(update={"points": 1})
     agents = load_agents(protocol)
     conn = open_db(tmp_path / "p.db")
@@ -233,3 +259,58 @@ def test_the_learner_stops_when_the_session_is_paused(tmp_path: Path):
     assert multiprocessing.active_children() == []
     assert list(read.sessions(conn)["status"]) == ["paused"]
     conn.close()
+
+
+def test_study_status_lists_only_the_orders_a_protocol_can_give(tmp_path: Path):
+    """Issue 30: a fixed order (a teaching protocol's) is one row; permuted blocks list every order."""
+    from study.session.status import study_status
+    from study.store.records import add_protocol
+
+    conn = open_db(tmp_path / "s.db")
+    teach = load_protocol(ROOT / "protocols" / "teach.yaml")
+    add_protocol(conn, name=teach.name, yaml_text=teach.to_yaml())
+    user = load_protocol(ROOT / "protocols" / "user_study.yaml")
+    add_protocol(conn, name=user.name, yaml_text=user.to_yaml())
+    rows = study_status(conn)
+    assert [r.order for r in rows if r.protocol == "teach"] == [teach.condition_ids]
+    assert len([r for r in rows if r.protocol == user.name]) == 2 == len(user.conditions)
+    conn.close()
+
+
+def test_the_learners_grant_follows_the_data_and_a_cap_that_ends_learning_early_warns(tmp_path: Path):
+    """Issue 30, item 1: teach rounds and labels grant steps; a cap below the rounds' grant warns."""
+    from study.learning.live import LearnerSpec, budget
+
+    spec = LearnerSpec(db="x", session_id=1, participant="P1", conditions=("t",), out_dir="o")
+    assert budget(spec, 2, 10) == 2 * spec.round_steps + 10 * spec.label_steps
+    assert budget(spec, 4, 0) > budget(spec, 3, 0) > 0  # every teach round adds, none is cut off
+    capped = LearnerSpec(db="x", session_id=1, participant="P1", conditions=("t",), out_dir="o", steps=1000)
+    assert budget(capped, 4, 500) == 1000
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_protocol(ROOT / "protocols" / "teach.yaml")  # no cap: no warning
+    data = yaml.safe_load((ROOT / "protocols" / "teach.yaml").read_text())
+    data["teaching"]["steps"] = 200_000  # what ended learning 2.5 minutes in
+    path = tmp_path / "capped.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    with pytest.warns(UserWarning, match="ends learning before the last of the 4 teach rounds"):
+        load_protocol(path)
+
+
+def test_each_watch_round_is_a_game_of_its_own_not_a_replay():
+    """Issue 30, item 4: the same deterministic Haru against a watch opponent seeded by the round
+    plays another game in each round (and the same game again for the same seed)."""
+    import numpy as np
+
+    from study.game.match import MatchConfig, play_match
+    from study.game.players import make_player
+    from study.session.manager import watch_opponent
+
+    config = MatchConfig(points=21, seed=11, max_frames=1200)
+
+    def watched(seed: int):
+        return play_match(make_player("s2", seed=0), watch_opponent("s1", seed), config=config)
+
+    first, second, again = watched(101), watched(102), watched(101)
+    assert not np.array_equal(first.action_right, second.action_right)
+    assert np.array_equal(first.action_right, again.action_right) and first.final_score == again.final_score

@@ -216,7 +216,7 @@ def test_db_check_recovers_a_round_whose_writer_died(study_db, tmp_path):
     assert f"rounds {round_id} were left running by a process that died" in first.stdout
     assert read.rounds(conn).set_index("round_id").loc[round_id, "status"] == "interrupted"
     second = _haru("db", "check", "--db", str(path))
-    assert second.returncode == 0 and f"interrupted rounds: {round_id}" in second.stdout
+    assert second.returncode == 0 and f"interrupted rounds: 1 (round {round_id})" in second.stdout
 
 
 def test_codebook_numbers_rounds_as_the_session_plan_does():

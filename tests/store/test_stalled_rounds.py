@@ -115,7 +115,8 @@ def test_db_check_lists_stalled_and_capped_rounds(conn, session_id):
     report = check_db(conn)
     assert report.stalled == [ids[1], ids[3]] and report.capped == [ids[2]] and not report.problems
     lines = report.lines()
-    assert f"stalled rounds: {ids[1]}, {ids[3]}" in lines and f"capped rounds: {ids[2]}" in lines
+    assert f"stalled rounds: 2 (rounds {ids[1]}, {ids[3]})" in lines  # a count, then the rounds named
+    assert f"capped rounds: 1 (round {ids[2]})" in lines
     assert "rounds: 1 capped, 1 complete, 2 stalled" in lines
     strict = check_db(conn, strict=True)
     assert {"2 stalled rounds (--strict)", "1 capped rounds (--strict)"} <= set(strict.problems)
