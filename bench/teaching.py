@@ -1,18 +1,22 @@
-"""Issue 10's targets: a simulated human-like person teaches Haru live, and the loop stays real-time.
+"""Issues 10 and 30: a simulated human-like person teaches Haru live; the loop stays real-time.
 
 Usage:
-  python bench/teaching.py session [--strategies s1,s2] [--rounds 20] [--protocol protocols/teach.yaml]
+  python bench/teaching.py session [--strategies s1,s2] [--points 5] [--rounds 20]
+                                   [--protocol protocols/teach.yaml]
   python bench/teaching.py realtime [--seconds 60] [--repeats 2]
 
 ``session``: for each strategy, one simulated participant with human-like skill (250 ms
-reaction, 20% noise) plays ``protocols/teach.yaml`` through the real session manager in
-real time (60 Hz, headless), with the learner process beside it and a simulated style
-evaluator pressing P/N on Haru's rounds. Prints the session's wall time (the
-participant's time), the longest wait between two rounds, the versions and labels; then
-the exported taught model and the demonstrator itself, both on Haru's (left) side,
-``--rounds`` 5-point rounds against s2 (and s1): mean score, balls returned, serves
-within 2 s, style fidelity; and the targets (fidelity 0.9, score within 1, session
-15 min, waits 10 s).
+reaction, 20% noise) plays ``protocols/teach.yaml`` at ``--points`` through the real
+session manager in real time (60 Hz, headless), with the learner process beside it and a
+simulated style evaluator pressing P/N on Haru's watch rounds at a person's pace. Prints
+the session's wall time (the participant's time), every round (who played, score, winner,
+length), the steps trained after each teach round (what the versions that had seen k
+teach rounds added), the labels given, the watched seconds per press and whether H(s')
+was trained, the longest wait between two rounds; then the exported taught model and the
+demonstrator itself, both on Haru's (left) side, ``--rounds`` 5-point rounds against s2
+(and s1): mean score, balls returned, serves within 2 s, style fidelity; and the targets
+(learning after every teach round, 200 labels, session 20 min, waits 10 s, watch rounds
+stored as Haru against their opponent, fidelity 0.9, score within 1).
 
 ``realtime``: the paced loop's per-frame work (everything but the pacing sleep: the game,
 both players, the store's recorder) over ``--seconds`` of a real 60 Hz round with a taught
@@ -49,7 +53,7 @@ def _header() -> None:
     print(f"machine: {cpu}, {os.cpu_count()} cpus; commit {commit.stdout.strip()}; load {os.getloadavg()}")
 
 
-def teach_session(protocol_path: str, strategy: str, db: Path, seed: int):
+def teach_session(protocol_path: str, strategy: str, db: Path, seed: int, points: int | None = None):
     """One simulated human-like participant through a teaching session; (participant, seconds)."""
     from study.definition.protocol import load_protocol
     from study.game.players import HUMANLIKE
@@ -60,7 +64,7 @@ def teach_session(protocol_path: str, strategy: str, db: Path, seed: int):
 
     protocol = load_protocol(protocol_path)
     conditions = tuple(c.model_copy(update={"strategy": strategy}) for c in protocol.conditions)
-    protocol = protocol.model_copy(update={"conditions": conditions})
+    protocol = protocol.model_copy(update={"conditions": conditions, "points": points or protocol.points})
     agents = load_agents(protocol)
     conn = open_db(db)
     person = SimulatedParticipant(protocol, seed)
@@ -95,7 +99,31 @@ def _gaps(db: Path, who: str) -> tuple[list[float], int, int, list[float]]:
     return waits, versions, labels, lengths
 
 
+def _learning(db: Path, who: str) -> dict:
+    """Rounds, versions and labels of ``who``'s session, read back from the store."""
+    from study.store.db import open_db
+    from study.store.lookups import taught_versions
+    from study.store.read import rounds
+
+    conn = open_db(db, create=False)
+    table = rounds(conn)
+    table = table[table["participant"] == who]
+    versions = [v["teaching"] for v in taught_versions(conn, participant=who)]
+    conn.close()
+    teach = table[table["opponent"] == "participant"]
+    teach = teach[teach["agent"] != "taught"]  # the demonstrations (the test rounds play the taught Haru)
+    after = []
+    for k in range(1, len(teach) + 1):
+        seen = [v["steps"] for v in versions if len(v["rounds"]) == k]
+        before = [v["steps"] for v in versions if len(v["rounds"]) < k]
+        after.append(max(seen, default=0) - max(before, default=0) if seen else 0)
+    watch = table[table["opponent"] != "participant"]
+    return {"rounds": table, "after": after, "last": versions[-1], "watched_s": watch["frames"].sum() / 60}
+
+
 def session_bench(args) -> None:
+    import pandas as pd
+
     from study.game.players import PolicyPlayer, make_player
     from study.learning.evaluate import EvalConfig, evaluate
     from study.learning.live import export_taught
@@ -106,13 +134,31 @@ def session_bench(args) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for k, strategy in enumerate(args.strategies.split(",")):
             db = Path(tmp) / f"teach_{strategy}.db"
-            who, seconds = teach_session(args.protocol, strategy, db, seed=k + 1)
+            who, seconds = teach_session(args.protocol, strategy, db, seed=k + 1, points=args.points)
             waits, versions, labels, lengths = _gaps(db, who)
+            info = _learning(db, who)
             print(
-                f"{strategy}-human teaches: session {seconds / 60:.1f} min, {len(lengths)} rounds "
-                f"({', '.join(f'{x:.0f}' for x in lengths)} s), longest wait between rounds "
-                f"{max(waits):.1f} s, {versions} versions, {labels} labels; load {os.getloadavg()}",
+                f"{strategy}-human teaches at {args.points} points: session {seconds / 60:.1f} min, "
+                f"{len(lengths)} rounds, longest wait between rounds {max(waits):.1f} s, "
+                f"{versions} versions; load {os.getloadavg()}",
                 flush=True,
+            )
+            for row, length in zip(info["rounds"].itertuples(), lengths, strict=True):
+                version = "-" if pd.isna(row.model_version) else ""
+                print(
+                    f"  {row.condition:13s} {row.round} vs {row.opponent:11s} Haru {row.score_haru}-"
+                    f"{row.score_opponent} winner {row.winner:11s} {row.status:8s} {length:5.1f} s "
+                    f"{row.feedback:3d} labels, version {version or int(row.model_version)}"
+                )
+            last = info["last"]
+            per_press = info["watched_s"] / labels if labels else float("inf")
+            print(
+                f"  steps trained after each teach round: {', '.join(f'{s:,}' for s in info['after'])}; "
+                f"{last['steps']:,} in all"
+            )
+            print(
+                f"  labels {labels} in {info['watched_s']:.0f} s watched ({per_press:.2f} s per press); "
+                f"the last version saw {last['labels']}, human reward {last['human_reward']}"
             )
             out = Path(tmp) / f"taught_{strategy}.zip"
             meta = export_taught(str(db), who, out)
@@ -137,10 +183,19 @@ def session_bench(args) -> None:
                     "score within 1": abs(r_t.mean_score - r_d.mean_score) <= 1.0,
                 }
                 misses += [f"{strategy} vs {opp}: {c}" for c, ok in checks.items() if not ok]
-            if seconds > 15 * 60:
-                misses.append(f"{strategy}: session {seconds / 60:.1f} min > 15")
-            if max(waits) > 10:
-                misses.append(f"{strategy}: a wait of {max(waits):.1f} s between rounds > 10")
+            table = info["rounds"]
+            watch = table[table["opponent"] != "participant"]
+            checks = {
+                "steps trained after every teach round": min(info["after"]) > 0,
+                f"labels {labels} >= 200": labels >= 200,
+                "H(s') trained": last["human_reward"] == "H(s')",
+                f"session {seconds / 60:.1f} min <= 20": seconds <= 20 * 60,
+                f"longest wait {max(waits):.1f} s <= 10": max(waits) <= 10,
+                "watch rounds stored as Haru vs their opponent": len(watch) > 0
+                and watch["score_human"].isna().all()
+                and set(watch["winner"]) <= {"haru", "opponent", "tie"},
+            }
+            misses += [f"{strategy}: {c}" for c, ok in checks.items() if not ok]
     print(f"targets missed: {len(misses)}" + "".join(f"\n  {m}" for m in misses))
 
 
@@ -268,6 +323,7 @@ def main() -> None:
     s = sub.add_parser("session", help="simulated human-like teaching sessions and the taught models' skill")
     s.add_argument("--strategies", default="s1,s2")
     s.add_argument("--rounds", type=int, default=20, help="evaluation rounds per model and opponent")
+    s.add_argument("--points", type=int, default=5, help="points of the session's rounds")
     s.add_argument("--opponents", default="s2,s1")
     s.add_argument("--protocol", default=str(ROOT / "protocols" / "teach.yaml"))
     r = sub.add_parser(

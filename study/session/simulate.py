@@ -31,6 +31,11 @@ from study.session.registration import ParticipantExists, register
 __all__ = ["SimulatedParticipant", "simulate_study", "next_sim_ids", "session_seed", "STALL_REPLAYS"]
 
 STALL_REPLAYS = 2  # a stalled round is played again at most this often, then left stalled
+# A simulated evaluator's chance of pressing at a frame its rule has an opinion on: in a teaching
+# session's watch rounds a person's pace, about one press every 1.5 s while Haru plays
+# (bench/teaching.py measures it); elsewhere the rate simulated studies have always used.
+TEACHING_PRESS_RATE = 0.012
+PRESS_RATE = 0.02
 
 
 def _rng(*keys: int | str) -> np.random.Generator:
@@ -110,7 +115,8 @@ class SimulatedParticipant:
         if opponent is not None:  # a watch round: Haru plays the opponent, the person judges Haru
             human = opponent
         labels = self.protocol.feedback if feedback is None else feedback
-        sources = self._evaluator(strategy, round_seed) if labels else ()
+        rate = TEACHING_PRESS_RATE if self.protocol.teaches else PRESS_RATE
+        sources = self._evaluator(strategy, round_seed, rate) if labels else ()
         # A teaching session is played in real time: Haru learns while the rounds go on.
         trajectory = play_match(
             haru,
@@ -132,12 +138,12 @@ class SimulatedParticipant:
         return int(_rng(self.seed, match_seed, *tag).integers(0, 2**31))
 
     @staticmethod
-    def _evaluator(strategy: str, seed: int) -> tuple:
+    def _evaluator(strategy: str, seed: int, rate: float) -> tuple:
         try:
             from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
         except ImportError:
             return ()
-        return (SimulatedEvaluator(EvaluatorConfig(strategy=strategy, rate=0.02, seed=seed)),)
+        return (SimulatedEvaluator(EvaluatorConfig(strategy=strategy, rate=rate, seed=seed)),)
 
     def replay_interrupted(self, description: str) -> bool:
         """Play a cut round again; a stalled one at most ``STALL_REPLAYS`` times, then go on."""

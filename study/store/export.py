@@ -107,8 +107,8 @@ CODEBOOK: dict[str, dict[str, str]] = {
         "won a round the participant watched) or tie, by score; empty when no score was recorded",
         "status": "complete (played to its points), interrupted (cut short: Esc, window closed, crash or "
         "kill), stalled (ended for lack of progress: no serve for 10 s after a point, or no point for "
-        "3 min), capped (stopped at its frame limit) or running (playing); only complete rounds are "
-        "finished scores",
+        "3 min), capped (stopped at its frame limit; a teaching session's watch rounds end so, after "
+        "their set time) or running (playing); only complete rounds are finished scores",
         "round_id": "round id (frames.csv and feedback.csv refer to it)",
         "agent": "what played Haru: a scripted strategy name or a model",
         "model_id": "model that played Haru (models.csv); empty for scripted play",

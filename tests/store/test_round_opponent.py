@@ -109,3 +109,15 @@ def test_a_new_watch_round_records_its_opponent_and_winner(target):
     with pytest.raises(Exception, match="(?i)check"):
         conn.execute("UPDATE rounds SET winner = 'human' WHERE id = ?", (own,))
     conn.close()
+
+
+def test_the_codebook_states_the_credit_rule_the_game_applies():
+    """Issue 30, item 6: feedback.csv's credited frame is described by the rule ``play_match`` uses."""
+    from study.game.feedback import CreditWindow
+    from study.store.export import describe
+
+    delay = CreditWindow().delay
+    assert f"press_frame - {delay}" in describe("feedback", "credited_frame")
+    assert "credited_frame" in describe("feedback", "haru_ball_x") and "not at the press" in describe(
+        "feedback", "haru_ball_x"
+    )
