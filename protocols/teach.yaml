@@ -1,13 +1,13 @@
 # A teaching session (issue 10): a person teaches Haru live by GAILHF. Rounds take turns:
 # the person plays a demonstration round against a skilled Haru (the self-learned model,
 # so that the person has balls to return), then watches Haru's newest taught version play
-# Strategy 1 (simulated, a new seed each round) for 90 s and presses P (good) or N (bad) on
+# Strategy 1 (simulated, a new seed each round) for 100 s and presses P (good) or N (bad) on
 # what it does. A learner process beside the game trains Haru from the stored demonstration
 # rounds and labels until the test rounds: each finished teach round grants round_steps
 # steps and each label label_steps, and a new version is saved every chunk steps. Raw
 # labels are rewards until 200 exist, then the human reward network H(s') predicts them
-# (the paper's Section II). 4 watch rounds of 90 s give 360 s to judge: 200 labels at one
-# press every 1.8 s (bench/teaching.py measures it with a simulated teacher). The session
+# (the paper's Section II). 4 watch rounds of 100 s give 400 s to judge: 200 labels at one
+# press every 2 s (bench/teaching.py measures it with a simulated teacher). The session
 # ends with test rounds against the taught Haru, learning stopped. Export the taught model
 # for a later study:
 #   haru model export --db DB --participant P07 --out p07.zip
@@ -26,9 +26,9 @@ conditions:
     agent: taught
     role: watch
     opponent: s1
-    seconds: 90
+    seconds: 100
     rounds: 4
-    note: the newest taught Haru plays Strategy 1 (simulated) for 90 s; the person labels it with P/N
+    note: the newest taught Haru plays Strategy 1 (simulated) for 100 s; the person labels it with P/N
     instruction: |
       Haru (the orange paddle, on the left) plays what it has learned so far. Press P when
       Haru does something good and N when it does something bad, as often as you like:

@@ -132,7 +132,7 @@ class Condition(Strict):
         ge=10,
         le=600,
         description="watch rounds: how long Haru plays while the person judges it; the round ends then "
-        "(stored capped) or at 21 points, not at the protocol's points",
+        "(stored capped), not at the protocol's points (a game over at 21 points starts another)",
     )
 
 

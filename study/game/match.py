@@ -52,10 +52,15 @@ class MatchConfig:
     serve_stall_frames: int | None = 600  # ``stalled``: no ball in play this long after a point (10 s)
     point_stall_frames: int | None = 10_800  # ``stalled``: no point for this long (3 min)
     credit: CreditWindow = field(default_factory=CreditWindow)  # which state a feedback press labels
+    # True: no points limit; when the ROM ends a game (21 points) a new one starts and the score
+    # carries on, until ``max_frames`` (a watch round that lasts its set time however Haru plays)
+    play_on: bool = False
 
     def __post_init__(self) -> None:
         if not 1 <= self.points <= 21:
             raise ValueError(f"points={self.points}: points to win must be 1..21")
+        if self.play_on and self.max_frames is None:
+            raise ValueError("play_on=True plays until max_frames: give max_frames (e.g. 90 s = 5400 frames)")
         for name in ("serve_stall_frames", "point_stall_frames"):
             value = getattr(self, name)
             if value is not None and value < 120:
@@ -295,7 +300,8 @@ def play_match(
     clock=time.perf_counter,
     sleep=time.sleep,
 ) -> Trajectory:
-    """Play until one side has ``config.points`` points; Haru is ``left``.
+    """Play until one side has ``config.points`` points (``play_on``: until ``max_frames``, game after
+    game, the score carried on); Haru is ``left``.
 
     A listener with a true ``wants_stop`` attribute (for example a closed window)
     ends the match early, marked ``interrupted``. A round that makes no progress
@@ -319,7 +325,7 @@ def play_match(
     status = "complete"
     frame = 0
     serves: list[Serve] = []
-    score = (0, 0)
+    score = offset = (0, 0)  # offset: the points of the games before this one (``play_on``)
     point_frame = 0  # the frame of the last point (or of the start)
     waiting = gone = False  # a point was scored and the ball is not yet back in play / has left
     players = {"left": left, "right": right}
@@ -354,17 +360,8 @@ def play_match(
                         listener.on_feedback(event)
             result = game.step(al, ar)
             t = clock() - start
-            cols.append(
-                t,
-                sl,
-                sr,
-                al,
-                ar,
-                result.reward_left,
-                result.reward_right,
-                result.score_left,
-                result.score_right,
-            )
+            score_left, score_right = result.score_left + offset[0], result.score_right + offset[1]
+            cols.append(t, sl, sr, al, ar, result.reward_left, result.reward_right, score_left, score_right)
             if waiting:  # after a point the ball leaves play (a frame later), then a serve brings it back
                 if sl[6] < 0.5:
                     gone = True
@@ -372,31 +369,24 @@ def play_match(
                     waiting = False
                     source = str(getattr(players[server], "serve_source", None) or "player")
                     serves.append(Serve(frame, server, frame - point_frame, source))
-            new_score = (result.score_left, result.score_right)
+            new_score = (score_left, score_right)
             scored = new_score != score
             if scored:
                 server = "left" if new_score[0] > score[0] else "right"
                 score, point_frame, waiting, gone = new_score, frame, True, False
             if listeners:
-                rec = Frame(
-                    frame,
-                    t,
-                    sl,
-                    sr,
-                    al,
-                    ar,
-                    result.reward_left,
-                    result.reward_right,
-                    result.score_left,
-                    result.score_right,
-                )
+                rec = Frame(frame, t, sl, sr, al, ar, result.reward_left, result.reward_right, *new_score)
                 for listener in listeners:
                     listener.on_frame(rec)
                 if scored:
                     for listener in listeners:
-                        listener.on_point(server, result.score_left, result.score_right)
+                        listener.on_point(server, *new_score)
             frame += 1
-            if max(new_score) >= cfg.points or result.game_over:
+            if cfg.play_on:
+                if result.game_over:  # the ROM's game is over: a new one, the score carried on
+                    offset = new_score
+                    game.reset()
+            elif max(new_score) >= cfg.points or result.game_over:
                 break
             since_point = frame - point_frame
             if (waiting and cfg.serve_stall_frames is not None and since_point >= cfg.serve_stall_frames) or (

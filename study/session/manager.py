@@ -395,8 +395,8 @@ class SessionRunner:
         condition = self.protocol.condition(step.condition)
         config = MatchConfig(points=self.protocol.points, paced=True, seed=self._round_seed(step))
         timed = condition.role == "watch" and condition.seconds is not None
-        if timed:  # Haru plays for the set time (the ROM ends a game at 21 points)
-            config = replace(config, points=21, max_frames=int(condition.seconds * config.fps))
+        if timed:  # Haru plays for the set time, game after game if the ROM ends one at 21 points
+            config = replace(config, max_frames=int(condition.seconds * config.fps), play_on=True)
         label = self.protocol.label(step.position)
         caption = f"{label} - round {step.round_index} of {self.protocol.rounds(step.condition)}"
         while True:

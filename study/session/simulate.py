@@ -31,10 +31,10 @@ from study.session.registration import ParticipantExists, register
 __all__ = ["SimulatedParticipant", "simulate_study", "next_sim_ids", "session_seed", "STALL_REPLAYS"]
 
 STALL_REPLAYS = 2  # a stalled round is played again at most this often, then left stalled
-# A simulated evaluator's chance of pressing at a frame its rule has an opinion on: in a teaching
-# session's watch rounds a person's pace, about one press every 1.5 s while Haru plays
-# (bench/teaching.py measures it); elsewhere the rate simulated studies have always used.
-TEACHING_PRESS_RATE = 0.012
+# A simulated evaluator's chance of pressing at a frame its rule has an opinion on. In a teaching
+# session's watch rounds: a person's pace, one press every 1 to 2 s of watching (bench/teaching.py
+# measures it; nearer 2 s when Haru misses every ball). Elsewhere: the rate simulated studies used.
+TEACHING_PRESS_RATE = 0.016
 PRESS_RATE = 0.02
 
 

@@ -158,7 +158,7 @@ def test_a_simulated_teaching_session_end_to_end(tmp_path: Path):
     assert watch["opponent"].tolist() == ["s1"] * len(watch)
     assert (teach["opponent"] == "participant").all() and watch["score_human"].isna().all()
     assert set(watch["winner"]) <= {"haru", "opponent", "tie"}
-    assert ((watch["frames"] == 10 * 60) | (watch[["score_haru", "score_opponent"]].max(axis=1) == 21)).all()
+    assert (watch["frames"] == 10 * 60).all()  # the set time, whatever the score
     assert set(rounds["winner"]) <= {"haru", "participant", "opponent", "tie"}
     conn.close()
     out = tmp_path / "taught.zip"
@@ -314,3 +314,19 @@ def test_each_watch_round_is_a_game_of_its_own_not_a_replay():
     first, second, again = watched(101), watched(102), watched(101)
     assert not np.array_equal(first.action_right, second.action_right)
     assert np.array_equal(first.action_right, again.action_right) and first.final_score == again.final_score
+
+
+def test_a_timed_watch_round_plays_on_past_a_game_over_for_its_whole_time():
+    """Issue 30, item 4: a Haru that loses every ball still gives the person the round's whole time."""
+    import numpy as np
+
+    from study.game.match import MatchConfig, play_match
+    from study.game.players import make_player
+    from study.session.manager import watch_opponent
+
+    config = MatchConfig(seed=3, max_frames=150 * 60, play_on=True)
+    t = play_match(make_player("random", seed=1), watch_opponent("s1", 5), config=config)
+    assert t.status == "capped" and len(t) == 150 * 60
+    assert t.final_score[1] > 21  # a second game began after the ROM's game over, the score carried on
+    assert (np.diff(t.score_right) >= 0).all() and (np.diff(t.score_left) >= 0).all()
+    assert len(t.serves) >= t.final_score[1] - 1  # the new game's serves are seen like any other
