@@ -221,10 +221,10 @@ def plan(protocol: Protocol, order: tuple[str, ...] | list[str]) -> list[Step]:
 
 
 def label_status(given: int, need: int) -> str:
-    """The status line's label count, saying what it counts towards (H(s') trains at ``need``)."""
+    """The status lines' label count and what it counts towards (H(s') trains at ``need``)."""
     if given < need:
-        return f"your labels: {given} (Haru learns how you judge from {need})"
-    return f"your labels: {given} (Haru has learned how you judge)"
+        return f"your labels: {given} | ({need} teach Haru how you judge)"
+    return f"your labels: {given} | (Haru has learned how you judge)"
 
 
 def watch_opponent(spec: str, seed: int) -> Any:
