@@ -14,6 +14,7 @@ from study.store.db import Connection, database_errors, db_path, explain, schema
 from study.store.db import _backend as backend_of
 from study.store.read import table_counts
 from study.store.recovery import recover_interrupted, stale_rounds
+from study.store.schema import PARTICIPANT
 
 __all__ = ["CheckReport", "check_db"]
 
@@ -37,6 +38,7 @@ class CheckReport:
     problems: list[str] = field(default_factory=list)
     stalled: list[int] = field(default_factory=list)  # ended for lack of progress
     capped: list[int] = field(default_factory=list)  # stopped at their frame limit
+    watched: list[int] = field(default_factory=list)  # watch rounds: Haru vs a scripted opponent, timed
 
     def lines(self) -> list[str]:
         """The report as printable lines."""
@@ -56,6 +58,11 @@ class CheckReport:
         ):
             if ids:
                 out.append(f"{status} rounds: {len(ids)} (round{'s' if len(ids) > 1 else ''} {_ids(ids)})")
+        if self.watched:
+            out.append(
+                f"watch rounds: {len(self.watched)} (Haru against a scripted opponent; capped at their set "
+                "time is how they end, not a problem)"
+            )
         if self.recovered:
             out.append(
                 f"recovered: rounds {_ids(self.recovered)} were left running by a process that is gone; "
@@ -101,12 +108,21 @@ def _check(conn: Connection, *, recover: bool, strict: bool, other_hosts: bool) 
         dead, elsewhere = sorted(dead + [rid for rid, _ in elsewhere]), []
     recovered = recover_interrupted(conn, other_hosts=other_hosts) if recover and dead else []
     by_status = {r[0]: int(r[1]) for r in conn.execute("SELECT status, COUNT(*) FROM rounds GROUP BY status")}
-    ended = {
+    ended = {  # a watch round (no participant playing) that reached its set time ended as it should
         status: [
-            int(r[0]) for r in conn.execute("SELECT id FROM rounds WHERE status = ? ORDER BY id", (status,))
+            int(r[0])
+            for r in conn.execute(
+                "SELECT id FROM rounds WHERE status = ? "
+                "AND NOT (status = 'capped' AND opponent <> ?) ORDER BY id",
+                (status, PARTICIPANT),
+            )
         ]
         for status in ("interrupted", "stalled", "capped")
     }
+    watched = [
+        int(r[0])
+        for r in conn.execute("SELECT id FROM rounds WHERE opponent <> ? ORDER BY id", (PARTICIPANT,))
+    ]
     interrupted = ended["interrupted"]
     running = [int(r[0]) for r in conn.execute("SELECT id FROM rounds WHERE status = 'running' ORDER BY id")]
     away = {rid for rid, _ in elsewhere}
@@ -148,5 +164,6 @@ def _check(conn: Connection, *, recover: bool, strict: bool, other_hosts: bool) 
         unfinished_sessions=unfinished,
         problems=problems,
         stalled=ended["stalled"],
+        watched=watched,
         capped=ended["capped"],
     )

@@ -108,7 +108,7 @@ CODEBOOK: dict[str, dict[str, str]] = {
         "status": "complete (played to its points), interrupted (cut short: Esc, window closed, crash or "
         "kill), stalled (ended for lack of progress: no serve for 10 s after a point, or no point for "
         "3 min), capped (stopped at its frame limit; a teaching session's watch rounds end so, after "
-        "their set time) or running (playing); only complete rounds are finished scores",
+        "their set time, as they should) or running (playing); only complete rounds are finished scores",
         "round_id": "round id (frames.csv and feedback.csv refer to it)",
         "agent": "what played Haru: a scripted strategy name or a model",
         "model_id": "model that played Haru (models.csv); empty for scripted play",

@@ -121,3 +121,24 @@ def test_the_codebook_states_the_credit_rule_the_game_applies():
     assert "credited_frame" in describe("feedback", "haru_ball_x") and "not at the press" in describe(
         "feedback", "haru_ball_x"
     )
+
+
+def test_db_check_counts_a_timed_watch_round_as_ended_not_capped(tmp_path: Path):
+    """A watch round ends capped at its set time: ``db check --strict`` lists it as a watch round."""
+    from study.store.check import check_db
+    from study.store.records import add_participant, add_protocol, start_session
+
+    conn = open_db(tmp_path / "s.db")
+    pid = add_protocol(conn, name="teach", yaml_text="name: teach\n")
+    add_participant(conn, participant="SIM01", demographics={}, consent_time=None, simulated=True)
+    sid = start_session(conn, participant="SIM01", protocol_id=pid, order=["a"], seed=1, simulated=True)
+    common = dict(session_id=sid, condition="a", model_id=None, model_sha256=None, agent="s2")
+    watched = start_round(conn, round_index=1, opponent="s1", **common)
+    own = start_round(conn, round_index=2, **common)
+    for rid in (watched, own):
+        finish_round(conn, rid, score_left=0, score_right=9, status="capped")
+    report = check_db(conn, strict=True)
+    assert report.capped == [own] and report.watched == [watched]
+    assert report.problems[0] == "1 capped rounds (--strict)"  # (then: the session is unfinished)
+    assert "capped rounds: 1 (round 2)" in report.lines()
+    conn.close()
