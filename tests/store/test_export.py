@@ -219,7 +219,7 @@ def test_db_check_recovers_a_round_whose_writer_died(study_db, tmp_path):
     assert f"rounds {round_id} were left running by a process that died" in first.stdout
     assert read.rounds(conn).set_index("round_id").loc[round_id, "status"] == "interrupted"
     second = _haru("db", "check", "--db", str(path))
-    assert f"interrupted rounds: {round_id}" in second.stdout
+    assert f"interrupted rounds: 1 (round {round_id})" in second.stdout
     # what is left is the fixture's fake model file, which db check hashes and finds missing
     assert second.returncode == 1 and second.stdout.splitlines()[-1] == f"problems: {MISSING_G_ZIP}"
 
