@@ -232,7 +232,7 @@ def _teach(spec: LearnerSpec, stop, parent_pid: int | None, poll_s: float) -> in
             saved += 1
             seen = learner.seen()
         else:
-            time.sleep(poll_s)  # the grant is spent: wait for new rounds and labels
+            time.sleep(4 * poll_s)  # the grant is spent: wait for new rounds and labels (reads are not free)
         learner.update(*_data(spec))
     learner.update(*_data(spec))  # what came since the last version, then H(s') when it is due
     learner.fit_human()
