@@ -28,7 +28,7 @@ def test_a_blocked_model_folder_is_reported_and_every_stand_in_round_flagged(tmp
     conn.close()
     blocked.parent.mkdir(parents=True)
     blocked.write_text("not a folder")
-    protocol = tiny_teach(tmp_path, rounds=1, steps=512, chunk=256)
+    protocol = tiny_teach(tmp_path, rounds=1, round_steps=512, chunk=256)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, "-m", "study.cli", "simulate", "--protocol", str(protocol), "--participants", "1",
            "--seed", "3", "--db", str(db), "--points", "2", "--no-progress"]  # fmt: skip
