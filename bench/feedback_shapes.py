@@ -11,8 +11,8 @@ same rounds against Strategy 1, and the share of approaching-ball frames with Ha
 Everything is simulated: the demonstrator, the teacher and the opponents.
 
 Usage: ``python bench/feedback_shapes.py [--seeds 5] [--steps 20000] [--human-weight 1]
-[--anchor-until F] [--out results/feedback_shapes]``. Prints one line per run and the paired
-test; with ``--out``, writes ``runs.csv`` and ``summary.json`` there.
+[--anchor-until F] [--disc-reward softplus|logit] [--out results/feedback_shapes]``. Prints one
+line per run and the paired test; with ``--out``, writes ``runs.csv`` and ``summary.json`` there.
 """
 
 from __future__ import annotations
@@ -52,6 +52,7 @@ class WaitsHigh(TeacherRule):
 def run(method: str, seed: int, args, demos) -> dict:
     from study.game.players import PolicyActor
     from study.learning.config import BCConfig, TrainConfig, defaults_for
+    from study.learning.discriminator import DiscConfig
     from study.learning.env import EnvConfig
     from study.learning.evaluate import EvalConfig, evaluate
     from study.learning.human_reward import HumanRewardConfig
@@ -68,6 +69,7 @@ def run(method: str, seed: int, args, demos) -> dict:
         env=EnvConfig(opponents=defaults.opponents, frame_skip=defaults.frame_skip),
         ppo=defaults.ppo,
         bc=bc,
+        disc=DiscConfig(reward=args.disc_reward),
         human=HumanRewardConfig(weight=args.human_weight),
         feedback_strategy="s1" if method == "gailhf" else None,
         teacher="feedback_shapes:WaitsHigh",
@@ -100,6 +102,7 @@ def main() -> None:
     parser.add_argument("--test-rounds", type=int, default=4)
     parser.add_argument("--human-weight", type=float, default=1.0, help="weight of r_h beside D's reward")
     parser.add_argument("--anchor-until", type=float, default=None, help="fade the BC anchor by this share")
+    parser.add_argument("--disc-reward", default="softplus", help="D's reward form: softplus or logit")
     parser.add_argument("--out", type=Path, default=None, help="folder for runs.csv and summary.json")
     args = parser.parse_args()
     from scipy import stats
@@ -126,6 +129,7 @@ def main() -> None:
         "seeds": args.seeds,
         "human_weight": args.human_weight,
         "anchor_until": args.anchor_until,
+        "disc_reward": args.disc_reward,
         "waits_high": {"gail": by["gail"].tolist(), "gailhf": by["gailhf"].tolist()},
         "mean_diff_pp": float(100 * diff.mean()),
         "every_seed_at_least_10pp": bool((diff >= 0.10).all()),

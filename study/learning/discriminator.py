@@ -17,6 +17,9 @@ a gradient) and near 0 for pairs D rejects. In Pong an episode's length is set b
 the game, not by the policy dying early, so the positive sign adds no survival
 incentive that a bounded-length episode would not have. ``log D`` would instead
 be <= 0 and vanish in gradient where D is confident, which is why it is not used.
+``DiscConfig(reward="logit")`` gives instead :math:`\log D - \log(1 - D) = l`, zero where
+D cannot tell the pairs apart (AIRL's form), so that a constant ``log 2`` per step does not
+set the scale of the return and of its normalisation.
 
 Held out. The last ``holdout`` share of the demonstrated pairs (the end of the last
 recorded round: a block, since neighbouring frames are near copies) is kept from D's
@@ -51,11 +54,20 @@ class DiscConfig:
     label_smoothing: float = 0.1  # demonstrations labelled 1 - eps, generator eps
     grad_penalty: float = 1.0  # weight of (|grad l| - 0) ** 2 on interpolated pairs
     holdout: float = 0.1  # share of demonstrated pairs kept out of D's training, to measure it on
+    reward: str = "softplus"  # the generator's reward of a logit (REWARDS; see the module docstring)
     seed: int = 0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.holdout < 0.5:
             raise ValueError(f"DiscConfig holdout={self.holdout} must be in [0, 0.5), e.g. 0.1")
+        if self.reward not in REWARDS:
+            raise ValueError(f"DiscConfig reward={self.reward!r} must be one of {', '.join(REWARDS)}")
+
+
+# The generator's reward of D's logit l: -log(1 - D) = softplus(l), GAIL's; or log D - log(1 - D) = l,
+# zero where D cannot tell (D = 0.5), so the return's scale is set by what D tells apart, not by
+# softplus's log 2 on every step (an opt-in: issue 26, item 4).
+REWARDS = {"softplus": nn.functional.softplus, "logit": lambda logit: logit}
 
 
 _EYE = np.eye(N_ACTIONS, dtype=np.float32)
@@ -163,8 +175,8 @@ class DiscriminatorTrainer:
         with torch.no_grad():  # one forward a set: D(s, a) = sigmoid(logit), the reward softplus(logit)
             l_demo, l_gen = self._logit(self.held_obs, self.held_act), self._logit(g_obs, gen_actions)
         p_demo, p_gen = torch.sigmoid(l_demo).numpy(), torch.sigmoid(l_gen).numpy()
-        r_demo = nn.functional.softplus(l_demo).numpy().astype(np.float32)
-        r_gen = nn.functional.softplus(l_gen).numpy().astype(np.float32)
+        form = REWARDS[self.config.reward]
+        r_demo, r_gen = form(l_demo).numpy().astype(np.float32), form(l_gen).numpy().astype(np.float32)
         return {
             "accuracy": float(0.5 * ((p_demo > 0.5).mean() + (p_gen < 0.5).mean())),
             "reward_demo_mean": float(r_demo.mean()),
@@ -180,8 +192,9 @@ class DiscriminatorTrainer:
 
     @torch.no_grad()
     def reward(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """The generator's reward ``-log(1 - D(s, a)) = softplus(logit)`` (see the module docstring)."""
-        return nn.functional.softplus(self._logit(obs, actions)).numpy().astype(np.float32)
+        """The generator's reward: ``-log(1 - D(s, a)) = softplus(logit)``, or the logit itself with
+        ``config.reward = "logit"`` (see the module docstring)."""
+        return REWARDS[self.config.reward](self._logit(obs, actions)).numpy().astype(np.float32)
 
     def _logit(self, obs: np.ndarray, actions: np.ndarray) -> torch.Tensor:
         return self.net.lean(torch.as_tensor(obs, dtype=torch.float32).reshape(-1, OBS_DIM), one_hot(actions))

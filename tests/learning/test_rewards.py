@@ -238,3 +238,21 @@ def test_the_human_reward_rule_never_falls_back_to_gail_silently():
     live = TrainConfig(method="gailhf", feedback_strategy="s1", teacher="skill")
     rule = human_reward_rule(live, labels(12))
     assert "raw feedback of the simulated evaluator (skill) with 12 stored labels" in rule
+
+
+def test_discriminator_reward_forms_are_softplus_or_the_logit_itself(s1_demos):
+    """GAIL's -log(1 - D) = softplus(l) by default; log D - log(1 - D) = l, zero where D = 0.5, opt-in."""
+    import torch
+
+    states, actions = decision_pairs(s1_demos, 4)
+    obs = observation(states)
+    gail = DiscriminatorTrainer(obs, actions, DiscConfig(seed=0))
+    airl = DiscriminatorTrainer(obs, actions, DiscConfig(seed=0, reward="logit"))
+    logit = gail._logit(obs[:50], actions[:50]).detach()
+    np.testing.assert_allclose(airl.reward(obs[:50], actions[:50]), logit.numpy(), rtol=1e-6)
+    softplus = torch.nn.functional.softplus(logit).numpy()
+    np.testing.assert_allclose(gail.reward(obs[:50], actions[:50]), softplus)
+    p = gail.probability(obs[:50], actions[:50])
+    np.testing.assert_allclose(airl.reward(obs[:50], actions[:50]), np.log(p) - np.log1p(-p), atol=1e-5)
+    with pytest.raises(ValueError, match="reward='log' must be one of softplus, logit"):
+        DiscConfig(reward="log")
