@@ -28,6 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # this file is the teacher's module too
 
 from study.game.pong import PADDLE_HEIGHT, PLAY_HEIGHT  # noqa: E402
+from study.learning.measures import waits_high  # noqa: E402, F401 (the waits_high teacher's measure)
 from study.learning.teachers import FEEDBACK, TeacherRule, moving  # noqa: E402
 
 HIGH = PLAY_HEIGHT / 3  # the upper third, as ``measures.waits_high`` counts it
@@ -49,30 +50,67 @@ class WaitsHigh(TeacherRule):
         return FEEDBACK if move < 0 else -FEEDBACK
 
 
+class RestsHigh(TeacherRule):
+    """A person teaching Haru to rest high between its returns: while the ball goes away from
+    Haru, +0.1 for a paddle in the upper third that stays there or for moving up from below it,
+    -0.1 for moving down or keeping still below it; no opinion while the ball comes or is out
+    of play. Strategy 1 goes home to the middle instead."""
+
+    name = "rests_high"
+
+    def judge(self, state: np.ndarray, action: int) -> float | None:
+        if state[6] < 0.5 or state[2] <= 0:
+            return None
+        move = moving(action)
+        if state[4] < HIGH:
+            return FEEDBACK if move <= 0 or state[4] < HIGH - PADDLE_HEIGHT else -FEEDBACK
+        return FEEDBACK if move < 0 else -FEEDBACK
+
+
+def rests_high(traj) -> float:
+    """Share of the frames with the ball in play and going away from Haru in which Haru's paddle
+    centre is in the upper third (``own_y < PLAY_HEIGHT / 3``); NaN with no such frame."""
+    states = traj.state_left
+    away = (states[:, 6] >= 0.5) & (states[:, 2] > 0)
+    if not away.any():
+        return float("nan")
+    return float(np.mean(states[away, 4] < HIGH))
+
+
+TEACHERS = {"waits_high": "WaitsHigh", "rests_high": "RestsHigh"}  # teacher -> its rule, measured by its name
+
+
 def run(method: str, seed: int, args, demos) -> dict:
+    """Train one model and test it: its measure and score, H's held-out accuracy, the diagnostics."""
+    import dataclasses
+
+    import feedback_shapes  # this file as the plug-in module the teacher is named in
+
     from study.game.players import PolicyActor
     from study.learning.config import BCConfig, TrainConfig, defaults_for
     from study.learning.discriminator import DiscConfig
     from study.learning.env import EnvConfig
     from study.learning.evaluate import EvalConfig, evaluate
     from study.learning.human_reward import HumanRewardConfig
-    from study.learning.measures import waits_high
     from study.learning.train import train
 
+    measure = getattr(feedback_shapes, args.teacher)
     defaults = defaults_for(method)
-    bc = BCConfig() if args.anchor_until is None else BCConfig(anchor_until=args.anchor_until)
+    bc = BCConfig(anchor_steps=args.anchor_steps, anchor_until=args.anchor_until)
     config = TrainConfig(
         method=method,
         steps=args.steps,
         seed=seed,
         n_envs=2,
+        subproc=args.jobs == 1,  # parallel runs step their envs in-process: the same numbers
         env=EnvConfig(opponents=defaults.opponents, frame_skip=defaults.frame_skip),
-        ppo=defaults.ppo,
+        ppo=dataclasses.replace(defaults.ppo, learning_rate=args.lr) if args.lr else defaults.ppo,
         bc=bc,
         disc=DiscConfig(reward=args.disc_reward),
-        human=HumanRewardConfig(weight=args.human_weight),
+        human=HumanRewardConfig(weight=args.human_weight, inputs=args.h_inputs),
         feedback_strategy="s1" if method == "gailhf" else None,
-        teacher="feedback_shapes:WaitsHigh",
+        teacher=f"feedback_shapes:{TEACHERS[args.teacher]}",
+        critic_warmup=args.critic_warmup,
         eval_every=0,
     )
     t0 = time.perf_counter()
@@ -80,58 +118,76 @@ def run(method: str, seed: int, args, demos) -> dict:
     seconds = time.perf_counter() - t0
     actor = PolicyActor(result.model, config.env.frame_skip, serve=result.config.env.serve)
     res = evaluate(actor, "s1", EvalConfig(rounds=args.test_rounds, seed=1000 + seed), keep_trajectories=True)
-    shares = [waits_high(t) for t in res.trajectories if t.status == "complete"]
+    shares = [measure(t) for t in res.trajectories if t.status == "complete"]
     shares = [x for x in shares if x == x]
-    held = result.diagnostics.get("human_reward", {}).get("heldout", {})
+    diag = result.diagnostics
+    held = diag.get("human_reward", {}).get("heldout", {})
+    rewards = diag.get("rewards", {})
     return {
         "method": method,
         "seed": seed,
-        "waits_high": float(np.mean(shares)) if shares else float("nan"),
+        "measure": float(np.mean(shares)) if shares else float("nan"),
         "score": float(res.mean_score) if res.scores else float("nan"),
         "labels": result.feedback_labels,
         "h_accuracy": held.get("accuracy"),
         "h_majority": held.get("majority"),
+        "h_rank": held.get("rank_correlation"),
+        "human_to_disc_sd": rewards.get("weighted_human_sd_to_disc_sd"),
+        "ev_last": diag.get("critic", {}).get("explained_variance_last_quarter"),
         "seconds": round(seconds, 1),
     }
 
 
+def _one(job):
+    method, seed, args, demos = job
+    return run(method, seed, args, demos)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--teacher", choices=sorted(TEACHERS), default="waits_high", help="rule and measure")
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--test-rounds", type=int, default=4)
     parser.add_argument("--human-weight", type=float, default=1.0, help="weight of r_h beside D's reward")
+    parser.add_argument("--anchor-steps", type=int, default=40, help="BC anchor steps a rollout, at first")
     parser.add_argument("--anchor-until", type=float, default=None, help="fade the BC anchor by this share")
+    parser.add_argument("--critic-warmup", type=int, default=2, help="first rounds fitting the critic alone")
+    parser.add_argument("--h-inputs", default="next_state", help="H's input: next_state or state_action")
+    parser.add_argument("--lr", type=float, default=None, help="PPO learning rate (default: the method's)")
     parser.add_argument("--disc-reward", default="softplus", help="D's reward form: softplus or logit")
+    parser.add_argument("--jobs", type=int, default=1, help="runs at once, each in one process")
     parser.add_argument("--out", type=Path, default=None, help="folder for runs.csv and summary.json")
     args = parser.parse_args()
+    from concurrent.futures import ProcessPoolExecutor
+
     from scipy import stats
 
     from study.learning.data import from_trajectories
     from study.learning.simulated import record_demonstrations
 
     demos = from_trajectories(record_demonstrations("s1", rounds=4, seed=1))
+    jobs = [(m, seed, args, demos) for seed in range(args.seeds) for m in ("gail", "gailhf")]
     rows = []
-    for seed in range(args.seeds):
-        for method in ("gail", "gailhf"):
-            rows.append(run(method, seed, args, demos))
-            print(json.dumps(rows[-1]), flush=True)
-    by = {m: np.array([r["waits_high"] for r in rows if r["method"] == m]) for m in ("gail", "gailhf")}
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for row in pool.map(_one, jobs):
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    by = {m: np.array([r["measure"] for r in rows if r["method"] == m]) for m in ("gail", "gailhf")}
     score = {m: np.array([r["score"] for r in rows if r["method"] == m]) for m in ("gail", "gailhf")}
     diff = by["gailhf"] - by["gail"]
     test = stats.ttest_rel(by["gailhf"], by["gail"]) if len(diff) > 1 else None
+    settings = {k: v for k, v in vars(args).items() if k not in ("out", "jobs")}
     summary = {
         "simulated": True,
-        "teacher": "bench/feedback_shapes.py:WaitsHigh",
+        "teacher": f"bench/feedback_shapes.py:{TEACHERS[args.teacher]}",
+        "measure": f"bench/feedback_shapes.py:{args.teacher}",
         "demonstrator": "s1",
         "frame_skip": 1,
-        "steps": args.steps,
-        "seeds": args.seeds,
-        "human_weight": args.human_weight,
-        "anchor_until": args.anchor_until,
-        "disc_reward": args.disc_reward,
-        "waits_high": {"gail": by["gail"].tolist(), "gailhf": by["gailhf"].tolist()},
+        **settings,
+        args.teacher: {"gail": by["gail"].tolist(), "gailhf": by["gailhf"].tolist()},
         "mean_diff_pp": float(100 * diff.mean()),
+        "diff_pp": [round(float(100 * d), 1) for d in diff],
         "every_seed_at_least_10pp": bool((diff >= 0.10).all()),
         "t": None if test is None else float(test.statistic),
         "p": None if test is None else float(test.pvalue),

@@ -21,7 +21,7 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 from study.game.pong import observation
-from study.learning import adversarial
+from study.learning import gailhf
 from study.learning.config import BCConfig, PPOConfig, TrainConfig, defaults_for
 from study.learning.data import decision_pairs, from_trajectories
 from study.learning.env import EnvConfig
@@ -93,13 +93,13 @@ def main() -> None:
     env = EnvConfig(opponents=("s1", "s2"), frame_skip=defaults_for("gailhf").frame_skip)  # haru train's
     probe = Probe(observation(decision_pairs(demos, env.frame_skip)[0]))
     # see the policy just before each rollout's anchor steps
-    original = adversarial.AdversarialCallback._on_rollout_start
+    original = gailhf.Anchor.step
 
-    def hooked(self):
-        probe.before_anchor = _probs(self.model.policy, probe.obs)
-        original(self)
+    def hooked(self, policy, done):
+        probe.before_anchor = _probs(policy, probe.obs)
+        return original(self, policy, done)
 
-    adversarial.AdversarialCallback._on_rollout_start = hooked
+    gailhf.Anchor.step = hooked
     cfg = TrainConfig(
         method="gailhf",
         steps=args.steps,

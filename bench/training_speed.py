@@ -249,11 +249,12 @@ PARTS = (
     ),
     (
         "BC anchor steps (before each rollout)",
-        "study.learning.adversarial:AdversarialCallback",
-        "_on_rollout_start",
+        "study.learning.gailhf:Anchor",
+        "step",
     ),
     ("D's update (after each rollout)", "study.learning.discriminator:DiscriminatorTrainer", "update"),
     ("H's fit (after each rollout)", "study.learning.human_reward:HumanReward", "fit"),
+    ("critic warm-up (the first rounds' value fit)", "study.learning.gailhf:GAILHF", "_fit_critic"),
     ("PPO update", "study.learning.lean_ppo:LeanPPO", "train"),
 )
 

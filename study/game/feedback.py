@@ -1,19 +1,22 @@
 """Credit assignment for delayed feedback: which of Haru's states a key press labels.
 
-A person presses +0.1 or -0.1 some 0.3 to 1 s after the behaviour they judge (TAMER,
-Knox and Stone 2009; Deep TAMER, Warnell et al. 2018, credit the states in such a
-window before the press). ``CreditWindow`` is that window in frames at 60 Hz; the
-credited state is Haru's ego state ``CreditWindow.delay`` frames before the frame at
-which the press was registered (the window's middle: the mean of a delay drawn
-uniformly from it), or the round's first state when the round is younger than that.
-One state per press keeps the paper's sample ``[s', r_h]`` (one stored row per press).
+A person presses +0.1 or -0.1 some 0.3 to 1 s after the behaviour they judge. As in
+Deep TAMER (Warnell et al. 2018), a press at frame ``t`` credits every step whose frames
+lie in its delay window ``[t - earliest, t - latest]`` (``CreditWindow``, frames at
+60 Hz), each weighted by the delay density over its frames (``CreditWindow.weights``).
+The density is uniform, as a simulated teacher's delay is and as Deep TAMER assumes for
+a person, and scaled to 1 inside the window: a step wholly inside gets the press's full
+value, a step half inside half of it.
 
-This is the one rule for every source of feedback: ``match.play_match`` applies it to
-the window's keys and to simulated teachers in a live round (the ``FeedbackEvent`` and
-so the stored sample carry the credited state), and
-``study.learning.adversarial.LearnedRewardVecEnv`` applies it to simulated teachers
-during training (the sample added to H's buffer). It lives in the game room because the
-game must not import the learner, and both read it from here.
+This is the one rule for every phase and every source of feedback: before H(s')
+predicts, a press's raw value rewards its credited steps by these weights; H's samples
+are the same steps' ``[s', r_h]`` with the same weights (``study.learning.human_reward``);
+live keys and simulated teachers are credited alike (``study.learning.adversarial``
+during training, ``study.learning.live`` from stored rounds). One row per press is
+stored with a live round: Haru's state at the window's middle (``credited_frame``,
+``StateHistory``), for reading; learners credit the window from the press's frame. It
+lives in the game room because the game must not import the learner, and both read it
+from here.
 """
 
 from __future__ import annotations
@@ -45,6 +48,15 @@ class CreditWindow:
                 f"credit window earliest={self.earliest}, latest={self.latest} frames before the press: "
                 "need earliest >= latest >= 0, e.g. 60 and 18 (1 s and 0.3 s at 60 Hz)"
             )
+
+    def weights(self, press_frame: int, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Each step's credit from a press at ``press_frame``: the share of the step's frames
+        ``[start, end)`` that lie in the window (the uniform delay density, 1 inside)."""
+        starts = np.asarray(starts, np.int64)
+        ends = np.maximum(np.asarray(ends, np.int64), starts + 1)
+        lo, hi = int(press_frame) - self.earliest, int(press_frame) - self.latest + 1
+        inside = np.clip(np.minimum(ends, hi) - np.maximum(starts, lo), 0, None)
+        return (inside / (ends - starts)).astype(np.float32)
 
     @property
     def delay(self) -> int:

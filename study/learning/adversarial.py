@@ -1,47 +1,39 @@
-"""GAIL and GAILHF on stable-baselines3's PPO, added through a VecEnv wrapper and a callback.
+"""The learned rewards of GAIL and GAILHF, set once per PPO rollout.
 
-- ``LearnedRewardVecEnv`` replaces the game reward by the learned one,
-  ``r = r_D(s, a) + r_h`` (``combine_rewards``), and keeps the game reward in
-  ``info["game_reward"]`` (the ``Monitor`` inside each env also still records the
-  game's episode reward, so learning curves are always game scores). It polls the
-  feedback sources on the state each action was chosen on, at every step, and computes
-  the rewards of a whole rollout in one batched call once it is collected
-  (``rollout_rewards``, which ``LeanPPO`` asks for before the advantages).
-- ``AdversarialCallback`` interleaves the discriminator's updates with PPO's rounds:
-  after each rollout, D takes ``steps_per_round`` mini-batch steps on the
-  demonstrations versus that rollout's pairs, and H is refitted on its buffer.
+``LearnedRewardVecEnv`` replaces the game reward by the learned one, ``r = r_D(s, a) + w r_h``
+(``combine_rewards``; ``w`` is ``HumanRewardConfig.weight``, 1 in the paper), and keeps the game
+reward in ``info["game_reward"]`` (the ``Monitor`` inside each env also still records the game's
+episode reward, so learning curves are always game scores). It polls the feedback sources at
+every step, credits each press to the steps of its delay window (``study.game.feedback``), and
+computes the rewards of a whole rollout in one batched call once it is collected
+(``rollout_rewards``, which ``LeanPPO`` asks for before the advantages).
 
-``gail`` is D's reward alone; ``gailhf`` adds the human reward, weighted,
-``r = r_D + w r_h`` (``HumanRewardConfig.weight``, 1 in the paper; raw feedback, then
-H(s') once ``threshold`` samples exist). A simulated evaluator judges the action taken
-in state s at the step's first frame and presses later (``simulated``); the sample kept
-is [s', r_h] with s' the state the credit rule picks (``study.game.feedback``), the same
-rule as for a person's keys in a live round. Before the switch the raw value is the
-reward of the step at which the key is pressed.
+The reward's form and scale:
+- ``r_D`` is GAIL's ``-log(1 - D(s, a))`` (``DiscConfig.reward``; opt-in ``logit``, the centred
+  ``log D - log(1 - D)``).
+- ``r_h`` is the press's raw +0.1/-0.1 times each credited step's credit until H(s') has
+  ``threshold`` labels, then H's prediction at every step (``human_reward``).
+- The sum is scaled as SB3's ``VecNormalize`` scales rewards (``ReturnNormalizer``: divided by the
+  running spread of the discounted return), which divides both parts alike, so the weight ``w`` is
+  the human reward's share against D's. ``reward_diagnostics`` reports both spreads and their ratio.
 
-Diagnostics (``reward_diagnostics``, ``AdversarialCallback.history``): D's accuracy on
-held-out demonstrated pairs versus each rollout's generated pairs before D trains on
-them, D's reward on both, and the human reward's size beside D's.
+The round loop that uses them is ``study.learning.gailhf``.
 """
 
 from __future__ import annotations
 
+import collections
 from collections.abc import Sequence
 
 import numpy as np
-import torch
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.running_mean_std import RunningMeanStd
-from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from study.game.feedback import CreditWindow, StateHistory
-from study.game.pong import STATE_DIM, observation
+from study.game.feedback import CreditWindow
 from study.learning.discriminator import DiscriminatorTrainer
-from study.learning.human_reward import HumanReward, HumanRewardNet
-from study.learning.lean_policy import lean_forward
+from study.learning.human_reward import HumanReward
 
-__all__ = ["combine_rewards", "bc_step", "LearnedRewardVecEnv", "ReturnNormalizer", "AdversarialCallback"]
+__all__ = ["combine_rewards", "bc_step", "LearnedRewardVecEnv", "ReturnNormalizer"]
 
 
 def bc_step(policy, optimizer, obs, actions) -> float:
@@ -99,25 +91,58 @@ class _Steps:
     def __init__(self) -> None:
         self.obs: list[np.ndarray] = []  # the observations the actions were chosen on
         self.actions: list[np.ndarray] = []
-        self.after: list[np.ndarray] = []  # s', the ego states the actions led to
-        self.raw: list[np.ndarray] = []  # raw feedback pressed at each step
+        self.after: list[np.ndarray] = []  # H's inputs of each step (its s', or s and a)
         self.dones: list[np.ndarray] = []
-        self.labels: list[int] = []  # H's samples by the end of each step
+        self.credits: list[tuple[int, int, float]] = []  # (row, env, raw value) of each credited step
 
     def __len__(self) -> int:
         return len(self.obs)
 
 
+class _Recent:
+    """One env's steps that a press can still credit: their frames, H inputs and rollout rows."""
+
+    def __init__(self, window: CreditWindow) -> None:
+        self.window = window
+        self.starts: collections.deque[int] = collections.deque()
+        self.ends: collections.deque[int] = collections.deque()
+        self.inputs: collections.deque[np.ndarray] = collections.deque()
+        self.rows: collections.deque[int] = collections.deque()  # -1: a step of an earlier rollout
+
+    def push(self, start: int, end: int, inputs: np.ndarray, row: int) -> None:
+        while self.ends and self.ends[0] <= start - self.window.earliest:  # out of every later window
+            for q in (self.starts, self.ends, self.inputs, self.rows):
+                q.popleft()
+        for q, v in ((self.starts, start), (self.ends, end), (self.inputs, inputs), (self.rows, row)):
+            q.append(v)
+
+    def new_rollout(self) -> None:
+        self.rows = collections.deque([-1] * len(self.rows))
+
+    def clear(self) -> None:
+        for q in (self.starts, self.ends, self.inputs, self.rows):
+            q.clear()
+
+    def credit(self, press_frame: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The credited steps' H inputs, weights and rollout rows (``CreditWindow.weights`` > 0)."""
+        w = self.window.weights(press_frame, np.asarray(self.starts), np.asarray(self.ends))
+        hit = np.flatnonzero(w > 0)
+        inputs = np.stack([self.inputs[i] for i in hit]) if len(hit) else np.zeros((0, 0), np.float32)
+        return inputs, w[hit], np.asarray(self.rows)[hit]
+
+
 class LearnedRewardVecEnv(VecEnvWrapper):
     """Swaps the game reward for D's reward (+ the human reward); the game's stays in ``info``.
 
-    Each step polls the feedback sources and records what the rewards need; the rewards are
-    computed for a whole rollout in one batched call (``rollout_rewards``), since D and H only
-    change between rollouts. ``LeanPPO`` calls it after collecting and before the advantages
-    (``rollout_rewards=`` of ``train.build_trainer``); the step's own reward is then NaN, so a
-    learner that never asks for the rollout's rewards fails loudly. With ``per_step=True`` it is
-    a plain VecEnv instead, whose every step returns its learned reward at once (and in ``info``:
-    ``disc_reward``, ``human_reward``), by the same computation on that one step.
+    Each step polls the feedback sources and records what the rewards need. A press credits
+    the steps of its delay window (``study.game.feedback.CreditWindow``): each becomes one of
+    H's samples, its H input with the press's value and its credit as the weight, and, before
+    H predicts, the press's raw value times that credit is those steps' human reward (steps of
+    an earlier rollout, already learned from, keep only the samples). The rewards are computed
+    for a whole rollout in one batched call (``rollout_rewards``), since D and H only change
+    between rollouts; ``LeanPPO`` calls it after collecting and before the advantages
+    (``rollout_rewards=`` of ``train.build_trainer``). The step's own reward is NaN, so a
+    learner that never asks for the rollout's rewards fails loudly.
 
     ``normalizer`` (a ``ReturnNormalizer``) scales the rollout's rewards as VecNormalize would.
     """
@@ -130,7 +155,6 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         human: HumanReward | None = None,
         sources: Sequence | None = None,
         credit: CreditWindow | None = None,
-        per_step: bool = True,
         normalizer: ReturnNormalizer | None = None,
     ) -> None:
         super().__init__(venv)
@@ -140,15 +164,12 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         self.sources = list(sources or [])
         if self.sources and len(self.sources) != venv.num_envs:
             raise ValueError(f"give one feedback source per env ({venv.num_envs}), got {len(self.sources)}")
-        if per_step and normalizer is not None:
-            raise ValueError("a per-step LearnedRewardVecEnv is normalised by a VecNormalize on top")
-        self.per_step = per_step
         self.normalizer = normalizer
-        self.histories = [StateHistory(credit) for _ in range(venv.num_envs)]
+        self.recent = [_Recent(credit or CreditWindow()) for _ in range(venv.num_envs)]
         self.last_obs: np.ndarray | None = None
         self.actions: np.ndarray | None = None
         self.labels_given = 0
-        self.totals = np.zeros(5)  # steps, sum r_D, sum r_D^2, sum |r_h|, steps with r_h != 0
+        self.sums = _RewardSums()
         self.steps = _Steps()
         self.last_rollout: dict[str, np.ndarray] = {}  # the last rollout's r_D and r_h, (steps, n_envs)
 
@@ -163,8 +184,10 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         self.venv.step_async(actions)
 
     def start_rollout(self) -> None:
-        """Forget the steps of a rollout that was cut short."""
+        """Forget the steps of a rollout that was cut short; earlier steps keep only H's samples."""
         self.steps = _Steps()
+        for recent in self.recent:
+            recent.new_rollout()
 
     def step_wait(self):
         obs, game_reward, dones, infos = self.venv.step_wait()
@@ -174,47 +197,46 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         steps.actions.append(self.actions)
         steps.dones.append(np.asarray(dones, bool).copy())
         if self.human is not None:
-            steps.after.append(np.stack([info.get("next_state", info["state"]) for info in infos]))
-            steps.raw.append(self._poll(infos, dones))
-            steps.labels.append(len(self.human))
+            after = obs.copy()
+            for i in np.flatnonzero(dones):  # s' of an ended episode: its last observation
+                if infos[i].get("terminal_observation") is not None:
+                    after[i] = infos[i]["terminal_observation"]
+            steps.after.append(self.human.features(self.last_obs, self.actions, after))
+            self._poll(infos, dones, len(steps) - 1)
         for i, info in enumerate(infos):
             info["game_reward"] = float(game_reward[i])
         self.last_obs = obs
-        if not self.per_step:
-            return obs, np.full(len(infos), np.nan, np.float32), dones, infos
-        reward = self.rollout_rewards()[0]
-        for i, info in enumerate(infos):
-            info["disc_reward"] = float(self.last_rollout["disc"][0, i])
-            if self.human is not None:
-                info["human_reward"] = float(self.last_rollout["human"][0, i])
-        return obs, reward, dones, infos
+        return obs, np.full(len(infos), np.nan, np.float32), dones, infos
 
-    def _poll(self, infos, dones) -> np.ndarray:
-        """Each source's press this step (0: none); a press adds H's sample [s', r_h] at the
-        state the credit rule picks."""
-        raw = np.zeros(len(infos), np.float32)
+    def _poll(self, infos, dones, row: int) -> None:
+        """Each source's press this step: its window's steps become H's samples and, in this
+        rollout, the raw credit."""
         for i, source in enumerate(self.sources):
-            info, history = infos[i], self.histories[i]
-            frame = int(info.get("state_frame", len(history)))
-            history.push(frame, info["state"])
-            value = source.poll(frame, info["state"], int(self.actions[i]))
+            info, recent = infos[i], self.recent[i]
+            start = int(info.get("state_frame", 0))
+            recent.push(start, int(info.get("frame", start + 1)), self.steps.after[row][i], row)
+            value = source.poll(start, info["state"], int(self.actions[i]))
             if value:
-                raw[i] = float(value)
-                self.human.add(history.credited(frame)[None], raw[i : i + 1])
-                self.labels_given += 1
+                inputs, weights, rows = recent.credit(start)
+                if len(weights):
+                    self.human.add_label(inputs, float(value), weights)
+                    self.labels_given += 1
+                    mine = rows >= 0  # steps of this rollout
+                    self.steps.credits += [
+                        (int(r), i, float(value) * float(w))
+                        for r, w in zip(rows[mine], weights[mine], strict=True)
+                    ]
             if dones[i]:
-                history.clear()
+                recent.clear()
                 if hasattr(source, "reset"):
                     source.reset()
-        return raw
 
     def rollout_rewards(self) -> np.ndarray:
         """The learned rewards of the steps recorded since ``start_rollout``, ``(steps, n_envs)``
         float32, normalised when a ``normalizer`` is set; the record is then cleared.
 
         D's reward for all steps in one forward, H's too, with the parameters they had while
-        the steps were taken; before H predicts, a step's raw feedback (and, with
-        ``match_radius``, the labels given by the end of that step)."""
+        the steps were taken; before H predicts, the presses' raw credit."""
         steps, self.steps = self.steps, _Steps()
         n, width = len(steps), self.venv.num_envs
         if n == 0:
@@ -222,10 +244,11 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         disc = self.discriminator.reward(np.concatenate(steps.obs), np.concatenate(steps.actions))
         human = None
         if self.human is not None:
-            human = self._human_reward(np.concatenate(steps.after), np.concatenate(steps.raw), steps.labels)
-            self.totals[3] += float(np.abs(human).sum())
-            self.totals[4] += float((human != 0).sum())
-        self.totals[:3] += (len(disc), float(disc.sum()), float((disc.astype(np.float64) ** 2).sum()))
+            raw = np.zeros((n, width), np.float32)
+            for r, i, v in steps.credits:
+                raw[r, i] += v
+            human = self.human.reward(np.concatenate(steps.after), raw.reshape(-1))
+        self.sums.add(disc, human)
         reward = combine_rewards(disc, human, self.weight).reshape(n, width)
         self.last_rollout = {"disc": disc.reshape(n, width)}
         if human is not None:
@@ -234,134 +257,54 @@ class LearnedRewardVecEnv(VecEnvWrapper):
             reward = self.normalizer(reward, np.stack(steps.dones))
         return reward
 
-    def _human_reward(self, after: np.ndarray, raw: np.ndarray, labels: list[int]) -> np.ndarray:
-        """``human.reward(after, raw)`` for the rollout's steps (``labels``: H's samples by the end
-        of each). Once H predicts, its own forward made lean: each state's features by the
-        one-state ``observation`` (bit for bit the batch's row) and H's layers as functions
-        (``lean_policy.lean_forward``). Before, with ``match_radius``, each step matches only
-        the labels given by then, as when it was taken."""
-        human = self.human
-        if human.predicting and type(human.net) is HumanRewardNet:
-            obs = np.stack([observation(s) for s in np.asarray(after, np.float32).reshape(-1, STATE_DIM)])
-            with torch.no_grad():
-                h = lean_forward(human.net.net, torch.from_numpy(obs)).squeeze(-1)
-            return h.numpy().astype(np.float32)
-        if human.predicting or human.config.match_radius is None:
-            return human.reward(after, raw)
-        width = len(raw) // len(labels)
-        out = np.empty(len(raw), np.float32)
-        edges = [0, *np.flatnonzero(np.diff(labels)) + 1, len(labels)]
-        for a, b in zip(edges[:-1], edges[1:], strict=True):  # steps with the same labels, together
-            rows = slice(a * width, b * width)
-            out[rows] = human.reward(after[rows], raw[rows], labels=labels[a])
-        return out
-
     def reward_diagnostics(self) -> dict:
         """D's and the human reward's size over all steps so far, and the human reward's weight."""
-        n, s, s2, h_abs, h_n = self.totals
-        if n == 0:
-            return {}
-        mean = s / n
-        sd = float(np.sqrt(max(s2 / n - mean**2, 0.0)))
-        out = {"steps": int(n), "disc_reward_mean": float(mean), "disc_reward_sd": sd}
         scale = None
         if self.normalizer is not None:  # what PPO sees: both parts divided by the return's running sd
             scale = float(1.0 / np.sqrt(self.normalizer.ret_rms.var + self.normalizer.epsilon))
-            out.update(normalizer_scale=scale, disc_reward_sd_normalized=sd * scale)
-        if self.human is not None:
+        return self.sums.report(self.weight if self.human is not None else None, scale)
+
+
+class _RewardSums:
+    """Running sums of D's and the human reward over the steps, for ``reward_diagnostics``."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.d = np.zeros(2)  # sum r_D, sum r_D^2
+        self.h = np.zeros(3)  # sum r_h, sum r_h^2, steps with r_h != 0
+
+    def add(self, disc: np.ndarray, human: np.ndarray | None) -> None:
+        d = disc.astype(np.float64)
+        self.n += len(d)
+        self.d += (d.sum(), (d**2).sum())
+        if human is not None:
+            h = human.astype(np.float64)
+            self.h += (h.sum(), (h**2).sum(), float((h != 0).sum()))
+
+    @staticmethod
+    def _sd(total: float, squares: float, n: int) -> float:
+        mean = total / n
+        return float(np.sqrt(max(squares / n - mean**2, 0.0)))
+
+    def report(self, weight: float | None, scale: float | None) -> dict:
+        """Means and spreads per step; ``weight``: the human reward's (None: no human reward);
+        ``scale``: the normaliser's factor on both (None: none)."""
+        if self.n == 0:
+            return {}
+        d_sd = self._sd(*self.d, self.n)
+        out = {"steps": self.n, "disc_reward_mean": float(self.d[0] / self.n), "disc_reward_sd": d_sd}
+        if scale is not None:
+            out.update(normalizer_scale=scale, disc_reward_sd_normalized=d_sd * scale)
+        if weight is not None:
+            h_sd = self._sd(*self.h[:2], self.n)
             out.update(
-                human_weight=float(self.weight),
-                human_reward_abs_mean=float(h_abs / n),
-                human_reward_share=float(h_n / n),
-                # the same before and after the scaling, which divides both parts alike
-                weighted_human_abs_to_disc_sd=float(self.weight * h_abs / n / sd) if sd > 0 else None,
+                human_weight=float(weight),
+                human_reward_mean=float(self.h[0] / self.n),
+                human_reward_sd=h_sd,
+                human_reward_share=float(self.h[2] / self.n),  # steps with a human reward
+                # the ratio PPO sees: the same before and after the scaling, which divides both alike
+                weighted_human_sd_to_disc_sd=float(weight * h_sd / d_sd) if d_sd > 0 else None,
             )
             if scale is not None:
-                out["weighted_human_abs_mean_normalized"] = float(self.weight * h_abs / n * scale)
+                out["weighted_human_reward_sd_normalized"] = float(weight * h_sd * scale)
         return out
-
-
-class AdversarialCallback(BaseCallback):
-    """After each PPO rollout: update D on demonstrations vs the rollout, refit H.
-
-    With ``anchor`` (demonstrated observations and actions) and ``anchor_steps`` > 0,
-    the policy also takes up to that many behaviour-cloning mini-batch steps before
-    each rollout, which keeps PPO's early, noisy updates (its critic starts
-    untrained) from erasing the warm start; the count fades to 0 at ``anchor_until``
-    (a fraction of ``total_steps``), after which the learned reward alone drives PPO.
-    """
-
-    def __init__(
-        self,
-        reward_env: LearnedRewardVecEnv,
-        *,
-        anchor: tuple[np.ndarray, np.ndarray] | None = None,
-        anchor_steps: int = 0,
-        anchor_lr: float = 3e-4,
-        anchor_until: float = 1.0,
-        total_steps: int = 0,
-        batch_size: int = 256,
-        seed: int = 0,
-        verbose: int = 0,
-    ) -> None:
-        super().__init__(verbose)
-        self.reward_env = reward_env
-        self.anchor = anchor
-        self.anchor_steps = anchor_steps
-        self.anchor_lr = anchor_lr
-        self.anchor_until = anchor_until
-        self.total_steps = total_steps
-        self.batch_size = batch_size
-        self.rng = np.random.default_rng(seed)
-        self.opt = None
-        self.history: list[dict] = []  # per rollout: the critic's explained variance before the update,
-        # and D on held-out pairs (``DiscriminatorTrainer.heldout``) when demonstrations are held out
-
-    def anchor_steps_now(self) -> int:
-        """BC steps for the coming rollout: ``anchor_steps`` fading linearly to 0 at ``anchor_until``."""
-        if self.anchor is None or self.anchor_steps <= 0:
-            return 0
-        if self.total_steps <= 0:
-            return self.anchor_steps
-        left = 1.0 - self.num_timesteps / (self.anchor_until * self.total_steps)
-        return max(0, round(self.anchor_steps * left))
-
-    def _on_rollout_start(self) -> None:
-        steps = self.anchor_steps_now()
-        if steps <= 0:
-            return
-        policy = self.model.policy
-        if self.opt is None:
-            self.opt = torch.optim.Adam(policy.parameters(), lr=self.anchor_lr, foreach=True)  # same steps
-        obs = torch.as_tensor(self.anchor[0], dtype=torch.float32)
-        act = torch.as_tensor(self.anchor[1], dtype=torch.long)
-        policy.set_training_mode(True)
-        for _ in range(steps):
-            idx = torch.as_tensor(self.rng.integers(0, len(obs), self.batch_size))
-            loss = bc_step(policy, self.opt, obs[idx], act[idx])
-        policy.set_training_mode(False)
-        self.logger.record("train/anchor_nll", loss)
-
-    def _on_step(self) -> bool:
-        return True
-
-    def _on_rollout_end(self) -> None:
-        buf = self.model.rollout_buffer
-        obs = buf.observations.reshape(-1, buf.observations.shape[-1])
-        actions = buf.actions.reshape(-1)
-        held = self.reward_env.discriminator.heldout(obs, actions)  # before D sees this rollout
-        # the critic's fit before PPO's update on this rollout (what SB3's train/explained_variance reports)
-        ev = float(explained_variance(buf.values.flatten(), buf.returns.flatten()))
-        self.history.append({"step": int(self.num_timesteps), "explained_variance": ev, **held})
-        if held:
-            self.logger.record("train/disc_heldout_acc", held["accuracy"])
-            self.logger.record("train/disc_reward_sd", held["reward_sd"])
-        stats = self.reward_env.discriminator.update(obs, actions)
-        self.logger.record("train/disc_loss", stats["disc_loss"])
-        self.logger.record("train/disc_acc", stats["disc_acc"])
-        human = self.reward_env.human
-        if human is not None:
-            if len(human) >= human.config.threshold:  # a longer first fit at the switch to H(s')
-                steps = None if human.predicting else 4 * human.config.steps_per_fit
-                self.logger.record("train/human_loss", human.fit(steps))
-            self.logger.record("train/human_samples", len(human))

@@ -120,6 +120,7 @@ class TrainConfig:
     # PPO run's time at 1,000 steps/s)
     eval_rounds: int = 2
     init: str | None = None  # a model made by 'haru train' whose policy weights training starts from
+    critic_warmup: int = 2  # gail/gailhf: first rounds whose PPO update fits the value head alone
 
     def eval_interval(self) -> int:
         """Steps between periodic evaluations (0: none); see ``eval_every``."""

@@ -20,11 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
+from study.game.feedback import CreditWindow
 from study.game.match import Trajectory
 from study.game.pong import STATE_DIM, Action, observation
 from study.game.serve import SERVE_LIMIT_FRAMES, ServeTiming
 
 __all__ = [
+    "LabelSamples",
+    "feedback_samples",
     "Demonstrations",
     "Feedback",
     "decision_pairs",
@@ -172,6 +175,46 @@ def feedback_from_trajectories(trajectories: Iterable[Trajectory]) -> Feedback:
         np.asarray([e.value for e in events], np.float32),
         simulated=any(e.simulated for e in events),
     )
+
+
+@dataclass(frozen=True, slots=True)
+class LabelSamples:
+    """H's samples of one press judged on a recorded round (``feedback_samples``)."""
+
+    inputs: np.ndarray  # (k, width): H's input at each credited frame
+    value: float
+    weights: np.ndarray  # (k,): each frame's credit (``CreditWindow.weights``)
+
+
+def feedback_samples(
+    states: np.ndarray,
+    actions: np.ndarray,
+    presses: Iterable[tuple[int, float]],
+    window: CreditWindow,
+    human_inputs,
+) -> list[LabelSamples]:
+    """H's samples of presses on one recorded round, by the rule training uses: each press
+    ``(frame, value)`` credits the frames of its delay window (every frame a step); a frame's
+    H input is ``human_inputs(obs, actions, next_obs)`` (``HumanReward.features``) with ``obs``
+    the observation Haru acted on at that frame and ``next_obs`` that of the frame after, each
+    with the paddle's motion over the frames before it. Presses whose window holds no recorded
+    frame are left out."""
+    s = np.asarray(states, np.float32).reshape(-1, STATE_DIM)
+    if not len(s):
+        return []
+    prev = np.concatenate([s[:1], s[:-1]])
+    obs = observation(s, prev, np.concatenate([prev[:1], prev[:-1]]))
+    nxt = np.concatenate([s[1:], s[-1:]])  # the last frame's s' is itself (the round ended there)
+    next_obs = observation(nxt, s, prev)
+    inputs = human_inputs(obs, np.asarray(actions, np.int64), next_obs)
+    frames = np.arange(len(s))
+    out = []
+    for frame, value in presses:
+        w = window.weights(int(frame), frames, frames + 1)
+        hit = np.flatnonzero(w > 0)
+        if len(hit):
+            out.append(LabelSamples(inputs[hit], float(value), w[hit]))
+    return out
 
 
 def save_npz(path: str | Path, demos: Demonstrations, feedback: Feedback | None = None) -> None:

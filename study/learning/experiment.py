@@ -489,15 +489,24 @@ def _measure_test(per_player: list[dict]) -> dict:
 
 
 def _brief(diagnostics: dict) -> dict:
-    """The few numbers per run a summary needs: D's and H's held-out accuracy, the reward sizes."""
+    """The few numbers per run a summary needs: D's and H's held-out accuracy (H's against the
+    majority share and its rank correlation: an H that learned only the commoner label shows as
+    ``human_beats_majority: false``), the reward spreads, the critic's fit."""
     disc = diagnostics.get("discriminator", {}).get("last_quarter", {})
     human = diagnostics.get("human_reward", {})
+    held = human.get("heldout", {})
     rewards = diagnostics.get("rewards", {})
     return {
         "disc_heldout_accuracy": disc.get("accuracy"),
         "disc_reward_sd": disc.get("reward_sd"),
-        "human_heldout_accuracy": human.get("heldout", {}).get("accuracy"),
+        "human_heldout_accuracy": held.get("accuracy"),
+        "human_majority": held.get("majority"),
+        "human_beats_majority": held.get("beats_majority"),
+        "human_rank_correlation": held.get("rank_correlation"),
         "human_labels": human.get("labels"),
         "human_predicting": human.get("predicting"),
-        "weighted_human_abs_to_disc_sd": rewards.get("weighted_human_abs_to_disc_sd"),
+        "disc_reward_sd_normalized": rewards.get("disc_reward_sd_normalized"),
+        "weighted_human_reward_sd_normalized": rewards.get("weighted_human_reward_sd_normalized"),
+        "weighted_human_sd_to_disc_sd": rewards.get("weighted_human_sd_to_disc_sd"),
+        "explained_variance_last_quarter": diagnostics.get("critic", {}).get("explained_variance_last_quarter"),
     }

@@ -1,61 +1,74 @@
-"""The human reward: a buffer of feedback samples [s', r_h] and the network H(s') fitted to it.
+"""The human reward: a buffer of weighted feedback samples [s', r_h] and the network H(s') fitted to it.
 
-H is fitted by mean-squared error on random mini-batches (the paper's eq. 1),
-``L = 1/n sum (r_h - H(s'))^2``, where ``s'`` is Haru's ego state at the labelled frame
-(``pong.observation`` features). While the buffer holds fewer than ``threshold``
-samples (200 in the paper) the raw feedback given at a step is the human reward of
-that step; from then on H's prediction is, at every step. ``weight`` scales the human
-reward against D's (``r = r_D + weight * r_h``; 1 in the paper, where r_h is simply added).
+A press credits the steps of its delay window (``study.game.feedback.CreditWindow``), so one
+label is several samples: each credited step's H input with the press's value and the step's
+credit as its weight. H is fitted by weighted mean-squared error on random mini-batches of
+samples (the paper's eq. 1 with Deep TAMER's weights), ``L = sum w (r_h - H(x))^2 / sum w``.
 
-Live teaching's labels judge states of the rounds in the window, not the training envs'
-steps, so before the switch they are applied as raw feedback to the steps they judged by
-``match_radius``: a step whose features lie within that distance of a labelled s' gets
-that label's value (the nearest one's), every other step 0.
+H's input ``x`` (``HumanRewardConfig.inputs``):
+- ``"next_state"`` (the paper's H(s')): the policy's full observation of the state the step
+  led to, with the own paddle's motion over the frames before (``pong.observation(s', s, ..)``,
+  what the env returns after the step), so a judgement of moving can be represented;
+- ``"state_action"`` (opt-in, a departure from the paper, as Deep TAMER's H(s, a)): the
+  observation the action was chosen on and the action, one-hot.
 
-``heldout`` measures H on labels it was not fitted on: contiguous folds of the buffer
-(labels close in time are alike), a fresh H fitted on the rest with the same schedule.
+While fewer than ``threshold`` labels (200 in the paper; labels, not samples) have been fitted
+on, the raw feedback is the human reward of the steps it credits; from then on H's prediction
+is, at every step. ``weight`` scales the human reward against D's (``r = r_D + weight * r_h``;
+1 in the paper, where r_h is simply added).
+
+``heldout`` measures H on labels it was not fitted on: contiguous folds of labels (labels close
+in time are alike), a fresh H fitted on the rest with the same schedule.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import scipy.stats
 import torch
 from torch import nn
 
-from study.game.pong import OBS_DIM, STATE_DIM, observation
+from study.game.pong import ACTIONS, OBS_DIM, observation
 from study.learning.lean_policy import lean_forward
 
-__all__ = ["HumanRewardConfig", "HumanRewardNet", "HumanReward"]
+__all__ = ["HumanRewardConfig", "HumanRewardNet", "HumanReward", "H_INPUTS"]
+
+H_INPUTS = ("next_state", "state_action")
 
 
 @dataclass(frozen=True, slots=True)
 class HumanRewardConfig:
-    """Size, schedule and switch point of the human reward."""
+    """Size, input, schedule and switch point of the human reward."""
 
-    threshold: int = 200  # samples needed before H's prediction replaces raw feedback
+    threshold: int = 200  # labels fitted on before H's prediction replaces raw feedback
     hidden: int = 32
     lr: float = 1e-3
     batch_size: int = 64
     steps_per_fit: int = 50  # mini-batch updates each time H is fitted
     weight: float = 1.0  # the human reward's weight relative to D's reward (r = r_D + weight * r_h)
-    match_radius: float | None = None  # before the switch: a step this close to a labelled s' gets its value
+    inputs: Literal["next_state", "state_action"] = "next_state"  # H(s'), or opt-in H(s, a)
     seed: int = 0
 
     def __post_init__(self) -> None:
         if self.threshold < 1:
-            raise ValueError(f"threshold={self.threshold} must be at least 1 sample")
+            raise ValueError(f"threshold={self.threshold} must be at least 1 label")
         if not self.weight >= 0:
             raise ValueError(f"human reward weight={self.weight} must be >= 0 (1: the paper's plain sum)")
-        if self.match_radius is not None and not self.match_radius > 0:
-            raise ValueError(f"match_radius={self.match_radius} must be a positive feature distance")
+        if self.inputs not in H_INPUTS:
+            raise ValueError(f"H inputs {self.inputs!r} unknown; use {' or '.join(H_INPUTS)}")
+
+    @property
+    def width(self) -> int:
+        """H's input width."""
+        return OBS_DIM + (len(ACTIONS) if self.inputs == "state_action" else 0)
 
 
 class HumanRewardNet(nn.Module):
-    """H(s'): predicted human reward of an observation (``inputs`` features wide)."""
+    """H(x): the predicted human reward of an input row (``inputs`` features wide)."""
 
     def __init__(self, hidden: int = 32, inputs: int = OBS_DIM) -> None:
         super().__init__()
@@ -63,59 +76,90 @@ class HumanRewardNet(nn.Module):
             nn.Linear(inputs, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, 1)
         )
 
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net(obs).squeeze(-1)
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x).squeeze(-1)
 
 
 class HumanReward:
-    """Feedback buffer plus H, with the raw-then-predicted switch."""
+    """Weighted feedback samples plus H, with the raw-then-predicted switch (module docstring)."""
 
     def __init__(self, config: HumanRewardConfig | None = None) -> None:
         self.config = config or HumanRewardConfig()
-        torch.manual_seed(self.config.seed)
         self.rng = np.random.default_rng(self.config.seed)
-        self.net = HumanRewardNet(self.config.hidden)
+        outer = torch.get_rng_state()  # H's own seed: the caller's torch stream does not move
+        torch.manual_seed(self.config.seed)
+        self.net = HumanRewardNet(self.config.hidden, self.config.width)
+        torch.set_rng_state(outer)
         # foreach: one kernel per step for all parameters, the same numbers as the per-tensor loop
         self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr, foreach=True)
-        self.states = np.zeros((0, STATE_DIM), np.float32)
+        width = self.config.width
+        self.inputs = np.zeros((0, width), np.float32)  # one row per sample
         self.values = np.zeros(0, np.float32)
+        self.weights = np.zeros(0, np.float32)
+        self.label_of = np.zeros(0, np.int64)  # each sample's label, 0..labels-1
+        self.labels = 0
         self.fits = 0
         self.fit_steps = 0  # mini-batch updates taken in all
-        self.fitted_at = 0  # buffer size at the last fit
-        self._label_obs: np.ndarray | None = None  # the labelled states' features (``matched``)
+        self.fitted_at = 0  # labels at the last fit
 
     def __len__(self) -> int:
-        return len(self.values)
+        """The labels (presses) in the buffer."""
+        return self.labels
 
     @property
     def predicting(self) -> bool:
-        """True once the buffer has reached the threshold and H has been fitted on it."""
+        """True once H has been fitted on at least ``threshold`` labels."""
         return self.fitted_at >= self.config.threshold
 
-    def add(self, states: np.ndarray, values: np.ndarray) -> None:
-        """Append feedback samples (ego states and their +0.1/-0.1 values)."""
-        s = np.asarray(states, np.float32).reshape(-1, STATE_DIM)
+    def features(self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+        """H's input rows for steps: ``next_obs`` (H(s')), or ``obs`` and the one-hot action (H(s, a))."""
+        if self.config.inputs == "next_state":
+            return np.asarray(next_obs, np.float32).reshape(-1, OBS_DIM)
+        hot = np.eye(len(ACTIONS), dtype=np.float32)[np.asarray(actions, np.int64).reshape(-1)]
+        return np.concatenate([np.asarray(obs, np.float32).reshape(-1, OBS_DIM), hot], axis=1)
+
+    def add_label(self, inputs: np.ndarray, value: float, weights: np.ndarray) -> None:
+        """One press: its credited steps' H inputs, its value, their credits (``CreditWindow.weights``)."""
+        x = np.asarray(inputs, np.float32).reshape(-1, self.config.width)
+        w = np.asarray(weights, np.float32).reshape(-1)
+        if len(x) != len(w) or not len(x):
+            raise ValueError(f"a label needs one weight per credited step: {len(x)} inputs, {len(w)} weights")
+        self._extend(x, np.full(len(x), value, np.float32), w, np.zeros(len(x), np.int64))
+
+    def add(self, inputs: np.ndarray, values: np.ndarray) -> None:
+        """Labels of one sample each at weight 1 (labels stored without their window)."""
+        x = np.asarray(inputs, np.float32).reshape(-1, self.config.width)
         v = np.asarray(values, np.float32).reshape(-1)
-        if len(s) != len(v):
-            raise ValueError(f"{len(s)} feedback states but {len(v)} values")
-        self.states = np.concatenate([self.states, s])
+        if len(x) != len(v):
+            raise ValueError(f"{len(x)} feedback inputs but {len(v)} values")
+        self._extend(x, v, np.ones(len(v), np.float32), np.arange(len(v)))
+
+    def add_states(self, states: np.ndarray, values: np.ndarray) -> None:
+        """Labels given as one ego state each (no motion known: ``observation(state)``), weight 1."""
+        if self.config.inputs != "next_state":
+            raise ValueError("labels stored as states have no action: H(s, a) needs them from their rounds")
+        self.add(observation(np.asarray(states, np.float32)), values)
+
+    def _extend(self, x: np.ndarray, v: np.ndarray, w: np.ndarray, label: np.ndarray) -> None:
+        self.inputs = np.concatenate([self.inputs, x])
         self.values = np.concatenate([self.values, v])
-        self._label_obs = None
+        self.weights = np.concatenate([self.weights, w])
+        self.label_of = np.concatenate([self.label_of, self.labels + label])
+        self.labels += int(label.max()) + 1 if len(label) else 0
 
     def fit(self, steps: int | None = None) -> float:
-        """Mini-batch MSE updates of H on the buffer (eq. 1); the mean loss (nan if empty)."""
-        if len(self) == 0:
+        """Weighted mini-batch MSE updates of H on the buffer (eq. 1); the mean loss (nan if empty)."""
+        if len(self.values) == 0:
             return float("nan")
-        if self._label_obs is None:
-            self._label_obs = observation(self.states)
-        obs = torch.as_tensor(self._label_obs)
-        vals = torch.as_tensor(self.values)
+        x, v, w = (torch.as_tensor(a) for a in (self.inputs, self.values, self.weights))
         net = self.net.net if type(self.net) is HumanRewardNet else None  # its layers, called as functions
         losses = []
+        rows = len(self.values)
         for _ in range(self.config.steps_per_fit if steps is None else steps):
-            idx = torch.as_tensor(self.rng.integers(0, len(self), min(self.config.batch_size, len(self))))
-            pred = self.net(obs[idx]) if net is None else lean_forward(net, obs[idx]).squeeze(-1)
-            loss = ((vals[idx] - pred) ** 2).mean()
+            idx = torch.as_tensor(self.rng.integers(0, rows, min(self.config.batch_size, rows)))
+            pred = self.net(x[idx]) if net is None else lean_forward(net, x[idx]).squeeze(-1)
+            wi = w[idx]
+            loss = (wi * (v[idx] - pred) ** 2).sum() / wi.sum().clamp_min(1e-8)
             self.opt.zero_grad()
             loss.backward()
             self.opt.step()
@@ -123,83 +167,81 @@ class HumanReward:
         losses = [float(x) for x in losses]  # one conversion at the end, not a sync per step
         self.fits += 1
         self.fit_steps += len(losses)
-        self.fitted_at = len(self)
+        self.fitted_at = self.labels
         return float(np.mean(losses))
 
     @torch.no_grad()
-    def predict(self, states: np.ndarray) -> np.ndarray:
-        """H(s') for ego states."""
-        obs = torch.as_tensor(observation(np.asarray(states, np.float32).reshape(-1, STATE_DIM)))
-        return self.net(obs).numpy().astype(np.float32)
+    def predict(self, inputs: np.ndarray) -> np.ndarray:
+        """H(x) for input rows (``features``)."""
+        x = torch.as_tensor(np.asarray(inputs, np.float32).reshape(-1, self.config.width))
+        if type(self.net) is HumanRewardNet:
+            return lean_forward(self.net.net, x).squeeze(-1).numpy().astype(np.float32)
+        return self.net(x).numpy().astype(np.float32)
+
+    def reward(self, inputs: np.ndarray, raw: np.ndarray) -> np.ndarray:
+        """The human reward per step: the raw credited feedback before the switch, H(x) after."""
+        return self.predict(inputs) if self.predicting else np.asarray(raw, np.float32).reshape(-1)
+
+    def label_predictions(self, inputs: np.ndarray | None = None) -> np.ndarray:
+        """Each label's prediction: H's weighted mean over the label's samples."""
+        pred = self.predict(self.inputs if inputs is None else inputs)
+        num = np.bincount(self.label_of, self.weights * pred, minlength=self.labels)
+        den = np.bincount(self.label_of, self.weights, minlength=self.labels)
+        return (num / np.maximum(den, 1e-12)).astype(np.float32)
+
+    def label_values(self) -> np.ndarray:
+        """Each label's value (+0.1 or -0.1)."""
+        out = np.zeros(self.labels, np.float32)
+        out[self.label_of] = self.values
+        return out
 
     def heldout(self, *, folds: int = 5, max_steps: int = 1000) -> dict:
         """H's accuracy on held-out labels by ``folds``-fold cross-validation ({} under 2 labels a fold).
 
-        Each fold is a contiguous block of the buffer; a fresh H (this config, seed + fold) is
-        fitted on the rest for as many mini-batch steps as this H took (at least one fit's,
-        at most ``max_steps``). ``accuracy``: the share of held-out labels whose sign H
-        predicts; ``majority``: the share of the commoner label (what a constant guess gets);
-        ``beats_majority``: accuracy above it; ``rank_correlation``: Spearman's between the
-        held-out predictions and the labels (None when either is constant).
+        Each fold is a contiguous block of labels; a fresh H (this config, seed + fold) is fitted on
+        the rest for as many mini-batch steps as this H took (at least one fit's, at most
+        ``max_steps``). ``accuracy``: the share of held-out labels whose sign H predicts (a label's
+        prediction is the weighted mean over its samples); ``majority``: the share of the commoner
+        label (what a constant guess gets); ``beats_majority``: accuracy above it;
+        ``rank_correlation``: Spearman's between the held-out predictions and the labels (None
+        when either is constant).
         """
-        n = len(self)
+        n = self.labels
         if n < 2 * folds:
             return {}
         steps = int(min(max(self.fit_steps, self.config.steps_per_fit), max_steps))
         bounds = np.linspace(0, n, folds + 1).astype(int)
-        right, sq = 0, 0.0
+        values = self.label_values()
         predictions = np.zeros(n, np.float32)
-        torch_state = torch.get_rng_state()  # a fold's seeding must not move the caller's torch stream
         for k in range(folds):
-            test = np.zeros(n, bool)
-            test[bounds[k] : bounds[k + 1]] = True
+            test = (self.label_of >= bounds[k]) & (self.label_of < bounds[k + 1])
             fold = HumanReward(dataclasses.replace(self.config, seed=self.config.seed + 1 + k))
-            fold.add(self.states[~test], self.values[~test])
+            train_labels = self.label_of[~test]
+            fold._extend(
+                self.inputs[~test],
+                self.values[~test],
+                self.weights[~test],
+                np.unique(train_labels, return_inverse=True)[1],
+            )
             fold.fit(steps)
-            pred = predictions[test] = fold.predict(self.states[test])
-            right += int((np.sign(pred) == np.sign(self.values[test])).sum())
-            sq += float(((pred - self.values[test]) ** 2).sum())
-        torch.set_rng_state(torch_state)
-        positive = float((self.values > 0).mean())
+            pred = fold.predict(self.inputs[test])
+            ids = self.label_of[test] - bounds[k]
+            num = np.bincount(ids, self.weights[test] * pred, minlength=bounds[k + 1] - bounds[k])
+            den = np.bincount(ids, self.weights[test], minlength=bounds[k + 1] - bounds[k])
+            predictions[bounds[k] : bounds[k + 1]] = num / np.maximum(den, 1e-12)
+        right = int((np.sign(predictions) == np.sign(values)).sum())
+        positive = float((values > 0).mean())
         majority = max(positive, 1.0 - positive)
-        constant = np.ptp(predictions) == 0 or np.ptp(self.values) == 0
-        rank = None if constant else float(scipy.stats.spearmanr(predictions, self.values).statistic)
+        constant = np.ptp(predictions) == 0 or np.ptp(values) == 0
+        rank = None if constant else float(scipy.stats.spearmanr(predictions, values).statistic)
         return {
             "labels": n,
+            "samples": len(self.values),
             "folds": folds,
             "fit_steps": steps,
             "accuracy": right / n,
-            "mse": sq / n,
+            "mse": float(((predictions - values) ** 2).mean()),
             "majority": majority,
             "beats_majority": right / n > majority,  # False: H learned no more than the commoner label
             "rank_correlation": rank,  # Spearman's, held-out predictions vs labels (None: one is constant)
         }
-
-    def matched(self, states: np.ndarray, labels: int | None = None) -> np.ndarray:
-        """The value of the nearest labelled s' within ``match_radius`` of each state's features,
-        else 0; among the first ``labels`` samples only, when given."""
-        out = np.zeros(len(np.asarray(states).reshape(-1, STATE_DIM)), np.float32)
-        n = len(self) if labels is None else min(labels, len(self))
-        if self.config.match_radius is None or n == 0:
-            return out
-        if self._label_obs is None:
-            self._label_obs = observation(self.states)
-        obs = observation(np.asarray(states, np.float32).reshape(-1, STATE_DIM))
-        dist = np.linalg.norm(obs[:, None, :] - self._label_obs[None, :n, :], axis=-1)
-        nearest = dist.argmin(axis=1)
-        close = dist[np.arange(len(obs)), nearest] <= self.config.match_radius
-        out[close] = self.values[nearest[close]]
-        return out
-
-    def reward(self, states: np.ndarray, raw: np.ndarray, labels: int | None = None) -> np.ndarray:
-        """The human reward per step: the raw feedback (0 where none) before the switch, H(s') after.
-
-        With ``match_radius``, a step with no feedback of its own takes a matching label's
-        (``matched``, among the first ``labels`` samples when given).
-        """
-        raw = np.asarray(raw, np.float32).reshape(-1)
-        if self.predicting:
-            return self.predict(states)
-        if self.config.match_radius is not None:
-            return np.where(raw != 0, raw, self.matched(states, labels)).astype(np.float32)
-        return raw

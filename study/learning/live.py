@@ -9,8 +9,11 @@ rounds and labels stored since, and go on. Training keeps pace with the data: ea
 finished teach round grants ``round_steps`` steps and each label ``label_steps``
 (``budget``); with the grant spent it waits for more data, so what comes late is learned
 from as much as what came early. Labels come in at once, from rounds still being played
-too: before ``threshold`` (200) they are raw feedback on the training steps that match the
-states they judged (``HumanRewardConfig.match_radius``), from then on H(s') predicts them,
+too. Each press is credited by the one rule (``study.game.feedback``): the frames of its delay
+window in the stored round, each an H sample [s', r_h] weighted by its credit
+(``data.feedback_samples``). Those frames are the watched round's, not the training envs'
+steps, so no raw value reaches a training step: the labels wait in H's buffer until there are
+``threshold`` (200) of them, and from then on H(s') predicts the human reward of every step,
 as the paper has it. It stops when asked (the session's first test round), at the cap
 ``steps`` if one is set, or when the session's process is gone; a stop first takes in the
 data stored since the last version, fits H(s') once the threshold is reached, and saves
@@ -31,9 +34,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["LearnerSpec", "run_learner", "export_taught", "budget", "MATCH_RADIUS"]
+__all__ = ["LearnerSpec", "run_learner", "export_taught", "budget"]
 
-MATCH_RADIUS = 0.5  # feature distance (paddle heights, 4-pixel moves) within which a label judges a step
 WARM_START_EPOCHS = 20  # behaviour cloning of the first round: version 1 within seconds (offline: 60)
 
 
@@ -75,7 +77,7 @@ class LearnerSpec:
             n_envs=self.n_envs,
             subproc=False,  # one process: the game loop keeps the other core
             env=EnvConfig(opponents=self.opponents, frame_skip=self.frame_skip, points=self.points),
-            human=HumanRewardConfig(threshold=self.threshold, match_radius=MATCH_RADIUS),
+            human=HumanRewardConfig(threshold=self.threshold),
             ppo=IMITATION_PPO,
             bc=BCConfig(epochs=WARM_START_EPOCHS),
             eval_every=0,
@@ -119,14 +121,14 @@ def _stop_callback(should_stop):
 
 
 def _data(spec: LearnerSpec):
-    """(demonstrations of the finished teach rounds or None, their round ids, label states, values,
-    the ids of the rounds the labels came from).
+    """(demonstrations of the finished teach rounds or None, their round ids, the presses
+    ``(round id, press frame, value)`` in order, the ids of the rounds the labels came from).
 
     Labels are read from every round of the label conditions, those still being played too.
     """
     from study.learning.data import Demonstrations
     from study.store.db import open_db
-    from study.store.read import demonstrations, feedback, rounds
+    from study.store.read import demonstrations, feedback_events, rounds
 
     conn = open_db(spec.db, create=False)
     try:
@@ -137,7 +139,11 @@ def _data(spec: LearnerSpec):
         ids = [int(i) for i in done["round_id"]]
         parts = [demonstrations(conn, round_ids=[i]) for i in ids]
         judged = table[table["condition"].isin(list(spec.label_conditions))]
-        states, values = feedback(conn, round_ids=[int(i) for i in judged["round_id"]])
+        events = feedback_events(conn)
+        events = events[events["round_id"].isin([int(i) for i in judged["round_id"]])]
+        presses = [
+            (int(r), int(f), float(v)) for r, f, v in events[["round_id", "press_frame", "value"]].values
+        ]
         labelled = [int(i) for i in judged.loc[judged["feedback"] > 0, "round_id"]]
     finally:
         conn.close()
@@ -151,7 +157,7 @@ def _data(spec: LearnerSpec):
             simulated=spec.simulated,
             source=f"{spec.db} session {spec.session_id} rounds {ids}",
         )
-    return demos, ids, np.asarray(states, np.float32), np.asarray(values, np.float32), labelled
+    return demos, ids, presses, labelled
 
 
 def _newest(spec: LearnerSpec) -> dict | None:
@@ -251,6 +257,7 @@ class _Learner:
         pairs = decision_observations(demos, config.env.frame_skip)
         self.venv = make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, subproc=False)
         self.trainer = build_trainer(self.venv, config, pairs, None)
+        self.config = config
         self.base_steps = 0
         if init is not None:
             import json
@@ -278,21 +285,21 @@ class _Learner:
         if human is not None and not human.predicting and len(human) >= human.config.threshold:
             human.fit(4 * human.config.steps_per_fit)  # the first fit at the switch, as in training
 
-    def update(
-        self, demos, ids: list[int], states: np.ndarray, values: np.ndarray, labelled: list[int] = ()
-    ) -> None:
+    def update(self, demos, ids: list[int], presses: list[tuple[int, int, float]], labelled=()) -> None:
         """Take in the rounds and labels stored since the last call."""
         from study.learning.data import decision_observations
 
         if demos is not None and ids != self.round_ids:
             pairs = decision_observations(demos, self.spec.frame_skip)
             self.trainer.reward_env.discriminator.set_demonstrations(*pairs)
-            self.trainer.adversarial.anchor = pairs
+            if self.trainer.learner.anchor is not None:
+                self.trainer.learner.anchor.set_demonstrations(*pairs)
             self.round_ids, self.demos = list(ids), demos
         human = self.trainer.reward_env.human
-        if human is not None and len(values) > self.labels:
-            human.add(states[self.labels :], values[self.labels :])
-            self.labels = len(values)
+        if human is not None and len(presses) > self.labels:
+            for samples in _label_samples(self.spec, presses[self.labels :], human, self.config.credit):
+                human.add_label(samples.inputs, samples.value, samples.weights)
+            self.labels = len(presses)
         self.labelled = list(labelled)
 
     def learn(self, steps: int, should_stop) -> None:
@@ -352,6 +359,28 @@ class _Learner:
             set_run_model(conn, self.run_id, model_id)
         finally:
             conn.close()
+
+
+def _label_samples(spec: LearnerSpec, presses: list[tuple[int, int, float]], human, window) -> list:
+    """H's samples of ``presses`` from the stored frames of their rounds (``data.feedback_samples``)."""
+    from study.learning.data import feedback_samples
+    from study.state import STATE_FIELDS
+    from study.store.db import open_db
+    from study.store.read import frames
+
+    round_ids = sorted({r for r, _, _ in presses})
+    conn = open_db(spec.db, create=False)
+    try:
+        table = frames(conn, round_ids=round_ids)
+    finally:
+        conn.close()
+    out = []
+    for round_id in round_ids:  # presses are in round order
+        rows = table[table["round_id"] == round_id].sort_values("frame")
+        states = rows[[f"haru_{name}" for name in STATE_FIELDS]].to_numpy(np.float32)
+        mine = [(f, v) for r, f, v in presses if r == round_id]
+        out += feedback_samples(states, rows["action_haru"].to_numpy(), mine, window, human.features)
+    return out
 
 
 def _start_run(spec: LearnerSpec, config) -> int:

@@ -26,12 +26,13 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from study.game.match import MatchConfig, play_match
 from study.game.players import PolicyActor, file_sha256
-from study.learning.adversarial import AdversarialCallback, LearnedRewardVecEnv, ReturnNormalizer, bc_step
+from study.learning.adversarial import LearnedRewardVecEnv, ReturnNormalizer, bc_step
 from study.learning.config import TrainConfig, to_dict
 from study.learning.data import Demonstrations, Feedback, decision_observations, serve_timing
 from study.learning.discriminator import DiscriminatorTrainer
 from study.learning.env import make_vec_env, opponent_factory
 from study.learning.evaluate import EvalConfig
+from study.learning.gailhf import GAILHF, Anchor
 from study.learning.human_reward import HumanReward
 from study.learning.lean_policy import LeanPolicy, NumpyActor
 from study.learning.lean_ppo import LeanPPO
@@ -210,24 +211,30 @@ class Trainer:
     model: PPO
     result: TrainResult
     callbacks: list[BaseCallback]
-    reward_env: LearnedRewardVecEnv | None = None
-    adversarial: AdversarialCallback | None = None
+    learner: GAILHF | None = None  # the imitation methods' round loop (None: PPO's own)
+
+    @property
+    def reward_env(self) -> LearnedRewardVecEnv | None:
+        return None if self.learner is None else self.learner.rewards
 
     def learn(self, steps: int) -> None:
         """``steps`` more env steps (continuing the step count), timed into ``result``."""
         t0 = time.perf_counter()
-        first = self.model.num_timesteps == 0
-        self.model.learn(
-            total_timesteps=steps, callback=CallbackList(self.callbacks), reset_num_timesteps=first
-        )
+        if self.learner is not None:
+            self.learner.learn(steps, CallbackList(self.callbacks))
+        else:
+            first = self.model.num_timesteps == 0
+            self.model.learn(
+                total_timesteps=steps, callback=CallbackList(self.callbacks), reset_num_timesteps=first
+            )
         self.result.seconds += time.perf_counter() - t0
         self.result.steps_per_s = self.model.num_timesteps / max(self.result.seconds, 1e-9)
 
     def finish(self) -> TrainResult:
         """The result with its labels and reward diagnostics filled in."""
-        if self.reward_env is not None and self.adversarial is not None:
-            self.result.feedback_labels = self.reward_env.labels_given
-            self.result.diagnostics = reward_diagnostics(self.reward_env, self.adversarial.history)
+        if self.learner is not None:
+            self.result.feedback_labels = self.learner.rewards.labels_given
+            self.result.diagnostics = reward_diagnostics(self.learner)
         return self.result
 
 
@@ -254,59 +261,11 @@ def build_trainer(
     extra: list[BaseCallback] | None = None,
 ) -> Trainer:
     """PPO on an open vec env: reward wrappers, the warm start (``init`` or behaviour cloning)."""
-    reward_env = adversarial = None
+    reward_env = None
     callbacks: list[BaseCallback] = []
     if demo_pairs is not None:
-        disc = DiscriminatorTrainer(demo_pairs[0], demo_pairs[1], config.disc)
-        human = sources = None
-        if config.method == "gailhf":
-            human = HumanReward(config.human)
-            if feedback is not None and len(feedback.values):
-                human.add(feedback.states, feedback.values)
-                if len(human) >= config.human.threshold:
-                    human.fit(steps=config.human.steps_per_fit * 4)
-            if config.feedback_strategy is not None:
-                budget = config.feedback_budget
-                per_env = None if budget is None else -(-budget // config.n_envs)
-                sources = [
-                    SimulatedEvaluator(
-                        EvaluatorConfig(
-                            strategy=config.feedback_strategy,
-                            rate=config.evaluator_rate(),
-                            mistake_rate=config.feedback_mistakes,
-                            budget=per_env,
-                            seed=config.seed * 31 + i,
-                            teacher=config.teacher,
-                            delay_frames=config.feedback_delay,
-                        )
-                    )
-                    for i in range(config.n_envs)
-                ]
-        normalizer = None
-        if config.ppo.normalize_reward:
-            normalizer = ReturnNormalizer(venv.num_envs, gamma=config.ppo.gamma)
-        reward_env = LearnedRewardVecEnv(  # its rewards set once per rollout (model.rollout_rewards)
-            venv,
-            discriminator=disc,
-            human=human,
-            sources=sources,
-            credit=config.credit,
-            per_step=False,
-            normalizer=normalizer,
-        )
+        reward_env = _reward_env(venv, config, demo_pairs, feedback)
         venv = reward_env
-        bc = config.bc
-        adversarial = AdversarialCallback(
-            reward_env,
-            anchor=demo_pairs if bc is not None else None,
-            anchor_steps=bc.anchor_steps if bc is not None else 0,
-            anchor_lr=bc.anchor_lr if bc is not None else 0.0,
-            anchor_until=bc.anchor_until if bc is not None and bc.anchor_until else float("inf"),
-            total_steps=config.steps,
-            batch_size=bc.batch_size if bc is not None else 256,
-            seed=config.seed,
-        )
-        callbacks.append(adversarial)
     p = config.ppo
     model = LeanPPO(  # SB3's PPO with a lean rollout loop, the same numbers (lean_ppo.LeanPPO)
         LeanPolicy,  # SB3's MlpPolicy with a lean rollout forward: the same numbers (lean_policy.LeanPolicy)
@@ -326,6 +285,21 @@ def build_trainer(
         verbose=0,
     )
     model.rollout_rewards = reward_env
+    learner = None
+    if reward_env is not None:
+        bc = config.bc
+        anchor = None
+        if bc is not None and bc.anchor_steps > 0:
+            anchor = Anchor(
+                demo_pairs,
+                steps=bc.anchor_steps,
+                lr=bc.anchor_lr,
+                until=bc.anchor_until if bc.anchor_until else float("inf"),
+                total=config.steps,
+                batch_size=bc.batch_size,
+                seed=config.seed,
+            )
+        learner = GAILHF(model, reward_env, anchor=anchor, critic_warmup=config.critic_warmup)
     if config.numpy_rollouts:
         model.policy.numpy_rollouts(config.seed)
     result = TrainResult(model=model, config=config)
@@ -344,10 +318,45 @@ def build_trainer(
         result.bc_seconds = time.perf_counter() - t0
     callbacks.append(_CurveCallback(result, progress))
     callbacks.extend(extra or [])
-    return Trainer(model, result, callbacks, reward_env, adversarial)
+    return Trainer(model, result, callbacks, learner)
 
 
-def reward_diagnostics(reward_env: LearnedRewardVecEnv, history: list[dict]) -> dict:
+def _reward_env(venv, config: TrainConfig, demo_pairs, feedback: Feedback | None) -> LearnedRewardVecEnv:
+    """D, H and the feedback sources on the open vec env: the rewards set once per rollout."""
+    disc = DiscriminatorTrainer(demo_pairs[0], demo_pairs[1], config.disc)
+    human = sources = None
+    if config.method == "gailhf":
+        human = HumanReward(config.human)
+        if feedback is not None and len(feedback.values):
+            human.add_states(feedback.states, feedback.values)
+            if len(human) >= config.human.threshold:
+                human.fit(steps=config.human.steps_per_fit * 4)
+        if config.feedback_strategy is not None:
+            budget = config.feedback_budget
+            per_env = None if budget is None else -(-budget // config.n_envs)
+            sources = [
+                SimulatedEvaluator(
+                    EvaluatorConfig(
+                        strategy=config.feedback_strategy,
+                        rate=config.evaluator_rate(),
+                        mistake_rate=config.feedback_mistakes,
+                        budget=per_env,
+                        seed=config.seed * 31 + i,
+                        teacher=config.teacher,
+                        delay_frames=config.feedback_delay,
+                    )
+                )
+                for i in range(config.n_envs)
+            ]
+    normalizer = None
+    if config.ppo.normalize_reward:
+        normalizer = ReturnNormalizer(venv.num_envs, gamma=config.ppo.gamma)
+    return LearnedRewardVecEnv(
+        venv, discriminator=disc, human=human, sources=sources, credit=config.credit, normalizer=normalizer
+    )
+
+
+def reward_diagnostics(learner: GAILHF) -> dict:
     """Whether the learned rewards can shape learning, for the sidecar's ``metrics.diagnostics``.
 
     ``discriminator``: D on held-out demonstrated pairs vs each rollout's generated pairs
@@ -356,32 +365,36 @@ def reward_diagnostics(reward_env: LearnedRewardVecEnv, history: list[dict]) -> 
     PPO's update (near 0 or below: the advantages are mostly value error), first and last
     quarter. ``human_reward``: H's held-out accuracy against the majority share and its rank
     correlation with the labels (``HumanReward.heldout``), whether H was predicting at the end,
-    and the labels. ``rewards``: D's reward mean and sd per step, the human reward's weight, its
-    mean size and share of steps, and both as PPO sees them after the scaling
-    (``LearnedRewardVecEnv.reward_diagnostics``).
+    and the labels. ``rewards``: D's and the human reward's mean and spread per step, the human
+    reward's weight, and both as PPO sees them after the scaling
+    (``LearnedRewardVecEnv.reward_diagnostics``). ``anchor_steps``: BC steps taken in all.
     """
-    out: dict = {"rewards": reward_env.reward_diagnostics()}
+    history = learner.history
+    out: dict = {"rewards": learner.rewards.reward_diagnostics()}
     if history:
         last = history[-max(1, len(history) // 4) :]
-        ev = [h["explained_variance"] for h in history]
         out["critic"] = {  # the value head's fit to each rollout's returns, before PPO's update on it
-            "explained_variance_first": round(ev[0], 4),
-            "explained_variance_last_quarter": round(float(np.mean(ev[-len(last) :])), 4),
+            "explained_variance_first": round(history[0].explained_variance, 4),
+            "explained_variance_last_quarter": round(float(np.mean([h.explained_variance for h in last])), 4),
+            "warmup_rounds": learner.critic_warmup,
         }
-    held = [h for h in history if "heldout_pairs" in h]
+        out["anchor_steps"] = int(sum(h.anchor_steps for h in history))
+    held = [h.disc for h in history if h.disc]
     if held:
         last = held[-max(1, len(held) // 4) :]
-        keys = [k for k in held[-1] if k not in ("step", "heldout_pairs", "explained_variance")]
+        keys = [k for k in held[-1] if k != "heldout_pairs"]
         out["discriminator"] = {
             "heldout_pairs": held[-1]["heldout_pairs"],
             "final": {k: round(float(held[-1][k]), 4) for k in keys},
             "last_quarter": {k: round(float(np.mean([h[k] for h in last])), 4) for k in keys},
             "rollouts": len(held),
         }
-    human = reward_env.human
+    human = learner.human
     if human is not None:
         out["human_reward"] = {
             "labels": len(human),
+            "samples": len(human.values),
+            "inputs": human.config.inputs,
             "predicting": human.predicting,
             "heldout": human.heldout(),
         }

@@ -1,15 +1,15 @@
-"""The credit rule for delayed feedback: one window, the same state for live rounds and training."""
+"""The credit rule for delayed feedback in a live round: the stored row is the window's middle state
+(training credits the whole window: tests/learning/test_feedback_shaping.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from stable_baselines3.common.vec_env import DummyVecEnv
 
 from study.game.feedback import CreditWindow, StateHistory
 from study.game.match import MatchConfig, play_match
 from study.game.players import RandomPlayer
-from study.game.pong import OBS_DIM, PongGame
+from study.game.pong import PongGame
 
 
 class PressAt:
@@ -73,23 +73,3 @@ def test_a_live_press_labels_the_state_the_window_picks():
     )
     game.close()
     np.testing.assert_array_equal(now.feedback[0].state, now.state_left[120])
-
-
-def test_training_stores_the_same_state_as_a_live_round():
-    from study.learning.adversarial import LearnedRewardVecEnv
-    from study.learning.discriminator import DiscriminatorTrainer
-    from study.learning.env import EnvConfig, PongEnv
-    from study.learning.human_reward import HumanReward, HumanRewardConfig
-
-    venv = DummyVecEnv([lambda: PongEnv(EnvConfig(points=1, frame_skip=1, max_frames=400), seed=3)])
-    disc = DiscriminatorTrainer(np.zeros((4, OBS_DIM), np.float32), np.zeros(4, np.int64))
-    human = HumanReward(HumanRewardConfig(threshold=10_000))
-    env = LearnedRewardVecEnv(venv, discriminator=disc, human=human, sources=[PressAt({100})])
-    env.reset()
-    seen = {}
-    for _ in range(101):
-        _, _, _, infos = env.step(np.array([0]))
-        seen[infos[0]["state_frame"]] = infos[0]["state"]
-    assert len(human) == 1
-    np.testing.assert_array_equal(human.states[0], seen[100 - 39])  # as play_match credits it
-    venv.close()

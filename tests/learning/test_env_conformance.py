@@ -127,4 +127,4 @@ def test_learned_reward_wrapper_keeps_the_game_reward_and_shares_nothing(s1_demo
     for (o1, r1, _, _), (o2, r2, _, i2) in zip(plain[1:], wrapped[1:], strict=True):
         np.testing.assert_array_equal(o1, o2)
         np.testing.assert_array_equal(r1, [info["game_reward"] for info in i2])
-        np.testing.assert_array_equal(r2, np.float32([info["disc_reward"] for info in i2]))
+        assert np.isnan(r2).all()  # D's reward comes per rollout (``rollout_rewards``), never per step

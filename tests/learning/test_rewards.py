@@ -68,58 +68,65 @@ def test_human_reward_fits_a_known_feedback_function(s1_demos):
     states = states[rng.permutation(len(states))]
     train, test = states[:2000], states[2000:3000]
     human = HumanReward(HumanRewardConfig(threshold=200, seed=0, steps_per_fit=100, lr=3e-3))
-    human.add(train, _known_feedback(train))
+    human.add_states(train, _known_feedback(train))
     for _ in range(20):
         human.fit()
     truth = _known_feedback(test)
-    mse = float(((human.predict(test) - truth) ** 2).mean())
+    pred = human.predict(observation(test))
+    mse = float(((pred - truth) ** 2).mean())
     assert mse < 0.35 * float(truth.var()), (mse, truth.var())
-    assert (np.sign(human.predict(test)) == np.sign(truth)).mean() > 0.85
+    assert (np.sign(pred) == np.sign(truth)).mean() > 0.85
 
 
 def test_switch_from_raw_feedback_to_prediction_at_the_threshold(s1_demos):
     states = s1_demos.states[:10]
     human = HumanReward(HumanRewardConfig(threshold=5, seed=0))
     raw = np.array([0.1, 0, -0.1, 0, 0, 0, 0, 0, 0, 0], np.float32)
-    human.add(states[:4], _known_feedback(states[:4]))
+    human.add_states(states[:4], _known_feedback(states[:4]))
     human.fit()
     assert not human.predicting
-    np.testing.assert_array_equal(human.reward(states, raw), raw)
-    human.add(states[4:5], _known_feedback(states[4:5]))
+    inputs = observation(states)
+    np.testing.assert_array_equal(human.reward(inputs, raw), raw)
+    human.add_states(states[4:5], _known_feedback(states[4:5]))
     assert not human.predicting  # threshold reached but H not yet refitted
     human.fit()
     assert human.predicting
-    np.testing.assert_allclose(human.reward(states, raw), human.predict(states))
+    np.testing.assert_allclose(human.reward(inputs, raw), human.predict(inputs))
 
 
 def test_learned_reward_is_disc_plus_human_and_keeps_game_reward(s1_demos):
-    states, actions = decision_pairs(s1_demos, 4)
+    states, actions = decision_pairs(s1_demos, 1)
     disc = DiscriminatorTrainer(observation(states), actions, DiscConfig(seed=0))
-    venv = DummyVecEnv([lambda: PongEnv(EnvConfig(points=1, max_frames=2000), seed=5)])
+    venv = DummyVecEnv([lambda: PongEnv(EnvConfig(points=1, frame_skip=1, max_frames=2000), seed=5)])
     source = SimulatedEvaluator(EvaluatorConfig(strategy="s1", rate=1.0, seed=0, delay_frames=NOW))
     human = HumanReward(HumanRewardConfig(threshold=10_000))
     env = LearnedRewardVecEnv(
         venv, discriminator=disc, human=human, sources=[source], credit=CreditWindow(*NOW)
     )
     obs = env.reset()
+    env.start_rollout()
     rng = np.random.default_rng(0)
-    total_game, given, labelled = 0.0, 0, []
+    expected_disc, pressed, after, game = [], [], [], []
     for _ in range(300):
         a = rng.integers(0, 4, size=1)
-        expected_disc = disc.reward(obs, a)
-        obs, reward, dones, infos = env.step(a)
-        raw = infos[0]["human_reward"]
-        given += raw != 0
-        if raw != 0:
-            labelled.append(infos[0]["state"])  # credited with no delay: the state at the press
-        np.testing.assert_allclose(reward, combine_rewards(expected_disc, np.array([raw])), rtol=1e-6)
-        assert infos[0]["disc_reward"] == expected_disc[0]
-        total_game += infos[0]["game_reward"]
-        if dones[0]:
-            total_game = 0.0
+        expected_disc.append(disc.reward(obs, a)[0])
+        before = env.labels_given
+        obs, placeholder, dones, infos = env.step(a)
+        assert np.isnan(placeholder).all()  # a learner that never asks for the rollout's rewards fails
+        pressed.append(env.labels_given > before)
+        after.append(infos[0].get("terminal_observation", obs[0]) if dones[0] else obs[0])
+        game.append(infos[0]["game_reward"])
+    reward = env.rollout_rewards()[:, 0]
+    human_reward = env.last_rollout["human"][:, 0]
+    given = int(np.sum(pressed))
+    # a press with no delay credits its own step, at full weight: that step's r_h is its +-0.1
+    np.testing.assert_allclose(np.abs(human_reward[pressed]), 0.1)
+    assert not human_reward[~np.asarray(pressed)].any()
+    np.testing.assert_allclose(reward, combine_rewards(np.float32(expected_disc), human_reward), rtol=1e-6)
     assert given > 50 and len(human) == given and env.labels_given == given
+    np.testing.assert_array_equal(human.inputs, np.stack(after)[pressed])  # samples [s', r_h]
     np.testing.assert_allclose(np.abs(human.values), 0.1)
-    np.testing.assert_array_equal(human.states, np.stack(labelled))  # samples [s', r_h]
+    assert sum(game) != 0  # the game's reward is kept beside the learned one
     assert env.reward_diagnostics()["human_weight"] == 1.0
     venv.close()
 
@@ -141,25 +148,23 @@ def test_simulated_evaluator_agrees_with_its_strategy_and_is_simulated():
 
 
 def test_bc_anchor_fades_out_over_its_share_of_training():
-    from study.learning.adversarial import AdversarialCallback
+    from study.learning.gailhf import Anchor
 
-    anchor = (np.zeros((4, 9), np.float32), np.zeros(4, np.int64))
-    cb = AdversarialCallback(None, anchor=anchor, anchor_steps=10, anchor_until=0.5, total_steps=1000)
-    seen = []
-    for t in (0, 250, 499, 500, 900):
-        cb.num_timesteps = t
-        seen.append(cb.anchor_steps_now())
-    assert seen == [10, 5, 0, 0, 0]
+    pairs = (np.zeros((4, 9), np.float32), np.zeros(4, np.int64))
+    anchor = Anchor(pairs, steps=10, lr=1e-3, until=0.5, total=1000, batch_size=4, seed=0)
+    assert [anchor.steps_at(t) for t in (0, 250, 499, 500, 900)] == [10, 5, 0, 0, 0]
+    never = Anchor(pairs, steps=10, lr=1e-3, until=float("inf"), total=1000, batch_size=4, seed=0)
+    assert never.steps_at(900) == 10
 
 
 def test_both_behaviour_cloning_loops_take_the_one_bc_step(monkeypatch, s1_demos):
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.logger import Logger
 
-    import study.learning.adversarial as adversarial
+    import study.learning.gailhf as gailhf
     import study.learning.train as train_module
-    from study.learning.adversarial import AdversarialCallback, bc_step
+    from study.learning.adversarial import bc_step
+    from study.learning.gailhf import Anchor
 
     venv = make_vec_env(EnvConfig(points=1), n_envs=1, seed=0, subproc=False)
     model = PPO("MlpPolicy", venv, seed=0, device="cpu", n_steps=64, batch_size=32)
@@ -179,14 +184,12 @@ def test_both_behaviour_cloning_loops_take_the_one_bc_step(monkeypatch, s1_demos
         return bc_step(*args)
 
     monkeypatch.setattr(train_module, "bc_step", counted)
-    monkeypatch.setattr(adversarial, "bc_step", counted)
+    monkeypatch.setattr(gailhf, "bc_step", counted)
     train_module.behaviour_clone(model, obs, actions, epochs=2, batch_size=100, lr=1e-3, seed=0)
     assert len(calls) == 2 * -(-len(obs) // 100) and sum(calls) == 2 * len(obs)
     calls.clear()
-    cb = AdversarialCallback(None, anchor=(obs, actions), anchor_steps=3, batch_size=16)
-    model.set_logger(Logger(folder=None, output_formats=[]))
-    cb.init_callback(model)
-    cb.on_rollout_start()
+    anchor = Anchor((obs, actions), steps=3, lr=1e-3, until=float("inf"), total=0, batch_size=16, seed=0)
+    assert anchor.step(model.policy, 0) == 3
     assert calls == [16, 16, 16]
     venv.close()
 

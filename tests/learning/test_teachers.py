@@ -126,14 +126,14 @@ def test_human_reward_is_measured_on_held_out_labels():
     states = np.stack([_state(by=float(y), own=float(o)) for y, o in rng.uniform(10, 150, (120, 2))])
     values = np.where(states[:, 1] > states[:, 4], 0.1, -0.1).astype(np.float32)  # ball below the paddle
     human = HumanReward(HumanRewardConfig(seed=0, steps_per_fit=40, lr=1e-2))
-    human.add(states, values)
+    human.add_states(states, values)
     human.fit()
     held = human.heldout(folds=3)
     assert held["labels"] == 120 and held["fit_steps"] == 40
     assert held["accuracy"] > held["majority"]  # H learned the rule, not just the commoner label
     assert held["beats_majority"] and held["rank_correlation"] > 0.5
     constant = HumanReward(HumanRewardConfig(seed=0, steps_per_fit=40))
-    constant.add(states, np.full(len(states), 0.1, np.float32))  # a teacher who only ever says "good"
+    constant.add_states(states, np.full(len(states), 0.1, np.float32))  # a teacher who only ever says "good"
     constant.fit()
     same = constant.heldout(folds=3)
     assert same["majority"] == 1.0 and not same["beats_majority"] and same["rank_correlation"] is None
