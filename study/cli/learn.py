@@ -250,7 +250,7 @@ def train_cmd(
         note = {**note, "feedback": who, "teacher": config.teacher, "simulated": True}
     note["opponents"] = list(opponents)
     if init is not None:
-        from study.game.players import file_sha256
+        from study.game.model_file import file_sha256
 
         note["init"] = {"model": str(init), "sha256": file_sha256(init)}
     command = "haru " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else ""

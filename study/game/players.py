@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import collections
 import importlib
-import json
 import threading
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -25,9 +24,9 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from study.game.model_file import ModelFileError, sidecar_path, verified_sidecar
 from study.game.pong import COAST_FRAMES, HOME_Y, PADDLE_HEIGHT, Action, intercept_one, observation
 from study.game.serve import SERVE_LIMIT_FRAMES, ServeTiming, Serving
-from study.store.files import file_sha256
 
 __all__ = [
     "Player",
@@ -38,7 +37,6 @@ __all__ = [
     "RandomPlayer",
     "PolicyActor",
     "PolicyPlayer",
-    "ModelFileError",
     "make_player",
     "scripted_player",
     "scripted_class",
@@ -46,7 +44,6 @@ __all__ = [
     "load_class",
     "is_plugin",
     "predict_intercept",
-    "file_sha256",
     "SCRIPTED",
     "HUMANLIKE",
 ]
@@ -229,10 +226,6 @@ class RandomPlayer:
         return int(self.rng.integers(0, 4))
 
 
-class ModelFileError(ValueError):
-    """A model file that is missing, changed since it was made, or not a model."""
-
-
 class PolicyActor:
     """A policy as a player: steers on ``pong.observation`` every ``frame_skip`` frames.
 
@@ -295,7 +288,8 @@ class PolicyPlayer(PolicyActor):
     """A PPO model file made by ``haru train``, as a player (see ``PolicyActor``).
 
     The model's sidecar ``<model>.json`` (written by ``haru train``) must carry the
-    file's sha256, the integrity check: a file that changed since is refused. Only
+    file's sha256, the integrity check (``model_file.verified_sidecar``): a file that
+    changed since is refused, with a ``model_file.ModelFileError``. Only
     the weights are read from the zip (``policy_file.load_policy``: ``policy.pth``
     through torch's weights-only unpickler, which refuses anything but tensors; no
     other member is unpickled), and the network is rebuilt from the sidecar's
@@ -308,30 +302,16 @@ class PolicyPlayer(PolicyActor):
         self, path: str | Path, *, deterministic: bool = True, background: bool = False, seed: int | None = 0
     ) -> None:
         self.path = Path(path)
-        if not self.path.is_file():
-            raise ModelFileError(f"model file {self.path} not found; train one with 'haru train'")
-        sidecar = self.path.with_suffix(".json")
-        if not sidecar.is_file():
-            raise ModelFileError(
-                f"{self.path} has no sidecar {sidecar.name}; only models made by 'haru train' load"
-            )
-        try:
-            self.meta = json.loads(sidecar.read_text())
-        except ValueError as exc:
-            raise ModelFileError(
-                f"{sidecar} is not valid JSON ({exc}); restore it from the model's source"
-            ) from None
-        from study.game.model_check import verify_file
-
-        recorded, fix = self.meta.get("sha256"), "retrain or restore it"
-        self.sha256 = verify_file(self.path, recorded, since="it was made", fix=fix, recorded_in=sidecar.name)
+        self.meta, self.sha256 = verified_sidecar(self.path)  # ModelFileError: missing, bad or changed
         self.frame_skip = int(self.meta.get("frame_skip", 4))
         self.deterministic = deterministic
         self.name = str(self.meta.get("name", self.path.stem))
         try:
             self.serving = Serving(ServeTiming.from_json(self.meta.get("serve")), seed)
         except (KeyError, TypeError, ValueError) as exc:
-            raise ModelFileError(f"{sidecar} has a bad 'serve' entry ({exc}); retrain the model") from None
+            raise ModelFileError(
+                f"{sidecar_path(self.path)} has a bad 'serve' entry ({exc}); retrain the model"
+            ) from None
         self._model = None
         self._error: BaseException | None = None
         self.count, self.action = 0, int(Action.NOOP)
@@ -349,6 +329,7 @@ class PolicyPlayer(PolicyActor):
     def _load(self) -> None:
         try:
             with _LOADING:
+                # imported here, not at the top: torch takes seconds, and a scripted player needs none
                 from study.game.policy_file import load_policy
 
                 self._model = load_policy(self.path, self.meta)

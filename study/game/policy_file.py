@@ -4,7 +4,8 @@ A stable-baselines3 zip pickles code (spaces, classes, schedules) into its ``dat
 member; ``PPO.load`` runs it. ``load_policy`` never reads ``data``, the optimizer or
 ``pytorch_variables.pth``: it takes the tensors of ``policy.pth`` through
 ``torch.load(weights_only=True)`` and rebuilds the network from the JSON sidecar.
-The file's sha256 against the sidecar is its caller's check (``PolicyPlayer``).
+The file's sha256 against the sidecar is its caller's check (``PolicyPlayer``, through
+``model_file.verified_sidecar``); the errors are ``model_file``'s.
 
 The policy it returns answers a single deterministic ``predict`` with a numpy forward of
 its actor (tens of microseconds, against about a millisecond through SB3), so the 60 Hz
@@ -20,28 +21,21 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from study.game.players import ModelFileError
-from study.game.pong import OBS_DIM
+from study.game.model_file import FIX, PolicyFileError, net_arch
+from study.game.pong import ACTION_SPACE, OBS_DIM, OBSERVATION_SPACE
 
 __all__ = [
     "actor_decision",
     "load_policy",
     "LoadedPolicy",
-    "PolicyFileError",
-    "OBSERVATION_SPACE",
-    "ACTION_SPACE",
     "WEIGHTS_MEMBER",
 ]
 
-OBSERVATION_SPACE = gym.spaces.Box(-4.0, 4.0, shape=(OBS_DIM,), dtype=np.float32)  # as PongEnv's
-ACTION_SPACE = gym.spaces.Discrete(4)
 WEIGHTS_MEMBER = "policy.pth"
-FIX = "retrain it with 'haru train' or restore it from its source"
 TIE = 1e-4  # logits closer than this: SB3 decides (float32 sums in another order could swap them)
 
 
@@ -79,14 +73,6 @@ class LoadedPolicy(ActorCriticPolicy):
         return action, None
 
 
-class PolicyFileError(ModelFileError):
-    """A ``ModelFileError`` from ``load_policy``; ``why`` is its message without the file's name."""
-
-    def __init__(self, path: str | Path, why: str) -> None:
-        super().__init__(f"{path} could not be loaded as a PPO model: {why}")
-        self.why = why
-
-
 def _one_line(exc: BaseException, limit: int = 200) -> str:
     """``exc`` in one short line; of torch's long weights-only refusal, only what it refused."""
     refused = re.search(r"WeightsUnpickler error:\s*(.+?)(?:\.\s|\n|$)", str(exc))
@@ -94,19 +80,10 @@ def _one_line(exc: BaseException, limit: int = 200) -> str:
     return f"{type(exc).__name__}: {text[:limit]}{'...' if len(text) > limit else ''}"
 
 
-def _net_arch(path: Path, meta: dict[str, Any]) -> list[int]:
-    config = meta.get("config") if isinstance(meta, dict) else None
-    ppo = config.get("ppo") if isinstance(config, dict) else None
-    arch = ppo.get("net_arch", [64, 64]) if isinstance(ppo, dict) else [64, 64]
-    if not (isinstance(arch, list) and all(type(n) is int and n > 0 for n in arch)):
-        raise PolicyFileError(path, f"its sidecar's config.ppo.net_arch {arch!r} is not layer sizes; {FIX}")
-    return arch
-
-
 def load_policy(path: str | Path, meta: dict[str, Any]) -> ActorCriticPolicy:
     """The policy in model zip ``path`` (eval mode, CPU), its architecture from sidecar ``meta``."""
     path = Path(path)
-    arch = _net_arch(path, meta)
+    arch = net_arch(path, meta)
     try:
         with zipfile.ZipFile(path) as zf:
             raw = zf.read(WEIGHTS_MEMBER)

@@ -44,6 +44,7 @@ import warnings
 from enum import IntEnum
 from typing import Literal, NamedTuple
 
+import gymnasium as gym
 import numpy as np
 
 from study.state import STATE_DIM, STATE_FIELDS
@@ -55,6 +56,8 @@ __all__ = [
     "STATE_FIELDS",
     "STATE_DIM",
     "OBS_DIM",
+    "OBSERVATION_SPACE",
+    "ACTION_SPACE",
     "PongGame",
     "StepResult",
     "ego_state",
@@ -102,6 +105,9 @@ PADDLE_OFFSET = {"left": 14, "right": 13}
 RAM_SCORE = {"left": 13, "right": 14}
 
 OBS_DIM = 12
+# The spaces every policy is trained (``PongEnv``) and loaded (``policy_file``) with.
+OBSERVATION_SPACE = gym.spaces.Box(-4.0, 4.0, shape=(OBS_DIM,), dtype=np.float32)  # ``observation``
+ACTION_SPACE = gym.spaces.Discrete(len(ACTIONS))
 PADDLE_FACE_X = PADDLE_X["left"] + 4.0  # ego frame: the own paddle's face
 COAST_FRAMES = 2.0  # a released paddle keeps moving about this many frames' worth
 

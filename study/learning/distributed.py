@@ -257,11 +257,10 @@ def pack_model(result: Any, *, name: str, data: dict, command: str = "") -> tupl
 
 def unpack_model(path: str | Path, blob: bytes, meta: dict) -> None:
     """Write a packed model and its sidecar at ``path`` (the driver's side of ``pack_model``)."""
-    import json
-
+    from study.game.model_file import write_sidecar
     from study.store.files import private_dir, write_once
 
     path = Path(path)
     private_dir(path.parent)
-    write_once(path.with_suffix(".json"), (json.dumps(meta, indent=2) + "\n").encode("utf-8"), replace=True)
+    write_sidecar(path, meta)
     write_once(path, blob, replace=True)

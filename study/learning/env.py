@@ -23,6 +23,7 @@ edit them (``tests/learning/test_env_conformance.py`` runs Gymnasium's and SB3's
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -30,7 +31,7 @@ import gymnasium as gym
 import numpy as np
 
 from study.game.players import Player, ScriptedConfig, make_player
-from study.game.pong import OBS_DIM, Action, PongGame, observation
+from study.game.pong import ACTION_SPACE, OBSERVATION_SPACE, Action, PongGame, observation
 from study.game.serve import ServeTiming, Serving
 
 __all__ = ["ENV_ID", "EnvConfig", "PongEnv", "make_vec_env", "opponent_factory"]
@@ -72,8 +73,8 @@ class PongEnv(gym.Env):
 
     def __init__(self, config: EnvConfig | None = None, *, seed: int = 0) -> None:
         self.config = config or EnvConfig()
-        self.observation_space = gym.spaces.Box(-4.0, 4.0, shape=(OBS_DIM,), dtype=np.float32)
-        self.action_space = gym.spaces.Discrete(4)
+        # its own copies: a space carries its own random stream (``seed``, ``sample``)
+        self.observation_space, self.action_space = copy.deepcopy((OBSERVATION_SPACE, ACTION_SPACE))
         self.game = PongGame(seed=seed)
         self.base_seed = seed
         self.rng = np.random.default_rng(seed)

@@ -253,9 +253,9 @@ class _Learner:
         self.trainer = build_trainer(self.venv, config, pairs, None)
         self.base_steps = 0
         if init is not None:
-            import json
+            from study.game.model_file import read_sidecar
 
-            meta = json.loads(Path(init).with_suffix(".json").read_text())
+            meta = read_sidecar(init)
             self.base_steps = int(meta.get("data", {}).get("teaching", {}).get("steps", 0))
         self.round_ids: list[int] = []
         self.labels = 0
@@ -386,9 +386,7 @@ def export_taught(db: str, participant: str, out: str | Path, *, force: bool = F
     model folder, which only the learner writes. The files are ``0600``, never written
     through a link.
     """
-    import json
-
-    from study.game.model_check import verify_file
+    from study.game.model_file import read_sidecar, sidecar_path, verify_file, write_sidecar
     from study.store.db import open_existing
     from study.store.files import private_dir, refuse_existing, refuse_model_folder, write_once
     from study.store.lookups import taught_versions
@@ -414,14 +412,14 @@ def export_taught(db: str, participant: str, out: str | Path, *, force: bool = F
                 "writes; export elsewhere"
             )
     refuse_model_folder(out, "--out")
-    refuse_existing([out, out.with_suffix(".json")], force=force)
+    refuse_existing([out, sidecar_path(out)], force=force)
     source = Path(newest["path"])
-    if not source.is_file() or not source.with_suffix(".json").is_file():
+    if not source.is_file() or not sidecar_path(source).is_file():
         raise ValueError(
             f"taught model {source} (or its sidecar) is missing; restore the folder it was written to"
         )
     verify_file(source, newest["sha256"], since="the learner stored it", fix="restore it from a backup")
-    meta = json.loads(source.with_suffix(".json").read_text())
+    meta = read_sidecar(source)
     meta["data"]["teaching"]["exported"] = {
         "db": db,
         "from": str(source),
@@ -437,5 +435,5 @@ def export_taught(db: str, participant: str, out: str | Path, *, force: bool = F
     }
     private_dir(out.parent)
     write_once(out, source.read_bytes(), replace=force)
-    write_once(out.with_suffix(".json"), (json.dumps(meta, indent=2) + "\n").encode("utf-8"), replace=True)
+    write_sidecar(out, meta)
     return meta

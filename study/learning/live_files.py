@@ -14,6 +14,8 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from study.game.model_file import sidecar_path
+
 if TYPE_CHECKING:
     from study.learning.live import LearnerSpec
 
@@ -68,7 +70,7 @@ def save_once(result: Any, final: Path, **kwargs: Any) -> dict:
     from study.store.files import private_dir, private_temp_dir, publish
 
     folder = private_dir(final.parent)
-    sidecar = final.with_suffix(".json")
+    sidecar = sidecar_path(final)
     for path in (final, sidecar):
         if os.path.lexists(path):
             raise FileExistsError(

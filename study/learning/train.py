@@ -14,7 +14,6 @@ and the human reward's weight and size beside D's.
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +24,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from study.game.match import MatchConfig, play_match
-from study.game.players import PolicyActor, file_sha256
+from study.game.model_file import file_sha256, sidecar_path, write_sidecar
+from study.game.players import PolicyActor
 from study.learning.adversarial import AdversarialCallback, LearnedRewardVecEnv, ReturnNormalizer, bc_step
 from study.learning.config import TrainConfig, to_dict
 from study.learning.data import Demonstrations, Feedback, decision_observations, serve_timing
@@ -431,7 +431,7 @@ def save_model(
     tmp = private_temp_dir(private_dir(final.parent))
     try:
         meta = _save_files(result, tmp / final.name, name=name, data=data, metrics=metrics, command=command)
-        publish(tmp / final.with_suffix(".json").name, final.with_suffix(".json"), replace=True)
+        publish(tmp / sidecar_path(final).name, sidecar_path(final), replace=True)
         publish(tmp / final.name, final, replace=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -474,7 +474,7 @@ def _save_files(
         },
         "command": command,
     }
-    path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    write_sidecar(path, meta)
     return meta
 
 

@@ -285,7 +285,7 @@ class SessionRunner:
 
     def _check_models(self) -> None:
         """Refuse agents whose sha256 is not the one registered, or the one the session's rounds played."""
-        from study.game.model_check import check_sha256
+        from study.game.model_file import check_sha256
         from study.store.lookups import round_models
 
         for cid, stored in (registered_agents(self.conn, self.session.id) or {}).items():

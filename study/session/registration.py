@@ -189,8 +189,8 @@ def load_agents(
     is refused. Each agent's ``path`` is relative (``protocol.portable_agent``): what is stored
     names no home folder; ``roots`` find it again.
     """
-    from study.game.model_check import verify_file
-    from study.game.players import ModelFileError, PolicyPlayer, make_player
+    from study.game.model_file import ModelFileError, verify_file
+    from study.game.players import PolicyPlayer, make_player
 
     where = source or protocol.name
     registered = registered or {}

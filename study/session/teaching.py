@@ -194,7 +194,7 @@ class LiveTeaching:
                 flush=True,
             )
             return make_player("random", seed=self.session.seed), None, "random"
-        from study.game.model_check import check_sha256
+        from study.game.model_file import check_sha256
 
         player = PolicyPlayer(newest["path"])
         name = f"taught version {newest['teaching']['version']} ({newest['path']})"

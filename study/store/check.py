@@ -18,9 +18,9 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from study.game.model_file import file_sha256
 from study.store.db import Connection, database_errors, db_path, explain, schema_version
 from study.store.db import _backend as backend_of
-from study.store.files import file_sha256
 from study.store.lookups import learner_errors
 from study.store.read import table_counts
 from study.store.recovery import recover_interrupted, stale_rounds

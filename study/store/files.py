@@ -17,7 +17,6 @@ stays under its base.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import os
 import re
 import tempfile
@@ -40,7 +39,6 @@ __all__ = [
     "append_private",
     "private_temp_dir",
     "inside",
-    "file_sha256",
     "MODELS_BASE",
     "refuse_model_folder",
 ]
@@ -205,15 +203,6 @@ def inside(base: str | Path, path: str | Path, what: str) -> Path:
             f"{what} {path} resolves to {resolved}, outside {root}; use an id of letters, digits, _ and -"
         )
     return resolved
-
-
-def file_sha256(path: str | Path) -> str:
-    """Hex sha256 of a file's bytes (the one hash every model file is recorded and checked by)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def refuse_model_folder(path: str | Path, what: str) -> None:

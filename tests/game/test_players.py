@@ -123,7 +123,8 @@ def test_bad_player_names_and_configs_say_what_to_do():
 def test_policy_player_checks_files_at_once_and_reports_a_bad_model_before_the_round(tmp_path):
     import json
 
-    from study.game.players import ModelFileError, PolicyPlayer, file_sha256
+    from study.game.model_file import ModelFileError, file_sha256
+    from study.game.players import PolicyPlayer
 
     with pytest.raises(ModelFileError, match="not found"):
         PolicyPlayer(tmp_path / "missing.zip")
@@ -144,7 +145,8 @@ def test_policy_player_checks_files_at_once_and_reports_a_bad_model_before_the_r
 def test_policy_player_loads_at_once_by_default_and_reports_a_bad_model_then(tmp_path):
     import json
 
-    from study.game.players import ModelFileError, PolicyPlayer, file_sha256
+    from study.game.model_file import ModelFileError, file_sha256
+    from study.game.players import PolicyPlayer
 
     model = tmp_path / "broken.zip"
     model.write_bytes(b"not a zip at all")

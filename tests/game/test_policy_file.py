@@ -21,9 +21,10 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from study.game.match import MatchConfig, play_match
-from study.game.players import ModelFileError, PolicyPlayer, ScriptedConfig, Strategy1, file_sha256
-from study.game.policy_file import ACTION_SPACE, OBSERVATION_SPACE, load_policy
-from study.game.pong import observation
+from study.game.model_file import ModelFileError, file_sha256
+from study.game.players import PolicyPlayer, ScriptedConfig, Strategy1
+from study.game.policy_file import load_policy
+from study.game.pong import ACTION_SPACE, OBSERVATION_SPACE, observation
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ("haru_gailhf_s1", "haru_ppo")

@@ -10,7 +10,8 @@ from typer.testing import CliRunner
 
 from study.cli import app
 from study.game.match import MatchConfig, play_match
-from study.game.players import ScriptedConfig, Strategy1, file_sha256, make_player
+from study.game.model_file import file_sha256
+from study.game.players import ScriptedConfig, Strategy1, make_player
 from study.learning.data import decision_pairs, from_store
 from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
 from study.store import read

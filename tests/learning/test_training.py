@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from study.game.match import MatchConfig, play_match
-from study.game.players import ModelFileError, PolicyActor, PolicyPlayer, ScriptedConfig, Strategy1, Strategy2
+from study.game.model_file import ModelFileError
+from study.game.players import PolicyActor, PolicyPlayer, ScriptedConfig, Strategy1, Strategy2
 from study.game.pong import observation
 from study.learning.config import PPOConfig, TrainConfig
 from study.learning.data import save_npz

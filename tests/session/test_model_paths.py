@@ -16,7 +16,7 @@ import pytest
 from session_helpers import ROOT, write_protocol
 
 from study.definition.protocol import load_protocol, portable_agent, search_roots
-from study.game.players import file_sha256
+from study.game.model_file import file_sha256
 from study.session.manager import registered_agents
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
@@ -98,8 +98,7 @@ def test_a_session_stored_with_absolute_paths_by_an_older_haru_still_resumes(tmp
 
 
 def test_one_sha256_rule_for_every_recorded_model(tmp_path):
-    from study.game.model_check import check_sha256, verify_file
-    from study.game.players import ModelFileError
+    from study.game.model_file import ModelFileError, check_sha256, verify_file
 
     model = tmp_path / "m.zip"
     model.write_bytes(b"weights")

@@ -19,7 +19,7 @@ import pytest
 from session_helpers import HARU, ROOT, write_protocol
 
 from study.definition.protocol import load_protocol
-from study.game.players import file_sha256
+from study.game.model_file import file_sha256
 from study.session.registration import load_agents
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from session_helpers import HARU, ROOT
 
-from study.game.players import file_sha256
+from study.game.model_file import file_sha256
 from study.session.manager import registered_agents
 from study.store import read
 from study.store.db import open_db

@@ -19,7 +19,7 @@ import pandas as pd
 import pytest
 
 from study.definition.ids import check_participant_id
-from study.game.players import file_sha256
+from study.game.model_file import file_sha256
 from study.store.check import check_db
 from study.store.db import StoreError, open_db
 from study.store.records import (
