@@ -16,7 +16,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 TREES = ("study", "analysis")
-CHECKED = ("study.game",)  # the whole tree is issue 29's goal
+CHECKED = ("study.game", "study.store")  # the whole tree is issue 29's goal
 
 
 def modules() -> dict[str, Path]:

@@ -19,8 +19,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from study.game.model_file import file_sha256
-from study.store.db import Connection, database_errors, db_path, explain, schema_version
-from study.store.db import _backend as backend_of
+from study.store.db import (
+    Connection,
+    backend_name,
+    database_errors,
+    db_path,
+    explain,
+    schema_version,
+)
+from study.store.db import integrity as integrity_of
 from study.store.lookups import learner_errors
 from study.store.read import table_counts
 from study.store.recovery import recover_interrupted, stale_rounds
@@ -118,7 +125,7 @@ def check_db(
 
 
 def _check(conn: Connection, *, recover: bool, strict: bool, other_hosts: bool) -> CheckReport:
-    integrity, fk, journal = backend_of(conn).integrity(conn)
+    integrity, fk, journal = integrity_of(conn)
     dead, elsewhere = stale_rounds(conn)
     if other_hosts:
         dead, elsewhere = sorted(dead + [rid for rid, _ in elsewhere]), []
@@ -203,7 +210,7 @@ def _model_problems(conn: Connection) -> list[str]:
     """A problem for every model file the store records that is missing or not its recorded sha256."""
     here = db_path(conn)
     roots = [Path.cwd(), Path(__file__).resolve().parents[2]]
-    if backend_of(conn).NAME == "sqlite" and here != ":memory:":
+    if backend_name(conn) == "sqlite" and here != ":memory:":
         roots.insert(1, Path(here).resolve().parent)
     problems = []
     for model_id, kind, path, sha256 in conn.execute("SELECT id, kind, path, sha256 FROM models ORDER BY id"):

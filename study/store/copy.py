@@ -13,8 +13,7 @@ import hashlib
 from dataclasses import dataclass
 from typing import Any
 
-from study.store.db import Connection, StoreError, db_path, snapshot, table_names, write
-from study.store.db import _backend as backend_of
+from study.store.db import Connection, StoreError, after_copy, db_path, snapshot, table_names, write
 
 __all__ = ["TABLES", "CopyReport", "copy_study", "table_digest"]
 
@@ -122,7 +121,7 @@ def copy_study(source: Connection, target: Connection) -> CopyReport:
                 target.executemany(insert, [tuple(r) for r in batch])
         # the copy is the same study: its taught models' folder goes with it
         target.execute("UPDATE study SET id = ?, created_at = ?", tuple(_study_row(source)))
-        backend_of(target).after_copy(target, [t for t, key in TABLES.items() if key == ("id",)])
+        after_copy(target, [t for t, key in TABLES.items() if key == ("id",)])
         for table in TABLES:
             want, got = table_digest(source, table), table_digest(target, table)
             if want != got:

@@ -5,9 +5,11 @@ PostgreSQL URL (``postgresql://user@host:port/dbname``, several stations on one 
 ``study.store.postgres``). The callers see one API; what differs between the engines
 (placeholders, pragmas, locks, timeouts, error classes) lives in those two modules.
 
-``open_db`` creates a database or brings an older one up to ``SCHEMA_VERSION``. Every
-migration applied is recorded in the database itself (table ``schema_migrations``, and
-SQLite's ``PRAGMA user_version``), inside the same transaction as its changes.
+``open_db`` connects (the backend: ``study.store.backend.Backend``), checks (a damaged file,
+a server database that is not a study) and migrates: it creates a database or brings an older
+one up to ``SCHEMA_VERSION``. Every migration applied is recorded in the database itself
+(table ``schema_migrations``, and SQLite's ``PRAGMA user_version``), inside the same
+transaction as its changes. The callers never see a backend.
 
 Writes go through ``write(conn)``, one transaction that turns the engine's failures
 (locked, read-only, disk full, connection lost) into one-line ``StoreError`` messages.
@@ -22,11 +24,12 @@ import sqlite3 as _sqlite3
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 from study.store import postgres, sqlite
+from study.store.backend import Backend
 from study.store.errors import StoreError
+from study.store.pg_url import check_conninfo, is_conninfo, is_url
 
 __all__ = [
     "StoreError",
@@ -40,6 +43,8 @@ __all__ = [
     "check_version",
     "db_path",
     "backend_name",
+    "integrity",
+    "after_copy",
     "is_url",
     "write",
     "busy_timeout",
@@ -56,11 +61,10 @@ __all__ = [
 
 SCHEMA_VERSION = len(sqlite.MIGRATIONS)
 assert len(postgres.MIGRATIONS) == SCHEMA_VERSION, "each backend has every migration"
-DEFAULT_DB = "study.db"
+DEFAULT_DB = sqlite.DEFAULT_DB
 BUSY_TIMEOUT_S = 30.0
 damaged = sqlite.damaged
 Connection = _sqlite3.Connection | postgres.Connection  # what open_db returns
-is_url = postgres.is_url
 
 
 def now() -> str:
@@ -68,7 +72,7 @@ def now() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds")
 
 
-def _backend(conn: Any) -> ModuleType:
+def _backend(conn: Any) -> Backend:
     return postgres if isinstance(conn, postgres.Connection) else sqlite
 
 
@@ -82,6 +86,16 @@ def db_path(conn: Any) -> str:
     return _backend(conn).location(conn)
 
 
+def integrity(conn: Any) -> tuple[list[str], int, str]:
+    """(integrity check lines, ``["ok"]`` when healthy; foreign-key violations; journal mode or server)."""
+    return _backend(conn).integrity(conn)
+
+
+def after_copy(conn: Any, tables: list[str]) -> None:
+    """After rows were copied in with their ids: the next row of each of ``tables`` gets a new id."""
+    _backend(conn).after_copy(conn, tables)
+
+
 def database_errors() -> tuple[type[BaseException], ...]:
     """The engines' own exception classes (what ``explain`` turns into one line)."""
     return (*sqlite.errors(), *postgres.errors())
@@ -89,7 +103,7 @@ def database_errors() -> tuple[type[BaseException], ...]:
 
 def explain(exc: BaseException, path: str, doing: str, timeout: float = BUSY_TIMEOUT_S) -> StoreError:
     """A ``StoreError`` that says what went wrong with ``path`` and how to fix it."""
-    backend = postgres if isinstance(exc, postgres.errors()) else sqlite
+    backend: Backend = postgres if isinstance(exc, postgres.errors()) else sqlite
     return backend.explain(exc, path, doing, timeout)
 
 
@@ -248,13 +262,29 @@ def open_db(
     mode; None keeps the file's (WAL when new). A new file is created ``0600``; a damaged one
     (``PRAGMA quick_check``) is refused with ``StoreError`` before anything is written into it.
     """
-    if postgres.is_conninfo(path):
-        postgres.check_conninfo(str(path))
-    if is_url(path):
-        if journal is not None:
-            raise StoreError(f"journal={journal!r} is for SQLite files; a PostgreSQL server keeps its own")
-        return postgres.open_db(str(path), create=create, readonly=readonly, busy_timeout=busy_timeout)
-    return sqlite.open_db(path, create=create, readonly=readonly, busy_timeout=busy_timeout, journal=journal)
+    if is_conninfo(path):
+        check_conninfo(str(path))
+    backend: Backend = postgres if is_url(path) else sqlite
+    target = str(path)
+    conn = backend.connect(
+        target, create=create, readonly=readonly, busy_timeout=busy_timeout, journal=journal
+    )
+    where = backend.shown(target)
+    try:
+        backend.check(conn, where, create=create, readonly=readonly)
+        if readonly:
+            check_version(conn, where)
+        else:
+            migrate(conn)
+    except backend.errors() as exc:
+        conn.close()
+        if isinstance(exc, StoreError):
+            raise
+        raise backend.explain(exc, where, "cannot open", busy_timeout) from exc
+    except BaseException:
+        conn.close()
+        raise
+    return conn
 
 
 def open_existing(path: str | Path, *, busy_timeout: float = BUSY_TIMEOUT_S) -> tuple[Any, bool]:

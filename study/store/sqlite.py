@@ -15,7 +15,7 @@ on a read-only connection before it is used (0.3-0.5 s for 40 MB), so a damaged 
 refused in one line and never written into; a file this process already holds open (a
 round's writer beside its session) is not checked again.
 
-``study.store.db`` is the API; the functions here are its SQLite side.
+``study.store.db`` is the API; this module is its SQLite ``Backend`` (``study.store.backend``).
 """
 
 from __future__ import annotations
@@ -35,7 +35,10 @@ __all__ = [
     "NAME",
     "MIGRATIONS",
     "REBUILDS",
-    "open_db",
+    "DEFAULT_DB",
+    "connect",
+    "check",
+    "shown",
     "explain",
     "damaged",
     "errors",
@@ -58,6 +61,7 @@ __all__ = [
 ]
 
 NAME = "sqlite"
+DEFAULT_DB = "study.db"
 BUSY_TIMEOUT_S = 30.0
 
 
@@ -209,11 +213,6 @@ def table_names(conn: sqlite3.Connection) -> list[str]:
     return [str(r[0]) for r in rows]
 
 
-def reopen(conn: sqlite3.Connection, busy_timeout: float) -> sqlite3.Connection:
-    """A second connection to the same file (a round's background writer)."""
-    return open_db(location(conn), busy_timeout=busy_timeout)
-
-
 def _connect(path: str, *, readonly: bool, busy_timeout: float, journal: str | None) -> sqlite3.Connection:
     if path == ":memory:":
         uri = "file::memory:"
@@ -242,9 +241,10 @@ def _connect(path: str, *, readonly: bool, busy_timeout: float, journal: str | N
 
 
 class _Connection(sqlite3.Connection):
-    """A connection that remembers which file it holds open (``open_db`` checks a file once while held)."""
+    """A connection that remembers which file it holds open (``connect`` checks a file once while held)."""
 
     file_id: tuple[int, int] | None = None
+    checked = True  # False until ``check`` looked at a file no read-only look could check
 
     def close(self) -> None:
         with _HELD_LOCK:
@@ -266,9 +266,8 @@ def _held(file_id: tuple[int, int]) -> bool:
         return any(c.file_id == file_id for c in _HELD)
 
 
-def _hold(conn: sqlite3.Connection, file_id: tuple[int, int]) -> None:
-    if isinstance(conn, _Connection):
-        conn.file_id = file_id
+def _hold(conn: sqlite3.Connection) -> None:
+    if isinstance(conn, _Connection) and conn.file_id is not None:
         with _HELD_LOCK:
             _HELD.add(conn)
 
@@ -319,58 +318,73 @@ def _check_writable(file: Path) -> None:
         )
 
 
-def open_db(
-    path: str | Path,
+def _check_file(text: str, *, create: bool, readonly: bool, busy_timeout: float) -> tuple[bool, tuple | None]:
+    """Refuse a path that is no database file (or cannot become one); (already checked, file id)."""
+    file = Path(text)
+    if file.is_dir():
+        raise StoreError(f"{text} is a folder; give --db the study's .db file (e.g. {file / DEFAULT_DB})")
+    if (not create or readonly) and not file.exists():
+        raise StoreError(f"no database at {text}; give --db the study's .db file (default {DEFAULT_DB})")
+    if not file.parent.exists():
+        raise StoreError(f"cannot create {text}: the folder {file.parent} does not exist; create it first")
+    if file.exists() and not readonly:
+        _check_writable(file)
+    checked = create_private(file) if not file.exists() and not readonly else False
+    file_id = _file_id(file)
+    return checked or _held(file_id) or _refuse_damaged(text, busy_timeout), file_id
+
+
+def connect(
+    target: str,
     *,
     create: bool = True,
     readonly: bool = False,
     busy_timeout: float = BUSY_TIMEOUT_S,
     journal: str | None = None,
 ) -> sqlite3.Connection:
-    """``db.open_db`` for a file: checked, connected, then migrated (or version-checked when read-only)."""
-    from study.store.db import DEFAULT_DB, check_version, migrate
+    """A connection to the file ``target`` (``:memory:``: a new in-memory database).
 
+    ``create=False`` or ``readonly`` refuse a missing file; a new file is created ``0600``. A
+    file not held open by this process is checked through a read-only connection first
+    (``PRAGMA quick_check``), so a damaged one is refused before anything is written into it.
+    """
     if journal not in (None, "wal", "delete"):
         raise StoreError(f"journal={journal!r}: use 'wal' (one machine) or 'delete' (a network folder)")
-    text = str(path)
-    checked = text == ":memory:"
-    file_id = None
-    if text != ":memory:":
-        file = Path(text)
-        if file.is_dir():
-            raise StoreError(f"{text} is a folder; give --db the study's .db file (e.g. {file / DEFAULT_DB})")
-        if (not create or readonly) and not file.exists():
-            raise StoreError(f"no database at {text}; give --db the study's .db file (default {DEFAULT_DB})")
-        if not file.parent.exists():
-            raise StoreError(
-                f"cannot create {text}: the folder {file.parent} does not exist; create it first"
-            )
-        if file.exists() and not readonly:
-            _check_writable(file)
-        checked = create_private(file) if not file.exists() and not readonly else False
-        file_id = _file_id(file)
-        checked = checked or _held(file_id) or _refuse_damaged(text, busy_timeout)
+    checked, file_id = True, None
+    if target != ":memory:":
+        checked, file_id = _check_file(target, create=create, readonly=readonly, busy_timeout=busy_timeout)
     try:
-        conn = _connect(text, readonly=readonly, busy_timeout=busy_timeout, journal=journal)
+        conn = _connect(target, readonly=readonly, busy_timeout=busy_timeout, journal=journal)
     except sqlite3.Error as exc:
-        raise explain(exc, text, "cannot open") from exc
-    try:
-        problem = None if checked else _quick_check(conn)
-        if problem is not None:
-            raise damaged(text, problem)
-        if readonly:
-            check_version(conn, text)
-        else:
-            migrate(conn)
-    except sqlite3.Error as exc:
-        conn.close()
-        raise explain(exc, text, "cannot open", busy_timeout) from exc
-    except BaseException:
-        conn.close()
-        raise
-    if file_id is not None:
-        _hold(conn, file_id)
+        raise explain(exc, target, "cannot open") from exc
+    conn.checked, conn.file_id = checked, file_id
     return conn
+
+
+def check(conn: sqlite3.Connection, where: str, *, create: bool = True, readonly: bool = False) -> None:
+    """Refuse a damaged file not checked before it was connected; then it counts as held open."""
+    if not getattr(conn, "checked", True):
+        problem = _quick_check(conn)
+        if problem is not None:
+            raise damaged(where, problem)
+    _hold(conn)
+
+
+def shown(target: str) -> str:
+    """The file as given."""
+    return target
+
+
+def reopen(conn: sqlite3.Connection, busy_timeout: float) -> sqlite3.Connection:
+    """A second connection to the same file (a round's background writer); the file is held, so checked."""
+    where = location(conn)
+    again = connect(where, busy_timeout=busy_timeout)
+    try:
+        check(again, where)
+    except BaseException:
+        again.close()
+        raise
+    return again
 
 
 def after_copy(conn: sqlite3.Connection, tables: list[str]) -> None:

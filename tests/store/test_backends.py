@@ -60,6 +60,25 @@ def _columns(conn, table: str) -> list[str]:
     return [d[0] for d in conn.execute(f'SELECT * FROM "{table}" WHERE 1 = 0').description]
 
 
+def test_each_backend_module_is_a_backend():
+    """Both engines provide every member of ``backend.Backend``, with its keyword arguments."""
+    import inspect
+
+    from study.store import backend, postgres, sqlite
+
+    protocol = backend.Backend
+    members = set(protocol.__annotations__) | {n for n in vars(protocol) if not n.startswith("_")}
+    for module in (sqlite, postgres):
+        missing = sorted(n for n in members if not hasattr(module, n))
+        assert not missing, (module.__name__, missing)
+        for name in members - set(protocol.__annotations__):
+            wanted = inspect.signature(getattr(protocol, name)).parameters.values()
+            keywords = {p.name for p in wanted if p.kind is p.KEYWORD_ONLY}
+            given = set(inspect.signature(getattr(module, name)).parameters)
+            assert keywords <= given, (module.__name__, name, keywords - given)
+        assert module.NAME in ("sqlite", "postgresql") and len(module.MIGRATIONS) == SCHEMA_VERSION
+
+
 def test_the_schema_and_its_migrations_are_the_same_on_both(target, tmp_path):
     conn = open_db(target)
     rows = [tuple(r) for r in conn.execute("SELECT version, name FROM schema_migrations ORDER BY version")]

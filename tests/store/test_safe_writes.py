@@ -401,7 +401,7 @@ def test_a_secret_in_db_is_refused_and_never_shown(tmp_path: Path, url: str, har
 
 def test_the_postgresql_url_shown_is_the_url_given_without_a_secret(pg_url: str):
     from study.store.db import db_path
-    from study.store.postgres import mask
+    from study.store.pg_url import mask
 
     conn = open_db(pg_url)
     assert db_path(conn) == pg_url and mask(pg_url) == pg_url
