@@ -49,6 +49,9 @@ import numpy as np
 
 from study.state import STATE_DIM, STATE_FIELDS
 
+# ale-py and PettingZoo are imported where a game is made: they are slow to import, and code
+# that reads only the coordinates and the observation needs neither.
+
 __all__ = [
     "Action",
     "ACTIONS",

@@ -25,6 +25,7 @@ transaction, so a station whose session paused for a lost server goes on once it
 
 from __future__ import annotations
 
+import sys
 import threading
 from functools import lru_cache
 from typing import Any
@@ -33,6 +34,9 @@ from urllib.parse import parse_qs, urlsplit
 from study.store.errors import StoreError
 from study.store.pg_url import URL_FORM, check_url, mask
 from study.store.schema import PG_MIGRATIONS as MIGRATIONS
+
+# psycopg is imported where a connection uses it, never at the top: it is optional
+# (haru-study[postgres]), and a SQLite study never loads it.
 
 __all__ = [
     "NAME",
@@ -80,8 +84,6 @@ class ServerError(StoreError):
 
 def errors() -> tuple[type[BaseException], ...]:
     """What ``explain`` turns into one line: ``ServerError`` and, once loaded, psycopg's errors."""
-    import sys
-
     psycopg = sys.modules.get("psycopg")
     return (ServerError,) if psycopg is None else (ServerError, psycopg.Error)
 

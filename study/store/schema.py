@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import re
 
+import yaml
+
 __all__ = [
     "MIGRATIONS",
     "REBUILDS",
@@ -293,8 +295,6 @@ def mark_watch_rounds(conn) -> None:
     A watch condition's right paddle was its protocol's ``opponent`` (``role: watch``), never
     the participant: the rounds of those conditions get that opponent and a winner to match.
     """
-    import yaml
-
     for protocol_id, text in conn.execute("SELECT id, yaml_text FROM protocols").fetchall():
         try:
             conditions = (yaml.safe_load(text) or {}).get("conditions") or ()
