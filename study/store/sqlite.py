@@ -318,7 +318,9 @@ def _check_writable(file: Path) -> None:
         )
 
 
-def _check_file(text: str, *, create: bool, readonly: bool, busy_timeout: float) -> tuple[bool, tuple | None]:
+def _check_file(
+    text: str, *, create: bool, readonly: bool, busy_timeout: float
+) -> tuple[bool, tuple[int, int] | None]:
     """Refuse a path that is no database file (or cannot become one); (already checked, file id)."""
     file = Path(text)
     if file.is_dir():
