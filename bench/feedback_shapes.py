@@ -128,6 +128,7 @@ def run(method: str, seed: int, args, demos) -> dict:
         "seed": seed,
         "measure": float(np.mean(shares)) if shares else float("nan"),
         "score": float(res.mean_score) if res.scores else float("nan"),
+        "fidelity": float(res.strategy_fractions().get("s1", float("nan"))),  # style: rounds classed as s1
         "labels": result.feedback_labels,
         "h_accuracy": held.get("accuracy"),
         "h_majority": held.get("majority"),
@@ -192,6 +193,9 @@ def main() -> None:
         "t": None if test is None else float(test.statistic),
         "p": None if test is None else float(test.pvalue),
         "score": {"gail": float(score["gail"].mean()), "gailhf": float(score["gailhf"].mean())},
+        "fidelity": {
+            m: float(np.mean([r["fidelity"] for r in rows if r["method"] == m])) for m in ("gail", "gailhf")
+        },
     }
     print(json.dumps(summary, indent=1))
     if args.out:
