@@ -496,6 +496,7 @@ def _brief(diagnostics: dict) -> dict:
     human = diagnostics.get("human_reward", {})
     held = human.get("heldout", {})
     rewards = diagnostics.get("rewards", {})
+    critic = diagnostics.get("critic", {})
     return {
         "disc_heldout_accuracy": disc.get("accuracy"),
         "disc_reward_sd": disc.get("reward_sd"),
@@ -508,5 +509,5 @@ def _brief(diagnostics: dict) -> dict:
         "disc_reward_sd_normalized": rewards.get("disc_reward_sd_normalized"),
         "weighted_human_reward_sd_normalized": rewards.get("weighted_human_reward_sd_normalized"),
         "weighted_human_sd_to_disc_sd": rewards.get("weighted_human_sd_to_disc_sd"),
-        "explained_variance_last_quarter": diagnostics.get("critic", {}).get("explained_variance_last_quarter"),
+        "explained_variance_last_quarter": critic.get("explained_variance_last_quarter"),
     }
