@@ -1,23 +1,33 @@
 """Does feedback teach a behaviour the demonstrations never show? GAIL against GAILHF, paired by seed.
 
-Issue 26's target 9a. The demonstrator is Strategy 1 (follows the ball, goes home to the middle
-after each return); it never waits high. The plug-in teacher ``WaitsHigh`` (below, as a person
-would teach it) rewards Haru for waiting in the upper third of the field while the ball comes
-towards it, and for moving up towards it from lower down; it punishes moving down or waiting
-below. Each seed trains GAIL and GAILHF from the same demonstrations; both are tested on the
-same rounds against Strategy 1, and the share of approaching-ball frames with Haru waiting high
-(``study.learning.measures:waits_high``) and the score are compared, paired by seed.
+Issue 26's target 9a. The demonstrator is Strategy 1: it follows the ball and goes home to the
+middle after each return, so it neither rests high nor waits high. Two plug-in teachers (below,
+each as a person would teach it, with the measure of the same name):
+- ``rests_high`` (``RestsHigh``): while the ball goes away from Haru, rewards a paddle resting in
+  the upper third or rising towards it, punishes one below it that is not rising. It judges what
+  a person sees over the last moments (a position, a quarter second's rise), which stays true
+  over the 0.3-1 s a press comes late.
+- ``waits_high`` (``WaitsHigh``, the first try): while the ball comes, rewards waiting in the upper
+  third and each move up from below; it judges the key of a single frame.
+
+Each seed trains GAIL and GAILHF from the same demonstrations with the same settings; both are
+tested on the same rounds against Strategy 1. The measure, the score and the style fidelity (the
+share of test rounds classed as Strategy 1) are compared, paired by seed. ``--null`` gives the
+built-in ``random`` teacher instead (target 9b: it should move nothing).
 
 Everything is simulated: the demonstrator, the teacher and the opponents.
 
-Usage: ``python bench/feedback_shapes.py [--seeds 5] [--steps 20000] [--human-weight 1]
-[--anchor-until F] [--disc-reward softplus|logit] [--out results/feedback_shapes]``. Prints one
-line per run and the paired test; with ``--out``, writes ``runs.csv`` and ``summary.json`` there.
+Usage: ``python bench/feedback_shapes.py [--teacher rests_high] [--null] [--seeds 5] [--steps 20000]
+[--human-weight 1] [--anchor-steps 40] [--anchor-until F] [--lr F] [--critic-warmup 2]
+[--h-inputs next_state|state_action] [--disc-reward softplus|logit] [--jobs 2] [--out DIR]``.
+Prints one line per run and the paired test; with ``--out``, writes ``runs.csv`` and
+``summary.json`` there.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import sys
 import time
@@ -51,20 +61,30 @@ class WaitsHigh(TeacherRule):
 
 
 class RestsHigh(TeacherRule):
-    """A person teaching Haru to rest high between its returns: while the ball goes away from
-    Haru, +0.1 for a paddle in the upper third that stays there or for moving up from below it,
-    -0.1 for moving down or keeping still below it; no opinion while the ball comes or is out
-    of play. Strategy 1 goes home to the middle instead."""
+    """A person teaching Haru to rest high between its returns, judging what they see over the
+    last moments rather than one frame's key: while the ball goes away from Haru, +0.1 for a
+    paddle resting in the upper third, or for one rising towards it (up by half a paddle over
+    the last quarter second); -0.1 for a paddle below it that is not rising. No opinion while
+    the ball comes or is out of play. Strategy 1 goes home to the middle instead."""
 
     name = "rests_high"
+    MEMORY = 15  # frames (calls) the rule remembers the paddle over: a quarter second at frame skip 1
+
+    def __init__(self, *, strategy: str = "s1", seed: int = 0) -> None:
+        super().__init__(strategy=strategy, seed=seed)
+        self.recent: collections.deque[float] = collections.deque(maxlen=self.MEMORY)
+
+    def reset(self) -> None:
+        self.recent.clear()
 
     def judge(self, state: np.ndarray, action: int) -> float | None:
+        self.recent.append(float(state[4]))
         if state[6] < 0.5 or state[2] <= 0:
             return None
-        move = moving(action)
         if state[4] < HIGH:
-            return FEEDBACK if move <= 0 or state[4] < HIGH - PADDLE_HEIGHT else -FEEDBACK
-        return FEEDBACK if move < 0 else -FEEDBACK
+            return FEEDBACK
+        rising = self.recent[0] - float(state[4]) >= PADDLE_HEIGHT / 2
+        return FEEDBACK if rising else -FEEDBACK
 
 
 def rests_high(traj) -> float:
@@ -109,7 +129,7 @@ def run(method: str, seed: int, args, demos) -> dict:
         disc=DiscConfig(reward=args.disc_reward),
         human=HumanRewardConfig(weight=args.human_weight, inputs=args.h_inputs),
         feedback_strategy="s1" if method == "gailhf" else None,
-        teacher=f"feedback_shapes:{TEACHERS[args.teacher]}",
+        teacher="random" if args.null else f"feedback_shapes:{TEACHERS[args.teacher]}",
         critic_warmup=args.critic_warmup,
         eval_every=0,
     )
@@ -147,6 +167,11 @@ def _one(job):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--teacher", choices=sorted(TEACHERS), default="waits_high", help="rule and measure")
+    parser.add_argument(
+        "--null",
+        action="store_true",
+        help="the built-in random teacher instead (the null control), same measure",
+    )
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--test-rounds", type=int, default=4)
@@ -181,7 +206,9 @@ def main() -> None:
     settings = {k: v for k, v in vars(args).items() if k not in ("out", "jobs")}
     summary = {
         "simulated": True,
-        "teacher": f"bench/feedback_shapes.py:{TEACHERS[args.teacher]}",
+        "teacher": "random (null control)"
+        if args.null
+        else f"bench/feedback_shapes.py:{TEACHERS[args.teacher]}",
         "measure": f"bench/feedback_shapes.py:{args.teacher}",
         "demonstrator": "s1",
         "frame_skip": 1,

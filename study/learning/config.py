@@ -82,11 +82,10 @@ class BCConfig:
     # of (64, 64) gave +2.0 (20 rounds each)
     batch_size: int = 256
     lr: float = 1e-3
-    anchor_steps: int = 40  # BC mini-batch steps before each PPO rollout (0: warm start only; 10 let
-    # GAILHF drift from its demonstrator: -3.5 vs s2 at 40k steps, 40: -2.2 at 20k)
+    anchor_steps: int = 40  # BC mini-batch steps before each rollout at the start of training
     anchor_lr: float = 3e-4
-    anchor_until: float | None = None  # fade the anchor to 0 by this fraction of training (None: never;
-    # fading by 0.5 let S1's GAIL drift to fidelity 0.00 on D's weak reward)
+    anchor_until: float | None = 1.0  # the steps fade linearly to 0 by this fraction of training (None:
+    # never). The same for GAIL and GAILHF; bench/feedback_shapes.py measures what it lets feedback do
 
 
 @dataclass(frozen=True, slots=True)

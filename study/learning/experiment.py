@@ -19,7 +19,9 @@ does; ``study_frame_skip``). A researcher's behaviour ``measures`` (``measures.M
 ``teacher``, per player (``players``, keyed by name) the mean scores, fidelity, reward
 diagnostics (``diagnostics``, see ``train.reward_diagnostics``) and measures, and
 ``gailhf_vs_gail``: the paired t-test over players of their mean GAILHF and GAIL scores
-(``paired_test``: ``scipy.stats.ttest_rel``, two-sided); ``measures`` holds per measure
+(``paired_test``: ``scipy.stats.ttest_rel``, two-sided), ``gailhf_vs_demonstrations`` the
+same test of GAILHF against the demonstrators' own scores, ``means`` the means over players
+(``demonstrations``, ``gail``, ``gailhf`` and each method's style fidelity); ``measures`` holds per measure
 the mean over players of each method's per-player means (``gail``, ``gailhf``) and the same
 paired test of them (``mean_diff``, ``t``, ``p``, ``n_players``).
 
@@ -462,6 +464,15 @@ def _summary(config: ExperimentConfig, runs: dict[str, dict]) -> dict:
         summary["players"][name] = entry
     both = [e for e in summary["players"].values() if e["gail"] is not None and e["gailhf"] is not None]
     summary["gailhf_vs_gail"] = paired_test([e["gailhf"] for e in both], [e["gail"] for e in both])
+    demos = [e for e in both if e["demonstrations"] is not None]
+    summary["gailhf_vs_demonstrations"] = paired_test(
+        [e["gailhf"] for e in demos], [e["demonstrations"] for e in demos]
+    )
+    summary["means"] = {  # over players: the demonstrators' own score, then each method's
+        "demonstrations": _mean([e["demonstrations"] for e in both]),
+        **{m: _mean([e[m] for e in both]) for m in ("gail", "gailhf")},
+        **{f"{m}_fidelity": _mean([e[f"{m}_fidelity"] for e in both]) for m in ("gail", "gailhf")},
+    }
     summary["measures"] = {
         m: _measure_test([e["measures"][m] for e in summary["players"].values()]) for m in names
     }

@@ -79,7 +79,7 @@ class LearnerSpec:
             env=EnvConfig(opponents=self.opponents, frame_skip=self.frame_skip, points=self.points),
             human=HumanRewardConfig(threshold=self.threshold),
             ppo=IMITATION_PPO,
-            bc=BCConfig(epochs=WARM_START_EPOCHS),
+            bc=BCConfig(epochs=WARM_START_EPOCHS, anchor_until=None),  # no end to fade by: the data rule
             eval_every=0,
             init=init,
         )
