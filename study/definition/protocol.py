@@ -10,6 +10,11 @@ letters then 1 to 4 digits, like P07). Texts the participant reads may use ``{ha
 ``watch_briefing``, ``{seconds}``; they are checked never to
 name a condition, a model or a method. Demographics are refused on load when they are
 free text or ask for a name or contact detail.
+
+A condition's ``role`` means what its row of ``study.definition.roles.ROLES`` says, and the
+checks here read the row's flags. How agents are named and files found
+(``resolve_agent``, ``portable_agent``, ``search_roots``) is ``study.definition.agents``'s,
+named here too.
 """
 
 from __future__ import annotations
@@ -22,8 +27,17 @@ from typing import Any, Literal
 import yaml
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
+from study.definition.agents import (
+    SCRIPTED_AGENTS,
+    TAUGHT,
+    find_file,
+    portable_agent,
+    resolve_agent,
+    search_roots,
+)
 from study.definition.ids import PARTICIPANT_ID_PATTERN
 from study.definition.instrument import Instrument, load_instrument
+from study.definition.roles import ROLES, Role, RoleName, roles_where
 from study.definition.schema import SpecError, Strict, parse_yaml, read_yaml, validate
 
 __all__ = [
@@ -44,9 +58,6 @@ __all__ = [
 ]
 
 ID = r"^[a-z][a-z0-9_]*$"
-SCRIPTED_AGENTS = ("s1", "s2", "random")
-# The agent of a teaching session's rounds: Haru's newest version taught in this session.
-TAUGHT = "taught"
 # Prefixes that reveal a method wherever a word starts with them (imitat: imitated, imitation).
 REVEALING = ("gailhf", "gail", "ppo", "imitat", "self-learn", "self learn", "self_learn", "reinforcement")
 # What a participant_id_pattern must never accept: names and contact details.
@@ -117,11 +128,9 @@ class Condition(Strict):
     strategy: Literal["s1", "s2"] | None = Field(
         default=None, description="what simulated participants play here (default: their own strategy)"
     )
-    role: Literal["play", "teach", "watch", "test"] = Field(
+    role: RoleName = Field(
         default="play",
-        description="play: against a fixed agent; teach: the person's rounds teach Haru live (their "
-        "demonstrations); watch: the person watches the newest taught Haru play 'opponent' and labels it "
-        "with P/N (its rounds go between the teach rounds); test: against the taught Haru, learning stopped",
+        description="; ".join(f"{role.name}: {role.description}" for role in ROLES.values()),
     )
     rounds: int | None = Field(default=None, ge=1, le=20, description="default: rounds_per_condition")
     opponent: str | None = Field(
@@ -134,6 +143,11 @@ class Condition(Strict):
         description="watch rounds: how long Haru plays while the person judges it; the round ends then "
         "(stored capped), not at the protocol's points (a game over at 21 points starts another)",
     )
+
+    @property
+    def rules(self) -> Role:
+        """What the condition's role means (its row of ``study.definition.roles.ROLES``)."""
+        return ROLES[self.role]
 
 
 class Teaching(Strict):
@@ -227,7 +241,7 @@ class Protocol(Strict):
     def _load_instrument(cls, data: Any, info: ValidationInfo) -> Any:
         if isinstance(data, dict) and isinstance(data.get("instrument"), str):
             roots = (info.context or {}).get("roots", search_roots(None))
-            path = _find(data["instrument"], roots)
+            path = find_file(data["instrument"], roots)
             if path is None:
                 raise ValueError(
                     f"instrument file {data['instrument']} not found "
@@ -292,59 +306,72 @@ class Protocol(Strict):
         return self
 
     def _teaching_consistent(self) -> None:
-        """Taught agents, the teach/watch/test roles and the teaching block come together."""
+        """Taught agents, the roles (``ROLES``) and the teaching block come together."""
         for cond in self.conditions:
-            taught = cond.role in ("watch", "test")
-            if taught != (cond.agent == TAUGHT):
+            if cond.rules.taught != (cond.agent == TAUGHT):
                 raise ValueError(
-                    f"condition {cond.id!r}: agent {TAUGHT!r} goes with role watch or test and back; "
-                    f"it has agent {cond.agent!r} and role {cond.role!r}"
+                    f"condition {cond.id!r}: agent {TAUGHT!r} goes with role {roles_where('taught')} and "
+                    f"back; it has agent {cond.agent!r} and role {cond.role!r}"
                 )
-            if (cond.opponent is not None) != (cond.role == "watch"):
+            if (cond.opponent is not None) != cond.rules.opponent:
                 raise ValueError(
-                    f"condition {cond.id!r}: 'opponent' goes with role watch, and watch needs one"
+                    f"condition {cond.id!r}: 'opponent' goes with role {roles_where('opponent')}, and "
+                    f"{roles_where('opponent')} needs one"
                 )
             if cond.opponent is not None and cond.opponent not in SCRIPTED_AGENTS:
                 raise ValueError(
                     f"condition {cond.id!r}: opponent {cond.opponent!r} is not one of {SCRIPTED_AGENTS}"
                 )
-        roles = [c.role for c in self.conditions]
-        live = [r for r in roles if r != "play"]
+        live = [c.role for c in self.conditions if c.rules.live]
         if self.teaching is None and live:
             raise ValueError(f"{live[0]} conditions need a 'teaching' block: how Haru learns (method, steps)")
         if self.teaching is None:
             return
-        if "teach" not in roles:
-            raise ValueError("a 'teaching' block needs at least one condition with role: teach")
+        self._teaching_order()
+        self._cap_warning()
+
+    def _teaching_order(self) -> None:
+        """A teaching session's conditions: demonstrations first, turns taken, labels with feedback."""
+        rules = [c.rules for c in self.conditions]
+        if not any(r.demonstrates for r in rules):
+            raise ValueError(
+                f"a 'teaching' block needs at least one condition with role: {roles_where('demonstrates')}"
+            )
         if self.counterbalance.scheme != "fixed":
             raise ValueError(
                 "a teaching session's conditions come in their order: counterbalance scheme: fixed"
             )
-        if "watch" in roles and not self.feedback:
-            raise ValueError("watch rounds take P/N labels: set feedback: true")
+        if any(r.labels for r in rules) and not self.feedback:
+            raise ValueError(f"{roles_where('labels')} rounds take P/N labels: set feedback: true")
         for k, cond in enumerate(self.conditions):
             before = self.conditions[k - 1] if k else None
-            if cond.role == "watch" and (
-                before is None or before.role != "teach" or self.rounds(before.id) != self.rounds(cond.id)
+            if cond.rules.takes_turns and (
+                before is None
+                or not before.rules.demonstrates
+                or self.rounds(before.id) != self.rounds(cond.id)
             ):
                 raise ValueError(
-                    f"watch condition {cond.id!r} goes right after a teach condition with as many rounds "
-                    "(their rounds take turns)"
+                    f"{cond.role} condition {cond.id!r} goes right after a "
+                    f"{roles_where('demonstrates')} condition with as many rounds (their rounds take turns)"
                 )
-        if "test" in roles and roles.index("test") < roles.index("teach"):
-            raise ValueError("test conditions come after the teach conditions they test")
+        first_taught = next(k for k, r in enumerate(rules) if r.demonstrates)
+        if any(r.frozen for r in rules[:first_taught]):
+            raise ValueError(
+                f"{roles_where('frozen')} conditions come after the {roles_where('demonstrates')} "
+                "conditions they test"
+            )
         for cond in self.conditions:
-            if cond.seconds is not None and cond.role != "watch":
+            if cond.seconds is not None and not cond.rules.timed:
                 raise ValueError(
-                    f"condition {cond.id!r}: 'seconds' goes with role watch (how long Haru plays)"
+                    f"condition {cond.id!r}: 'seconds' goes with role {roles_where('timed')} (how long "
+                    "Haru plays)"
                 )
-        self._cap_warning()
 
     def _cap_warning(self) -> None:
         """Warn when ``teaching.steps`` would end learning before the last teach round is learned from."""
         t = self.teaching
         assert t is not None
-        teach_rounds = sum(self.rounds(c.id) for c in self.conditions if c.role == "teach")
+        teach_rounds = sum(self.rounds(c.id) for c in self.conditions if c.rules.demonstrates)
         needed = t.round_steps * teach_rounds  # the grant of the teach rounds, labels not counted
         if t.steps is not None and t.steps < needed:
             warnings.warn(
@@ -368,8 +395,9 @@ class Protocol(Strict):
         """(field, text) of everything the participant reads."""
         texts = [("consent", self.consent), ("briefing", self.briefing)]
         texts += [("condition_briefing", self.condition_briefing), ("debriefing", self.debriefing)]
-        if any(c.role == "watch" for c in self.conditions):
-            texts.append(("watch_briefing", self.watch_briefing))
+        for briefing in dict.fromkeys(c.rules.briefing for c in self.conditions):
+            if briefing != "condition_briefing":
+                texts.append((briefing, getattr(self, briefing)))
         texts += [(f"labels[{i}]", label) for i, label in enumerate(self.labels)]
         texts += [(f"conditions[{c.id}].instruction", c.instruction) for c in self.conditions]
         if self.instrument is not None:
@@ -437,66 +465,6 @@ class Protocol(Strict):
     def to_yaml(self) -> str:
         """The protocol resolved (instrument inline), as stored with each session."""
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False, allow_unicode=True)
-
-
-def search_roots(protocol_file: str | Path | None) -> list[Path]:
-    """Where relative paths in a protocol are looked up: the repo root above it, cwd, the package's root."""
-    roots: list[Path] = []
-    if protocol_file is not None:
-        here = Path(protocol_file).resolve().parent
-        roots += [here.parent, here] if here.name == "protocols" else [here, here.parent]
-    roots += [Path.cwd(), Path(__file__).resolve().parents[2]]
-    unique: list[Path] = []
-    for root in roots:
-        if root not in unique:
-            unique.append(root)
-    return unique
-
-
-def _find(relative: str, roots: list[Path]) -> Path | None:
-    path = Path(relative)
-    if path.is_absolute():
-        return path if path.is_file() else None
-    for root in roots:
-        if (root / path).is_file():
-            return root / path
-    return None
-
-
-def resolve_agent(spec: str, roots: list[Path]) -> str:
-    """A player spec, a model path made absolute; ``ValueError`` if the model or its sidecar is missing."""
-    if spec in (*SCRIPTED_AGENTS, TAUGHT):
-        return spec
-    path = _find(spec, roots)
-    if path is None:
-        where = ", ".join(str(r) for r in roots)
-        raise ValueError(
-            f"model file {spec} not found (looked in {where}); train it (haru train) or fix the agent's path"
-        )
-    if not path.with_suffix(".json").is_file():
-        raise ValueError(
-            f"model {path} has no sidecar {path.with_suffix('.json').name}; only models from haru train load"
-        )
-    return str(path)
-
-
-def portable_agent(spec: str, resolved: str, roots: list[Path]) -> str:
-    """The model path to store with a session: relative, so that it names no home folder.
-
-    ``resolved`` (``resolve_agent``'s absolute path) is made relative to the first of ``roots``
-    that holds it: for a protocol in ``protocols/`` that is the project folder above it, the
-    folder its ``models/...`` paths are written from. A file under none of them is stored as
-    the protocol names it (the protocol's own text is stored with the session anyway); a
-    scripted player keeps its name. ``resolve_agent`` finds the stored path again from the
-    same roots (``haru session resume``: the working folder, then the package's root).
-    """
-    if spec in (*SCRIPTED_AGENTS, TAUGHT):
-        return spec
-    path = Path(resolved)
-    for root in roots:
-        if path.is_relative_to(root):
-            return path.relative_to(root).as_posix()
-    return spec
 
 
 def check_agents(protocol: Protocol, roots: list[Path], source: str) -> dict[str, str]:
