@@ -1,6 +1,6 @@
 """The terminal console: the experimenter's screens and prompts, consent, demographics, rounds.
 
-A person takes part through ``Console`` (a ``manager.Frontend``): it shows the
+A person takes part through ``Console`` (a ``contract.Frontend``): it shows the
 briefings, asks consent and the demographics, opens the game window for each round
 and asks the experimenter whether to replay a cut round (or go on after a stalled
 one). The questionnaire is asked by ``questionnaire_prompt.QuestionnairePrompt``,
@@ -10,12 +10,11 @@ which ``Console`` inherits. Ctrl-C asks whether to continue, pause or abandon th
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
 from typing import Any, TextIO
 
 from study.definition.instrument import shown, whole_number
 from study.definition.protocol import Condition, Demographic
-from study.session.manager import STALLED, SessionAbandoned, SessionPaused
+from study.session.contract import PLAIN_ROUND, STALLED, RoundOptions, SessionAbandoned, SessionPaused
 from study.session.questionnaire_prompt import PASTE_CHARS, QuestionnairePrompt
 
 __all__ = ["Console", "PASTE_CHARS"]
@@ -158,16 +157,17 @@ class Console(QuestionnairePrompt):
         caption: str,
         condition: Condition,
         round_index: int,
-        status: Callable[[], str] | None = None,
-        opponent: Any = None,
-        feedback: bool | None = None,
+        options: RoundOptions = PLAIN_ROUND,
     ) -> Any:
+        # The window brings pygame: imported when a round opens, so that a missing pygame is
+        # said then, in one line.
         try:
             from study.game.window import play_in_window
         except ImportError as exc:
             raise ValueError(
                 f"the game window cannot open ({exc}); install pygame (pip install -e .)"
             ) from exc
+        opponent = options.opponent
         try:
             trajectory = play_in_window(
                 haru,
@@ -176,9 +176,9 @@ class Console(QuestionnairePrompt):
                 listeners=listeners,
                 caption=caption,
                 fullscreen=self.fullscreen,
-                feedback=self.feedback if feedback is None else feedback,
+                feedback=self.feedback if options.feedback is None else options.feedback,
                 start_prompt=True,
-                status=status,
+                status=options.status,
             )
         except KeyboardInterrupt:
             return None

@@ -1,6 +1,6 @@
 """Simulated participants: they go through the session manager exactly as a person does.
 
-A ``SimulatedParticipant`` is a ``manager.Frontend``: it consents, answers the
+A ``SimulatedParticipant`` is a ``contract.Frontend``: it consents, answers the
 demographics, plays every round headless as a scripted human (Strategy 1 or 2, with
 its own reaction delay, noise and aim drawn from its seed) against the real agents,
 and answers the questionnaire from the protocol's response model (base + own offset
@@ -20,13 +20,17 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from study.definition.ids import simulated_id, simulated_number
 from study.definition.instrument import Instrument, Section
 from study.definition.protocol import Condition, Demographic, Protocol
-from study.game.players import ScriptedConfig
-from study.session.manager import STALLED, Agent, SessionRunner
+from study.game.match import play_match
+from study.game.players import ScriptedConfig, make_player
+from study.session.contract import PLAIN_ROUND, STALLED, Agent, RoundOptions
+from study.session.manager import SessionRunner
 from study.session.registration import ParticipantExists, register
+from study.store.lookups import participant_ids
 
 __all__ = ["SimulatedParticipant", "simulate_study", "next_sim_ids", "session_seed", "STALL_REPLAYS"]
 
@@ -102,19 +106,14 @@ class SimulatedParticipant:
         caption: str,
         condition: Condition,
         round_index: int,
-        status: Callable[[], str] | None = None,
-        opponent: Any = None,
-        feedback: bool | None = None,
+        options: RoundOptions = PLAIN_ROUND,
     ) -> Any:
-        from study.game.match import play_match
-        from study.game.players import make_player
-
         strategy = condition.strategy or self.strategy
         round_seed = self.round_seed(condition.id, round_index, config.seed or 0)
         human = make_player(strategy, config=dataclasses.replace(self.skill, seed=round_seed))
-        if opponent is not None:  # a watch round: Haru plays the opponent, the person judges Haru
-            human = opponent
-        labels = self.protocol.feedback if feedback is None else feedback
+        if options.opponent is not None:  # a watch round: Haru plays the opponent, the person judges Haru
+            human = options.opponent
+        labels = self.protocol.feedback if options.feedback is None else options.feedback
         rate = TEACHING_PRESS_RATE if self.protocol.teaches else PRESS_RATE
         sources = self._evaluator(strategy, round_seed, rate) if labels else ()
         # A teaching session is played in real time: Haru learns while the rounds go on.
@@ -139,6 +138,8 @@ class SimulatedParticipant:
 
     @staticmethod
     def _evaluator(strategy: str, seed: int, rate: float) -> tuple:
+        """The simulated evaluator pressing P/N in a labelled round; none if ``study.learning``
+        cannot be imported (it is imported here only: see ``study.session.teaching``)."""
         try:
             from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
         except ImportError:
@@ -180,8 +181,6 @@ def next_sim_ids(conn: sqlite3.Connection, count: int) -> list[str]:
 
     Any id the store holds as simulated counts (``sim07`` as 7): ``study.definition.ids``.
     """
-    from study.store.lookups import participant_ids
-
     numbers = [n for n in map(simulated_number, participant_ids(conn)) if n is not None]
     start = max(numbers, default=0) + 1
     width = max(2, len(str(start + count - 1)))
@@ -201,8 +200,6 @@ def simulate_study(
     if participants < 1:
         raise ValueError(f"--participants {participants}: simulate at least one participant")
     rounds = sum(protocol.rounds(c) for c in protocol.condition_ids)
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     ids: list[str] = []
     with Progress(*columns, disable=not progress, transient=False) as bar:

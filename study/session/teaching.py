@@ -14,7 +14,12 @@ Each study owns its model folder, ``models_dir``: ``taught_models/<study id>/<pa
 beside a SQLite file (in the working folder for PostgreSQL), refused unless it resolves under
 ``taught_models``. A learner's failure is stored (``learner_errors``); ``error`` reads it so
 the session can say so at once, and a watch or test round without a taught version says it
-plays a random stand-in.
+plays a random stand-in. Which conditions are demonstrations, labelled or frozen is their
+role's (``study.definition.roles.ROLES``).
+
+``study.learning.live`` is imported where the learner is started, not at the top: a
+session without teaching never loads the learning room (the one exception to imports at
+the top in ``study.session``, with the simulated evaluator in ``simulate``).
 """
 
 from __future__ import annotations
@@ -27,8 +32,15 @@ import time
 from pathlib import Path
 from typing import Any
 
+from study.definition.ids import check_safe_id
 from study.definition.protocol import Protocol
-from study.store.files import MODELS_BASE
+from study.definition.roles import Role
+from study.game.model_file import check_sha256
+from study.game.players import PolicyPlayer, make_player
+from study.store import read
+from study.store.db import is_url
+from study.store.files import MODELS_BASE, inside
+from study.store.lookups import learner_errors, study_id, taught_versions
 
 __all__ = ["LiveTeaching", "models_dir", "MODELS_BASE"]
 
@@ -41,10 +53,6 @@ def models_dir(db: str, study: str, participant: str) -> Path:
     ``taught_models/<study>/<participant>`` beside a SQLite file, or in the working folder
     for a PostgreSQL study. ``ValueError`` unless it resolves under ``taught_models``.
     """
-    from study.definition.ids import check_safe_id
-    from study.store.db import is_url
-    from study.store.files import inside
-
     check_safe_id(participant)
     base = Path(MODELS_BASE) if is_url(db) else Path(db).resolve().parent / MODELS_BASE
     return inside(base, base / study / participant, "the taught models' folder")
@@ -67,11 +75,12 @@ class LiveTeaching:
         self._told: set[int] = set()  # learner failures already shown on the console
 
     def spec(self):
+        """What the learner process starts with: the session, its teach and labelled rounds, the teaching."""
         from study.learning.live import LearnerSpec
 
         t = self.teaching
-        teach = tuple(c.id for c in self.protocol.conditions if c.role == "teach")
-        watch = tuple(c.id for c in self.protocol.conditions if c.role == "watch")
+        teach = tuple(c.id for c in self.protocol.conditions if c.rules.demonstrates)
+        watch = tuple(c.id for c in self.protocol.conditions if c.rules.labels)
         who = self.session.participant
         return LearnerSpec(
             db=self.db,
@@ -99,8 +108,6 @@ class LiveTeaching:
 
     def folder(self) -> Path:
         """This session's folder of taught versions (``models_dir``)."""
-        from study.store.lookups import study_id
-
         return models_dir(self.db, study_id(self.conn), self.session.participant)
 
     def error(self) -> str | None:
@@ -108,8 +115,6 @@ class LiveTeaching:
 
         A failure not yet told is printed on the console, once.
         """
-        from study.store.lookups import learner_errors
-
         read_at, last = self._error
         if time.monotonic() - read_at < ERROR_POLL_S:
             return last
@@ -142,14 +147,14 @@ class LiveTeaching:
         return self.process is not None and self.process.is_alive()
 
     def prepare(self, steps: list) -> None:
-        """Start the learner ahead of a teach or watch round to come (it waits for the first round)."""
-        roles = {self.protocol.condition(s.condition).role for s in steps if s.kind == "round"}
-        if roles & {"teach", "watch"}:
+        """Start the learner ahead of a round to come that it learns during (teach, watch); it waits
+        for the first round."""
+        roles = [self.protocol.condition(s.condition).rules for s in steps if s.kind == "round"]
+        if any(role.learning for role in roles):
             self.start()
 
     def versions(self) -> list[dict]:
-        from study.store.lookups import taught_versions
-
+        """The session's taught versions stored so far, oldest first."""
         return taught_versions(self.conn, session_id=self.session.id)
 
     def version_of(self, sha256: str | None) -> int:
@@ -157,19 +162,16 @@ class LiveTeaching:
         return next((v["teaching"]["version"] for v in self.versions() if v["sha256"] == sha256), 0)
 
     def labels(self) -> int:
-        """Labels stored so far in the session's watch rounds."""
-        from study.store.read import rounds
-
-        table = rounds(self.conn)
-        watch = [c.id for c in self.protocol.conditions if c.role == "watch"]
-        table = table[(table["session_id"] == self.session.id) & table["condition"].isin(watch)]
+        """Labels stored so far in the session's labelled (watch) rounds."""
+        table = read.rounds(self.conn)
+        labelled = [c.id for c in self.protocol.conditions if c.rules.labels]
+        table = table[(table["session_id"] == self.session.id) & table["condition"].isin(labelled)]
         return int(table["feedback"].sum())
 
-    def haru(self, role: str) -> tuple[Any, str | None, str]:
-        """(player, sha256, path) of Haru for a ``role`` round: the newest version, or random before one."""
-        from study.game.players import PolicyPlayer, make_player
-
-        if role == "test":
+    def haru(self, role: Role) -> tuple[Any, str | None, str]:
+        """(player, sha256, path) of Haru for a round of a taught ``role``: the newest version (the
+        learner's last one for a frozen role, learning stopped), or random before one."""
+        if role.frozen:
             if self.frozen is None:
                 self.finish()
                 versions = self.versions()
@@ -187,15 +189,13 @@ class LiveTeaching:
             self._error = (float("-inf"), None)
             why = self.error()
             print(
-                f"haru session: no taught version for this {role} round: Haru plays a random stand-in"
+                f"haru session: no taught version for this {role.name} round: Haru plays a random stand-in"
                 + (f" (the learner failed: {why})" if why else " (the learner has stored none yet)")
                 + "; haru db check flags the round",
                 file=sys.stderr,
                 flush=True,
             )
             return make_player("random", seed=self.session.seed), None, "random"
-        from study.game.model_file import check_sha256
-
         player = PolicyPlayer(newest["path"])
         name = f"taught version {newest['teaching']['version']} ({newest['path']})"
         check_sha256(

@@ -12,7 +12,7 @@ import signal
 import sys
 
 from study.definition.protocol import load_protocol, search_roots
-from study.session.manager import SessionRunner
+from study.session.manager import PLAIN_ROUND, SessionRunner
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
 from study.store.db import open_db
@@ -51,7 +51,7 @@ class Doomed(SimulatedParticipant):
         ):
             die()
 
-    def play_round(self, haru, *, config, listeners, caption, condition, round_index):
+    def play_round(self, haru, *, config, listeners, caption, condition, round_index, options=PLAIN_ROUND):
         if self.kill_at == "round":
             listeners = (*listeners, KillAt(60))
         return super().play_round(
@@ -61,6 +61,7 @@ class Doomed(SimulatedParticipant):
             caption=caption,
             condition=condition,
             round_index=round_index,
+            options=options,
         )
 
     def answer_section(self, instrument, section, *, label, condition, answers, commit):
