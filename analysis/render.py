@@ -2,22 +2,27 @@
 
 The report is built as a list of ``Block`` (headings, paragraphs, tables, figures); the
 templates lay them out, and escape the HTML. A table's cells are text as the tables module
-formatted them; a column of numbers gets class ``num`` (never wraps, set right).
+formatted them; a column of numbers gets class ``num`` (never wraps, set right). The user
+study's paragraphs are a template too: ``prose`` fills one of ``templates/user_study.txt`` in.
 """
 
 from __future__ import annotations
 
 import base64
+import functools
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import jinja2
 import pandas as pd
 
 from analysis import tables, writers
 from study.store.files import private_open
 
-__all__ = ["Block", "TableView", "table_view", "render_report"]
+__all__ = ["Block", "TableView", "table_view", "render_report", "prose"]
+
+PROSE = "user_study.txt"  # the user study's paragraphs, one macro each
 
 
 @dataclass(frozen=True)
@@ -53,9 +58,8 @@ def table_view(df: pd.DataFrame) -> TableView:
     return TableView(tuple(str(c) for c in df.columns), rows)
 
 
-def _environment():
-    import jinja2
-
+@functools.cache
+def _environment() -> jinja2.Environment:
     env = jinja2.Environment(
         loader=jinja2.PackageLoader("analysis", "templates"),
         autoescape=jinja2.select_autoescape(["html"]),
@@ -66,6 +70,11 @@ def _environment():
     )
     env.filters["md"] = writers.markdown_text  # report.md's user text, escaped as report.html's
     return env
+
+
+def prose(macro: str, /, **values: object) -> str:
+    """The paragraph ``macro`` (a macro of ``templates/user_study.txt``) with ``values`` filled in."""
+    return str(getattr(_environment().get_template(PROSE).module, macro)(**values))
 
 
 def _view(block: Block, out: Path) -> dict[str, object]:

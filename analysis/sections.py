@@ -1,8 +1,9 @@
 """The report's sections: the design summary, the user study and the learning study as ``Block`` lists.
 
-Each section takes the prepared data (``analysis.prepare``), runs its tests, writes its
-tables (CSV, TeX) and figures into the output folder, and returns the blocks that
-``analysis.render`` lays out.
+Each section takes the prepared data (``analysis.prepare``), has its tests run (the user
+study's: ``analysis.user_study``), writes its tables (CSV, TeX) and figures into the output
+folder, and returns the blocks that ``analysis.render`` lays out. The user study's
+paragraphs are ``templates/user_study.txt``'s (``render.prose``).
 """
 
 from __future__ import annotations
@@ -12,12 +13,17 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import figures, tables
-from analysis.conditions import comparisons, omnibus
-from analysis.formats import NOT_SIGNIFICANT, star_legend
+from analysis.formats import star_legend
 from analysis.load import simulated_participants
 from analysis.prepare import LearningData, StudyData, who
-from analysis.render import Block
-from analysis.stats import exclusions, reliability, within_subjects
+from analysis.render import Block, prose
+from analysis.user_study import (
+    UserStudyResults,
+    abbreviations_used,
+    user_study_results,
+    write_figures,
+    write_table2,
+)
 
 __all__ = ["design_summary", "correction_note", "user_study_blocks", "learning_study_blocks"]
 
@@ -91,17 +97,12 @@ def correction_note(results: pd.DataFrame, *, holm: bool) -> str:
     values (``haru analyze --holm``); with it, that ``p (Holm)`` and the marks are corrected.
     """
     kinds = results["kind"].value_counts()
-    items, scales = _count(int(kinds.get("item", 0)), "item"), _count(int(kinds.get("scale", 0)), "scale")
-    family = f"within the {items} and within the {scales}"
-    if holm:
-        return (
-            f"p (Holm) is Holm-corrected for the {_count(len(results), 'test')}, {family}, and the "
-            "figures' marks use it; the p column is uncorrected."
-        )
-    return (
-        f"The {_count(len(results), 'test')} ({items}, {scales}) are not corrected for multiple "
-        f"comparisons: p and the marks are uncorrected. For Holm-corrected p values ({family}), run "
-        "haru analyze with --holm."
+    return prose(
+        "correction",
+        holm=holm,
+        tests=_count(len(results), "test"),
+        items=_count(int(kinds.get("item", 0)), "item"),
+        scales=_count(int(kinds.get("scale", 0)), "scale"),
     )
 
 
@@ -109,113 +110,84 @@ def user_study_blocks(study: StudyData, out: Path, *, test: str, holm: bool) -> 
     """The user study's blocks from its prepared data; writes Table II, Fig 7 and Fig 8 into ``out``.
 
     Two conditions get the paper's paired tests (``stats.within_subjects``); more get the
-    omnibus tests and Holm-corrected pairs (``analysis.conditions``).
+    omnibus tests and Holm-corrected pairs (``analysis.conditions``): ``user_study_results``.
     """
-    design, data, simulated = study.design, study.data, study.simulated
-    many = len(design.conditions) > 2
-    if many and test != "paired":
-        raise ValueError(
-            f"--test {test} compares two conditions and protocol {design.name} has "
-            f"{len(design.conditions)}; leave --test out (paired comparisons after the omnibus tests)"
-        )
-    if many:
-        results, omni = comparisons(data, design), omnibus(data, design)
-        tables.write_table2_conditions(results, omni, out, design, simulated=simulated)
-        holm = True  # the pairs are always Holm-corrected within each measure
-    else:
-        results = within_subjects(data, design, test=test, holm=holm)
-        tables.write_table2(results, out, design, simulated=simulated)
-    excluded = exclusions(data, design)
-    alpha = reliability(data, design)
-    p_column = "p_holm" if holm else "p"
+    tests = user_study_results(study, test=test, holm=holm)
+    write_table2(tests, study, out)
+    design = study.design
     names = [design.label(c) for c in design.conditions]
-    blocks = [Block("h2", f"User study ({design.name}): {' vs '.join(names)}")]
     summary = design_summary(
-        data,
+        study.data,
         study.sessions,
-        excluded,
+        tests.excluded,
         test,
         study.replicates,
         not_complete=study.not_complete,
         kept_incomplete=study.kept_incomplete,
     )
-    blocks.append(Block("table", df=summary))
+    blocks = [Block("h2", prose("heading", name=design.name, names=names)), Block("table", df=summary)]
     blocks += [Block("p", note) for note in study.notes]
-    if many:
-        pairs = len(design.conditions) * (len(design.conditions) - 1) // 2
+    blocks += _table2_blocks(tests, study)
+    if len(tests.alpha):
+        alpha = tables.alpha_display(tests.alpha, design)
+        blocks += [Block("p", prose("alpha_intro")), Block("table", df=alpha)]
+    drawn = write_figures(tests, study, out)
+    blocks += _figure_blocks(drawn, tests, study)
+    if study.rounds is not None:
         blocks += [
-            Block(
-                "p",
-                f"Table II: {len(design.conditions)} conditions. Per measure, a one-way repeated-measures "
-                "ANOVA (Mauchly's test of sphericity; Greenhouse-Geisser corrected p) and the Friedman "
-                "test beside it:",
-            ),
-            Block("table", df=tables.omnibus_display(omni, design)),
-            Block(
-                "p",
-                f"Then the {pairs} pairs of conditions per measure: differences are a - b; t, dof and p "
-                "from the paired t-test; p (Holm) Holm-corrected within the measure's pairs "
-                f"(pingouin.pairwise_tests), and the figures' marks use it.",
-            ),
+            Block("p", prose("game_scores")),
+            Block("table", df=tables.game_scores_display(study.rounds, design)),
+        ]
+    labels = [label for shown in drawn.values() if not isinstance(shown, ValueError) for label in shown]
+    used = abbreviations_used(tests, study, labels)
+    blocks += [Block("h3", "Key to the abbreviations"), Block("table", df=tables.key_display(used, design))]
+    return blocks
+
+
+def _table2_blocks(tests: UserStudyResults, study: StudyData) -> list[Block]:
+    """Table II as the report shows it, with the paragraphs that say how it was tested."""
+    design, results = study.design, tests.results
+    k = len(design.conditions)
+    if tests.omnibus is not None:
+        return [
+            Block("p", prose("omnibus_intro", conditions=k)),
+            Block("table", df=tables.omnibus_display(tests.omnibus, design)),
+            Block("p", prose("pairs_intro", pairs=k * (k - 1) // 2)),
             Block("table", df=tables.comparisons_display(results, design)),
         ]
-    else:
-        blocks.append(
-            Block(
-                "p",
-                f"Table II: differences are {names[0]} - {names[1]}; t, dof and p from the "
-                + tables.TEST_NAMES[test]
-                + ", Wilcoxon W and p from the Wilcoxon signed-rank test. "
-                + correction_note(results, holm=holm),
-            )
-        )
-        blocks.append(Block("table", df=tables.table2_display(results, design)))
-    if len(alpha):
-        blocks += [
-            Block("p", "Cronbach's alpha of the scales, per condition (95% CI):"),
-            Block("table", df=tables.alpha_display(alpha, design)),
-        ]
-    p_name = "p (Holm)" if holm else "p"
-    marks = f"Marks: {star_legend(p_name)}; {p_name} of the {tables.TEST_NAMES[test]}."
-    drawn: list[str] = []
-    for stem, make, caption in (
-        (
-            "fig7",
-            figures.fig7,
-            "Fig 7: the single items' scores per condition (boxes, every participant, paired lines).",
-        ),
-        (
-            "fig8",
-            figures.fig8,
-            "Fig 8: "
-            + " and ".join(f"({chr(97 + k)}) {design.label(s).lower()}" for k, s in enumerate(design.scales))
-            + f" items, means with 95% CI, on the {design.points}-point scale (1-{design.points}).",
-        ),
-    ):
-        try:
-            fig = make(data, results, design, p_column=p_column, simulated=simulated)
-        except ValueError as exc:
-            blocks.append(Block("p", f"{stem} not drawn: {exc}"))
-            continue
-        figures.save_figure(fig, out, stem)
-        drawn += [t.get_text() for ax in fig.axes for t in ax.get_xticklabels()]
-        blocks += [Block("img", stem), Block("p", f"{caption} {marks}")]
-    if study.rounds is not None:
-        text = "Game scores per condition (completed rounds; points of Haru and of the participant):"
-        blocks += [Block("p", text), Block("table", df=tables.game_scores_display(study.rounds, design))]
-    known = tables.abbreviations(design)
-    used = [a for a in drawn if a in known]
-    used += [design.short(m) for m in results["measure"] if design.short(m) in known]
-    used += ["n", "M", "SD", "Diff", "95% CI", "t", "dof", "p"]
-    used += ["p (Holm)"] if holm else []
-    if many:
-        used += ["F", "ε (GG)", "p (GG)", "Mauchly p", "Friedman Q", "Friedman p", "d_z", "Wilcoxon W"]
-        used += ["Wilcoxon p (Holm)", *(design.short(c) for c in design.conditions)]
-    else:
-        used += ["d_z", "d_av", "Wilcoxon W", "Wilcoxon p"]
-    used += ["α"] if len(alpha) else []
-    used += ["*, **, ***", NOT_SIGNIFICANT] if drawn else []
-    blocks += [Block("h3", "Key to the abbreviations"), Block("table", df=tables.key_display(used, design))]
+    first, second = (design.label(c) for c in design.conditions)
+    text = prose(
+        "table2_intro",
+        first=first,
+        second=second,
+        test_name=tables.TEST_NAMES[tests.test],
+        correction=correction_note(results, holm=tests.holm),
+    )
+    return [Block("p", text), Block("table", df=tables.table2_display(results, design))]
+
+
+def _figure_blocks(
+    drawn: dict[str, list[str] | ValueError], tests: UserStudyResults, study: StudyData
+) -> list[Block]:
+    """The figures ``write_figures`` drew, with their captions; a line for one not drawn."""
+    design = study.design
+    marks = prose(
+        "marks",
+        legend=star_legend(tests.p_name),
+        p_name=tests.p_name,
+        test_name=tables.TEST_NAMES[tests.test],
+    )
+    scales = [design.label(s) for s in design.scales]
+    captions = {
+        "fig7": prose("fig7", marks=marks),
+        "fig8": prose("fig8", scales=scales, points=design.points, marks=marks),
+    }
+    blocks: list[Block] = []
+    for stem, labels in drawn.items():
+        if isinstance(labels, ValueError):
+            blocks.append(Block("p", prose("not_drawn", stem=stem, why=labels)))
+        else:
+            blocks += [Block("img", stem), Block("p", captions[stem])]
     return blocks
 
 
