@@ -91,7 +91,10 @@ def plan(protocol: Protocol, order: tuple[str, ...] | list[str]) -> list[Step]:
 
 
 class SessionRunner:
-    """Runs the steps of one session that are not stored yet."""
+    """Runs the steps of one session that are not stored yet.
+
+    ``pages`` is the session's page sequence (``PAGE_SEQUENCE`` unless a study adds its own).
+    """
 
     def __init__(
         self,
@@ -100,6 +103,8 @@ class SessionRunner:
         protocol: Protocol,
         frontend: Frontend,
         agents: dict[str, Agent],
+        *,
+        pages: PageSequence = PAGE_SEQUENCE,
     ) -> None:
         missing = [c for c in session.order if c not in agents]
         if missing:
@@ -109,7 +114,7 @@ class SessionRunner:
         self.protocol = protocol
         self.frontend = frontend
         self.agents = agents
-        self.steps = plan(protocol, session.order)
+        self.steps = pages.plan(protocol, session.order)
         self.teaching = LiveTeaching(conn, session, protocol, db_path(conn)) if protocol.teaches else None
         self.context = Context(conn, session, protocol, frontend, agents, self.teaching)
         self._check_models()
