@@ -11,7 +11,7 @@ learner's newest or last version, a scripted opponent to watch and P/N labels.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -25,7 +25,15 @@ from study.store import records
 from study.store.lookups import model_id_for, round_state
 from study.store.schema import MODEL_KINDS, PARTICIPANT
 
-__all__ = ["Round", "LabelCounter", "label_status", "watch_opponent", "stall_description", "round_seed"]
+__all__ = [
+    "Round",
+    "RoundSetup",
+    "LabelCounter",
+    "label_status",
+    "watch_opponent",
+    "stall_description",
+    "round_seed",
+]
 
 
 class LabelCounter:
@@ -112,17 +120,8 @@ class Round(Page):
             # Readiness is asked before the round is stored: pausing at that prompt leaves no
             # empty interrupted round behind.
             frontend.ready(caption)
-            agent, options, listeners = haru_for(context, step, condition)
-            trajectory, stored = play(
-                context,
-                step,
-                condition,
-                agent,
-                config=config,
-                caption=caption,
-                options=options,
-                listeners=listeners,
-            )
+            setup = setup_for(context, step, condition)
+            trajectory, stored = play(context, step, condition, setup, config=config, caption=caption)
             if trajectory is not None and (
                 not trajectory.interrupted or (timed and trajectory.status == "capped")
             ):
@@ -135,16 +134,25 @@ class Round(Page):
                 raise SessionPaused("the round was cut")
 
 
-def haru_for(context: Context, step: Step, condition: Condition) -> tuple[Agent, RoundOptions, tuple]:
-    """Haru, the round's options and its extra listeners: the condition's own agent, plainly,
-    unless the role is live in a teaching session (``taught_round``)."""
+@dataclass(frozen=True, slots=True)
+class RoundSetup:
+    """Who Haru is in a round, what the round asks of the frontend, and who else listens to it."""
+
+    agent: Agent
+    options: RoundOptions = PLAIN_ROUND
+    listeners: tuple = ()
+
+
+def setup_for(context: Context, step: Step, condition: Condition) -> RoundSetup:
+    """A round's setup: the condition's own agent, plainly, unless the role is live in a
+    teaching session (``taught_setup``)."""
     if context.teaching is None or not condition.rules.live:
-        return context.agents[step.condition], PLAIN_ROUND, ()
-    return taught_round(context, step, condition)
+        return RoundSetup(context.agents[step.condition])
+    return taught_setup(context, step, condition)
 
 
-def taught_round(context: Context, step: Step, condition: Condition) -> tuple[Agent, RoundOptions, tuple]:
-    """Haru, the options and the extra listeners of a round of a live role (teach, watch, test).
+def taught_setup(context: Context, step: Step, condition: Condition) -> RoundSetup:
+    """The setup of a round of a live role (teach, watch, test).
 
     Demonstrating (teach): the condition's own agent, the learner runs, no labels. Taught:
     Haru's newest version (watch), or the learner's last one with learning stopped (frozen:
@@ -169,13 +177,8 @@ def taught_round(context: Context, step: Step, condition: Condition) -> tuple[Ag
         return "LEARNER FAILED (see the console) | " if teaching.error() else ""
 
     if rules.frozen:
-        if not stand_in:
-            return agent, RoundOptions(feedback=False), ()
-        return (
-            agent,
-            RoundOptions(status=lambda: (failed() + warning).removesuffix(" | "), feedback=False),
-            (),
-        )
+        warned = (lambda: (failed() + warning).removesuffix(" | ")) if stand_in else None
+        return RoundSetup(agent, RoundOptions(status=warned, feedback=False))
     counter = LabelCounter(teaching.labels())
     need, rounds = teaching.teaching.threshold, context.protocol.rounds(step.condition)
     version = teaching.version_of(agent.sha256) if rules.taught else None
@@ -194,25 +197,23 @@ def taught_round(context: Context, step: Step, condition: Condition) -> tuple[Ag
         assert condition.opponent is not None  # the protocol's rule
         opponent = watch_opponent(condition.opponent, round_seed(context.session.seed, step))
     options = RoundOptions(status=status, feedback=rules.labels, opponent=opponent)
-    return agent, options, (counter,) if rules.labels else ()
+    return RoundSetup(agent, options, (counter,) if rules.labels else ())
 
 
 def play(
     context: Context,
     step: Step,
     condition: Condition,
-    agent: Agent,
+    setup: RoundSetup,
     *,
     config: MatchConfig,
     caption: str,
-    options: RoundOptions,
-    listeners: tuple,
 ) -> tuple[Any, str]:
-    """Store the round, let the frontend play it with a recorder listening, and close it.
+    """Store the round, let the frontend play it as ``setup`` says, a recorder listening; close it.
 
     Returns the trajectory (None if the round was cut) and the round's stored status.
     """
-    conn, frontend = context.conn, context.frontend
+    conn, frontend, agent = context.conn, context.frontend, setup.agent
     round_id = records.start_round(
         conn,
         session_id=context.session.id,
@@ -231,11 +232,11 @@ def play(
         trajectory = frontend.play_round(
             agent.player,
             config=config,
-            listeners=(recorder, *listeners),
+            listeners=(recorder, *setup.listeners),
             caption=caption,
             condition=condition,
             round_index=step.round_index,
-            options=options,
+            options=setup.options,
         )
     finally:
         stored = close_round(conn, round_id, recorder)
