@@ -16,7 +16,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 TREES = ("study", "analysis")
-CHECKED = ("study.game", "study.store")  # the whole tree is issue 29's goal
+# the whole tree is issue 29's goal
+CHECKED = ("study.game", "study.store", "study.session", "study.definition", "analysis")
 
 
 def modules() -> dict[str, Path]:
@@ -122,3 +123,25 @@ def test_the_scan_finds_a_circle_through_a_lazy_import():
 def test_no_import_circle_within(package: str):
     found = circles(within(import_graph(), package))
     assert not found, f"import circles in {package} (lazy imports count): {found}"
+
+
+# Issue 29: no function over 80 lines (one screen); the rooms that hold to it so far.
+SHORT = ("study/session", "study/definition", "analysis")
+MAX_LINES = 80
+
+
+def long_functions(folder: str) -> list[str]:
+    """``path:name (lines)`` of every function in ``folder`` longer than ``MAX_LINES``."""
+    found = []
+    for path in sorted((ROOT / folder).rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_LINES:
+                    found.append(f"{path.relative_to(ROOT)}:{node.name} ({lines})")
+    return found
+
+
+@pytest.mark.parametrize("folder", SHORT)
+def test_no_function_over_80_lines_in(folder: str):
+    assert not long_functions(folder), f"functions over {MAX_LINES} lines: {long_functions(folder)}"
