@@ -75,8 +75,9 @@ class Page:
     """A kind of session step. Subclass it, and put an instance into ``manager.PAGE_SEQUENCE``.
 
     - ``kind``: the name of its steps (``Step.kind``).
-    - ``per_condition``: False for a page shown once in a session (its ``steps`` get position
-      -1 and no condition); True for one shown in every condition of the order.
+    - Where it goes in ``PAGE_SEQUENCE`` (a ``PageSequence``): in ``start`` or ``end`` it shows
+      once (its ``steps`` get position -1 and no condition); in ``per_condition``, in every
+      condition of the order.
     - ``takes_turns``: for a condition whose role takes turns (``Role.takes_turns``), True puts
       each of its steps right after the same-kind step of the condition before it (the two
       conditions' steps alternate); False puts them after the condition's other steps.
@@ -88,7 +89,6 @@ class Page:
     """
 
     kind: ClassVar[str]
-    per_condition: ClassVar[bool] = False
     takes_turns: ClassVar[bool] = False
 
     def step(
@@ -98,7 +98,7 @@ class Page:
         return Step(key, self.kind, position, condition, round_index, section, page=self)
 
     def steps(self, protocol: Protocol, position: int = -1, condition: str = "") -> list[Step]:
-        """The page's steps in a session (in the condition at ``position`` when per condition)."""
+        """The page's steps in a session (in the condition at ``position`` for a per-condition page)."""
         return [self.step(self.kind)]
 
     def describe(self, step: Step, protocol: Protocol) -> str:
@@ -170,7 +170,6 @@ class Intro(Page):
     """
 
     kind = "intro"
-    per_condition = True
     takes_turns = True
 
     def steps(self, protocol: Protocol, position: int = -1, condition: str = "") -> list[Step]:
@@ -204,7 +203,6 @@ class QuestionnairePart(Page):
     """
 
     kind = "questionnaire"
-    per_condition = True
 
     def steps(self, protocol: Protocol, position: int = -1, condition: str = "") -> list[Step]:
         if protocol.instrument is None:

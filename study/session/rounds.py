@@ -93,7 +93,6 @@ class Round(Page):
     """A condition's rounds, one step each; a watch role's take turns with the teach rounds."""
 
     kind = "round"
-    per_condition = True
     takes_turns = True
 
     def steps(self, protocol: Protocol, position: int = -1, condition: str = "") -> list[Step]:

@@ -57,7 +57,6 @@ class Pause(Page):
     """A step kind added by a study: a pause screen after each condition's questionnaire."""
 
     kind = "pause"
-    per_condition = True
 
     def steps(self, protocol, position=-1, condition=""):
         return [self.step(f"{stem(position, condition)}:pause", position, condition)]
