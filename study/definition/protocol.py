@@ -7,14 +7,10 @@ participant-facing texts, the questionnaire given after each condition and the
 pattern of its participant ids (``participant_id_pattern``, by default 1 to 4 capital
 letters then 1 to 4 digits, like P07). Texts the participant reads may use ``{haru}``
 (the neutral label, "Haru A"), ``{rounds}``, ``{points}`` and, in a watch condition's
-``watch_briefing``, ``{seconds}``; they are checked never to
-name a condition, a model or a method. Demographics are refused on load when they are
-free text or ask for a name or contact detail.
-
-A condition's ``role`` means what its row of ``study.definition.roles.ROLES`` says, and the
-checks here read the row's flags. How agents are named and files found
-(``resolve_agent``, ``portable_agent``, ``search_roots``) is ``study.definition.agents``'s,
-named here too.
+``watch_briefing``, ``{seconds}``; they are checked never to name a condition, a model or a
+method. Demographics are refused on load when they are free text or ask for a name or
+contact detail. A condition's ``role`` means what its row of ``study.definition.roles.ROLES``
+says; the checks read its flags. The agents' names and paths are ``study.definition.agents``'s.
 """
 
 from __future__ import annotations
