@@ -202,7 +202,8 @@ def main() -> None:
     by = {m: np.array([r["measure"] for r in rows if r["method"] == m]) for m in ("gail", "gailhf")}
     score = {m: np.array([r["score"] for r in rows if r["method"] == m]) for m in ("gail", "gailhf")}
     diff = by["gailhf"] - by["gail"]
-    test = stats.ttest_rel(by["gailhf"], by["gail"]) if len(diff) > 1 else None
+    paired = np.isfinite(diff)  # a seed whose model never let the ball go away has no measure
+    test = stats.ttest_rel(by["gailhf"][paired], by["gail"][paired]) if paired.sum() > 1 else None
     settings = {k: v for k, v in vars(args).items() if k not in ("out", "jobs")}
     summary = {
         "simulated": True,
@@ -214,9 +215,10 @@ def main() -> None:
         "frame_skip": 1,
         **settings,
         args.teacher: {"gail": by["gail"].tolist(), "gailhf": by["gailhf"].tolist()},
-        "mean_diff_pp": float(100 * diff.mean()),
-        "diff_pp": [round(float(100 * d), 1) for d in diff],
-        "every_seed_at_least_10pp": bool((diff >= 0.10).all()),
+        "mean_diff_pp": float(100 * diff[paired].mean()) if paired.any() else None,
+        "diff_pp": [round(float(100 * d), 1) if np.isfinite(d) else None for d in diff],
+        "paired_seeds": int(paired.sum()),
+        "every_seed_at_least_10pp": bool(paired.all() and (diff >= 0.10).all()),
         "t": None if test is None else float(test.statistic),
         "p": None if test is None else float(test.pvalue),
         "score": {"gail": float(score["gail"].mean()), "gailhf": float(score["gailhf"].mean())},
