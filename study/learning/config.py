@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -51,7 +52,7 @@ IMITATION_PPO = PPOConfig(ent_coef=0.0, net_arch=(128, 128))
 
 @dataclass(frozen=True, slots=True)
 class MethodDefaults:
-    """What a method trains with unless told otherwise: ``haru train``, the experiment and bench/ read it."""
+    """What a method trains with unless told otherwise; ``TrainConfig.for_method`` applies it."""
 
     frame_skip: int  # emulator frames per policy decision
     opponents: tuple[str, ...]  # training opponents, one drawn per episode
@@ -120,6 +121,33 @@ class TrainConfig:
     eval_rounds: int = 2
     init: str | None = None  # a model made by 'haru train' whose policy weights training starts from
     critic_warmup: int = 2  # gail/gailhf: first rounds whose PPO update fits the value head alone
+
+    @classmethod
+    def for_method(
+        cls,
+        method: str,
+        *,
+        env: Mapping[str, Any] | None = None,
+        ppo: Mapping[str, Any] | None = None,
+        **fields: Any,
+    ) -> TrainConfig:
+        """``method``'s config: its defaults (``defaults_for``: opponents, frame skip, PPO settings)
+        under the ``env`` and ``ppo`` fields given (a None keeps the method's), then ``fields``.
+
+        The one way ``haru train``, the live learner, the experiment and bench/ build a config.
+        An unknown method is refused (``ValueError``).
+        """
+        defaults = defaults_for(method)
+        env_given = {k: v for k, v in (env or {}).items() if v is not None}
+        ppo_given = {k: v for k, v in (ppo or {}).items() if v is not None}
+        return cls(
+            method=method,
+            env=EnvConfig(
+                **{"opponents": defaults.opponents, "frame_skip": defaults.frame_skip, **env_given}
+            ),
+            ppo=dataclasses.replace(defaults.ppo, **ppo_given),
+            **fields,
+        )
 
     def eval_interval(self) -> int:
         """Steps between periodic evaluations (0: none); see ``eval_every``."""

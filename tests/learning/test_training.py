@@ -299,3 +299,23 @@ def test_periodic_evaluations_are_ten_a_run_at_most_every_10000_steps():
     assert TrainConfig(steps=20_000).eval_interval() == 10_000
     assert TrainConfig(steps=300_000, eval_every=5_000).eval_interval() == 5_000
     assert TrainConfig(steps=300_000, eval_every=0).eval_interval() == 0
+
+
+def test_for_method_is_the_methods_defaults_under_what_is_given():
+    from study.learning.config import IMITATION_PPO, defaults_for
+
+    for method in ("gail", "gailhf", "ppo"):
+        d = defaults_for(method)
+        plain = TrainConfig.for_method(method)
+        assert (plain.env.opponents, plain.env.frame_skip, plain.ppo) == (d.opponents, d.frame_skip, d.ppo)
+        assert plain.env.points == EnvConfig().points and plain.steps == TrainConfig().steps
+    given = TrainConfig.for_method(
+        "gail",
+        env={"opponents": ("s2",), "frame_skip": None},
+        ppo={"n_epochs": 9, "batch_size": None},
+        seed=3,
+    )
+    assert (given.env.opponents, given.env.frame_skip, given.seed) == (("s2",), 1, 3)
+    assert given.ppo == dataclasses.replace(IMITATION_PPO, n_epochs=9)
+    with pytest.raises(ValueError, match="unknown method 'bc'"):
+        TrainConfig.for_method("bc")
