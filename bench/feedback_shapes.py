@@ -102,29 +102,25 @@ TEACHERS = {"waits_high": "WaitsHigh", "rests_high": "RestsHigh"}  # teacher -> 
 
 def run(method: str, seed: int, args, demos) -> dict:
     """Train one model and test it: its measure and score, H's held-out accuracy, the diagnostics."""
-    import dataclasses
 
     import feedback_shapes  # this file as the plug-in module the teacher is named in
 
     from study.game.players import PolicyActor
-    from study.learning.config import BCConfig, TrainConfig, defaults_for
+    from study.learning.config import BCConfig, TrainConfig
     from study.learning.discriminator import DiscConfig
-    from study.learning.env import EnvConfig
     from study.learning.evaluate import EvalConfig, evaluate
     from study.learning.human_reward import HumanRewardConfig
     from study.learning.train import train
 
     measure = getattr(feedback_shapes, args.teacher)
-    defaults = defaults_for(method)
     bc = BCConfig(anchor_steps=args.anchor_steps, anchor_until=args.anchor_until)
-    config = TrainConfig(
-        method=method,
+    config = TrainConfig.for_method(
+        method,
+        ppo={"learning_rate": args.lr or None},  # no --lr (or 0): the method's
         steps=args.steps,
         seed=seed,
         n_envs=2,
         subproc=args.jobs == 1,  # parallel runs step their envs in-process: the same numbers
-        env=EnvConfig(opponents=defaults.opponents, frame_skip=defaults.frame_skip),
-        ppo=dataclasses.replace(defaults.ppo, learning_rate=args.lr) if args.lr else defaults.ppo,
         bc=bc,
         disc=DiscConfig(reward=args.disc_reward),
         human=HumanRewardConfig(weight=args.human_weight, inputs=args.h_inputs),

@@ -23,9 +23,8 @@ import subprocess
 import time
 
 from study.game.players import HUMANLIKE, PolicyActor, ScriptedConfig, make_player
-from study.learning.config import TrainConfig, defaults_for
+from study.learning.config import TrainConfig
 from study.learning.data import from_trajectories
-from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
 from study.learning.simulated import record_demonstrations
 
@@ -85,13 +84,10 @@ def main() -> None:
         for r in own.values():
             _print(r)
         for method in args.methods.split(","):
-            defaults = defaults_for(method)  # haru train's per-method defaults
-            cfg = TrainConfig(
-                method=method,
+            cfg = TrainConfig.for_method(  # haru train's per-method defaults
+                method,
                 steps=args.steps,
                 seed=args.seed,
-                env=EnvConfig(opponents=defaults.opponents, frame_skip=defaults.frame_skip),
-                ppo=defaults.ppo,
                 feedback_strategy=strategy if method == "gailhf" else None,
                 eval_every=0,
             )

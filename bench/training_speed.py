@@ -51,7 +51,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from study.game.pong import rom_folder
-from study.learning.config import TrainConfig, defaults_for
+from study.learning.config import TrainConfig
 from study.learning.data import from_trajectories, serve_timing
 from study.learning.env import EnvConfig, PongEnv
 from study.learning.simulated import record_demonstrations
@@ -209,18 +209,14 @@ def train_config(
 ) -> TrainConfig:
     """The config ``haru train METHOD --simulate s1`` builds (30,000 steps, seed 0), evaluation off;
     ``workers`` and ``local`` lay out the env processes (``env.make_vec_env``)."""
-    defaults = defaults_for(method)  # haru train's per-method defaults
-    env = EnvConfig(opponents=defaults.opponents, frame_skip=defaults.frame_skip)
-    return TrainConfig(
-        method=method,
+    return TrainConfig.for_method(  # haru train's per-method defaults
+        method,
         steps=30_000,
         seed=0,
         n_envs=n_envs,
         subproc=subproc,
         workers=workers,
         local_envs=local,
-        env=env,
-        ppo=defaults.ppo,
         feedback_strategy=None if method == "ppo" else "s1",
         eval_every=0,
     )

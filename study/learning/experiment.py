@@ -11,9 +11,10 @@ player's strategy giving ``feedback_labels`` labels online, judging by ``teacher
 opponent. A player may also be given as ``NAME=SPEC`` with SPEC a strategy (``s2`` or
 a plug-in ``package.module:Class``), played at S1's skill.
 
-Every run trains at the methods' frame skip (``config.defaults_for``, as ``haru train``
-does; ``study_frame_skip``). A researcher's behaviour ``measures`` (``measures.Measure``,
-``package.module:function``) are applied to each complete test round.
+Every run trains with its method's defaults (``TrainConfig.for_method``, as ``haru train``
+does), so at the methods' one frame skip (``study_frame_skip``). A researcher's behaviour
+``measures`` (``measures.Measure``, ``package.module:function``) are applied to each complete
+test round.
 
 ``summary.json`` holds ``frame_skip``, ``steps``, ``seeds``, the whole budget (``config``),
 ``teacher``, per player (``players``, keyed by name) the mean scores, fidelity, reward
@@ -51,7 +52,6 @@ from study.game.players import PolicyActor, ScriptedConfig, scripted_class
 from study.learning.config import BCConfig, TrainConfig, defaults_for
 from study.learning.data import from_trajectories
 from study.learning.distributed import Engine, Job, Outcome, run_jobs, unpack_model
-from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
 from study.learning.measures import apply_measure, load_measure, measure_name
 from study.learning.simulated import record_demonstrations
@@ -220,21 +220,13 @@ def train_config(
     config: ExperimentConfig, player: SimPlayer, method: str, seed: int, one_core: bool = False
 ) -> TrainConfig:
     """The training settings of one (player, method, seed) run: the method's defaults, the study's budget."""
-    defaults = defaults_for(method)
-    env = EnvConfig(
-        opponents=defaults.opponents,
-        frame_skip=defaults.frame_skip,
-        points=config.points,
-        max_frames=config.max_frames,
-    )
-    return TrainConfig(
-        method=method,
+    return TrainConfig.for_method(
+        method,
+        env={"points": config.points, "max_frames": config.max_frames},
         steps=config.steps,
         seed=seed,
         n_envs=config.n_envs,
         subproc=config.subproc and not one_core,
-        env=env,
-        ppo=defaults.ppo,
         bc=BCConfig(),
         feedback_strategy=player.strategy if method == "gailhf" else None,
         teacher=config.teacher,

@@ -65,20 +65,18 @@ class LearnerSpec:
     extra: dict[str, Any] = field(default_factory=dict)  # recorded with each version (e.g. the protocol)
 
     def config(self, init: str | None = None):
-        """The training config: the CLI's imitation settings, the envs in this process."""
-        from study.learning.config import IMITATION_PPO, BCConfig, TrainConfig
-        from study.learning.env import EnvConfig
+        """The training config: the method's defaults (its PPO settings), this spec's envs, one process."""
+        from study.learning.config import BCConfig, TrainConfig
         from study.learning.human_reward import HumanRewardConfig
 
-        return TrainConfig(
-            method=self.method,
+        return TrainConfig.for_method(
+            self.method,
+            env={"opponents": self.opponents, "frame_skip": self.frame_skip, "points": self.points},
             steps=self.steps or self.chunk,  # the trainer's own budget is unused: ``budget`` rules
             seed=self.seed,
             n_envs=self.n_envs,
             subproc=False,  # one process: the game loop keeps the other core
-            env=EnvConfig(opponents=self.opponents, frame_skip=self.frame_skip, points=self.points),
             human=HumanRewardConfig(threshold=self.threshold),
-            ppo=IMITATION_PPO,
             bc=BCConfig(epochs=WARM_START_EPOCHS, anchor_until=None),  # no end to fade by: the data rule
             eval_every=0,
             init=init,
