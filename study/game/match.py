@@ -296,6 +296,133 @@ class _Columns:
         )
 
 
+class _Round:
+    """One match as it is played: the players, the score and serves, the feedback, the columns."""
+
+    def __init__(
+        self,
+        left: Player,
+        right: Player,
+        cfg: MatchConfig,
+        game: PongGame,
+        listeners: tuple,
+        sources: tuple,
+        clock,
+    ) -> None:
+        self.left, self.right, self.cfg, self.game = left, right, cfg, game
+        self.listeners, self.sources, self.clock = listeners, sources, clock
+        self.players = {"left": left, "right": right}
+        self.cols = _Columns()
+        self.feedback: list[FeedbackEvent] = []
+        self.history = StateHistory(cfg.credit)
+        self.serves: list[Serve] = []
+        self.frame = 0
+        self.score = self.offset = (0, 0)  # offset: the points of the games before this one (``play_on``)
+        self.point_frame = 0  # the frame of the last point (or of the start)
+        self.waiting = self.gone = False  # a point was scored and the ball is not yet back in play / has left
+        self.server = "left"
+        self.start = clock()
+
+    def step(self) -> str | None:
+        """Play one frame; how the match ends there (one of ``ROUND_ENDS``), or None to go on."""
+        cfg, game, frame = self.cfg, self.game, self.frame
+        sl, sr = game.state("left"), game.state("right")
+        al, ar = self.left.act(sl), self.right.act(sr)
+        if self.sources:
+            self._poll_feedback(frame, sl, al)
+        result = game.step(al, ar)
+        t = self.clock() - self.start
+        new_score = (result.score_left + self.offset[0], result.score_right + self.offset[1])
+        self.cols.append(t, sl, sr, al, ar, result.reward_left, result.reward_right, *new_score)
+        scored = self._track_points(frame, sl, new_score)
+        if self.listeners:
+            rec = Frame(frame, t, sl, sr, al, ar, result.reward_left, result.reward_right, *new_score)
+            for listener in self.listeners:
+                listener.on_frame(rec)
+            if scored:
+                for listener in self.listeners:
+                    listener.on_point(self.server, *new_score)
+        self.frame += 1
+        if cfg.play_on:
+            if result.game_over:  # the ROM's game is over: a new one, the score carried on
+                self.offset = new_score
+                game.reset()
+        elif max(new_score) >= cfg.points or result.game_over:
+            return "complete"
+        return self._stopped()
+
+    def _poll_feedback(self, frame: int, state: np.ndarray, action: int) -> None:
+        """Ask each source for feedback on this frame; credit a press (``StateHistory``), tell listeners."""
+        self.history.push(frame, state)
+        for source in self.sources:
+            value = source.poll(frame, state, action)
+            if value:
+                labelled = self.history.credited(frame)
+                credited = self.cfg.credit.credited_frame(frame, 0)  # every frame is pushed, from 0
+                event = FeedbackEvent(frame, float(value), labelled, bool(source.simulated), credited)
+                self.feedback.append(event)
+                for listener in self.listeners:
+                    listener.on_feedback(event)
+
+    def _track_points(self, frame: int, state: np.ndarray, new_score: tuple[int, int]) -> bool:
+        """Whether ``new_score`` is a new point (its scorer serves next); note each serve."""
+        if self.waiting:  # after a point the ball leaves play (a frame later), then a serve brings it back
+            if state[6] < 0.5:
+                self.gone = True
+            elif self.gone:
+                self.waiting = False
+                source = str(getattr(self.players[self.server], "serve_source", None) or "player")
+                self.serves.append(Serve(frame, self.server, frame - self.point_frame, source))
+        if new_score == self.score:
+            return False
+        self.server = "left" if new_score[0] > self.score[0] else "right"
+        self.score, self.point_frame, self.waiting, self.gone = new_score, frame, True, False
+        return True
+
+    def _stopped(self) -> str | None:
+        """``stalled``, ``capped`` or ``interrupted`` (a listener's ``wants_stop``) if the match ends here."""
+        cfg, since_point = self.cfg, self.frame - self.point_frame
+        if (
+            self.waiting and cfg.serve_stall_frames is not None and since_point >= cfg.serve_stall_frames
+        ) or (cfg.point_stall_frames is not None and since_point >= cfg.point_stall_frames):
+            return "stalled"
+        if cfg.max_frames is not None and self.frame >= cfg.max_frames:
+            return "capped"
+        if any(getattr(listener, "wants_stop", False) for listener in self.listeners):
+            return "interrupted"
+        return None
+
+    def trajectory(self, status: str, late_frames: int) -> Trajectory:
+        """What was played, ended with ``status``."""
+        return self.cols.trajectory(
+            feedback=self.feedback,
+            left_name=getattr(self.left, "name", ""),
+            right_name=getattr(self.right, "name", ""),
+            status=status,
+            late_frames=late_frames,
+            right_simulated=bool(getattr(self.right, "simulated", True)),
+            serves=self.serves,
+        )
+
+
+class _Pacer:
+    """Holds a loop to ``fps`` in real time from ``start``; counts the frames that came late."""
+
+    def __init__(self, fps: float, start: float, clock, sleep) -> None:
+        self.period, self.deadline, self.clock, self.sleep = 1.0 / fps, start, clock, sleep
+        self.late = 0
+
+    def wait(self) -> None:
+        """Sleep until this frame's slot, or (late by more than a frame) start the slots again from now."""
+        now = self.clock()
+        if now > self.deadline + self.period:
+            self.late += 1
+            self.deadline = now
+        elif now < self.deadline:
+            self.sleep(self.deadline - now)
+        self.deadline += self.period
+
+
 def play_match(
     left: Player,
     right: Player,
@@ -323,89 +450,20 @@ def play_match(
     game.reset(cfg.seed)
     left.reset()
     right.reset()
-    cols = _Columns()
-    feedback: list[FeedbackEvent] = []
-    period = 1.0 / cfg.fps
-    start = clock()
-    deadline = start
-    late = 0
+    match = _Round(left, right, cfg, game, listeners, feedback_sources, clock)
+    pacer = _Pacer(cfg.fps, match.start, clock, sleep) if cfg.paced else None
     status = "complete"
-    frame = 0
-    serves: list[Serve] = []
-    score = offset = (0, 0)  # offset: the points of the games before this one (``play_on``)
-    point_frame = 0  # the frame of the last point (or of the start)
-    waiting = gone = False  # a point was scored and the ball is not yet back in play / has left
-    players = {"left": left, "right": right}
-    history = StateHistory(cfg.credit)
-    server = "left"
     # In real time a cyclic-garbage pass could take a frame's slot; the loop makes no cycles.
     paused_gc = cfg.paced and gc.isenabled()
     if paused_gc:
         gc.disable()
     try:
         while True:
-            if cfg.paced:
-                now = clock()
-                if now > deadline + period:
-                    late += 1
-                    deadline = now
-                elif now < deadline:
-                    sleep(deadline - now)
-                deadline += period
-            sl, sr = game.state("left"), game.state("right")
-            al, ar = left.act(sl), right.act(sr)
-            if feedback_sources:
-                history.push(frame, sl)
-            for source in feedback_sources:
-                value = source.poll(frame, sl, al)
-                if value:
-                    labelled = history.credited(frame)
-                    credited = cfg.credit.credited_frame(frame, 0)  # every frame is pushed, from 0
-                    event = FeedbackEvent(frame, float(value), labelled, bool(source.simulated), credited)
-                    feedback.append(event)
-                    for listener in listeners:
-                        listener.on_feedback(event)
-            result = game.step(al, ar)
-            t = clock() - start
-            score_left, score_right = result.score_left + offset[0], result.score_right + offset[1]
-            cols.append(t, sl, sr, al, ar, result.reward_left, result.reward_right, score_left, score_right)
-            if waiting:  # after a point the ball leaves play (a frame later), then a serve brings it back
-                if sl[6] < 0.5:
-                    gone = True
-                elif gone:
-                    waiting = False
-                    source = str(getattr(players[server], "serve_source", None) or "player")
-                    serves.append(Serve(frame, server, frame - point_frame, source))
-            new_score = (score_left, score_right)
-            scored = new_score != score
-            if scored:
-                server = "left" if new_score[0] > score[0] else "right"
-                score, point_frame, waiting, gone = new_score, frame, True, False
-            if listeners:
-                rec = Frame(frame, t, sl, sr, al, ar, result.reward_left, result.reward_right, *new_score)
-                for listener in listeners:
-                    listener.on_frame(rec)
-                if scored:
-                    for listener in listeners:
-                        listener.on_point(server, *new_score)
-            frame += 1
-            if cfg.play_on:
-                if result.game_over:  # the ROM's game is over: a new one, the score carried on
-                    offset = new_score
-                    game.reset()
-            elif max(new_score) >= cfg.points or result.game_over:
-                break
-            since_point = frame - point_frame
-            if (waiting and cfg.serve_stall_frames is not None and since_point >= cfg.serve_stall_frames) or (
-                cfg.point_stall_frames is not None and since_point >= cfg.point_stall_frames
-            ):
-                status = "stalled"
-                break
-            if cfg.max_frames is not None and frame >= cfg.max_frames:
-                status = "capped"
-                break
-            if any(getattr(listener, "wants_stop", False) for listener in listeners):
-                status = "interrupted"
+            if pacer is not None:
+                pacer.wait()
+            end = match.step()
+            if end is not None:
+                status = end
                 break
     except BaseException:
         status = "interrupted"
@@ -413,15 +471,7 @@ def play_match(
     finally:
         if paused_gc:
             gc.enable()
-        trajectory = cols.trajectory(
-            feedback=feedback,
-            left_name=getattr(left, "name", ""),
-            right_name=getattr(right, "name", ""),
-            status=status,
-            late_frames=late,
-            right_simulated=bool(getattr(right, "simulated", True)),
-            serves=serves,
-        )
+        trajectory = match.trajectory(status, pacer.late if pacer is not None else 0)
         try:
             for listener in listeners:
                 listener.on_end(trajectory)
