@@ -59,21 +59,41 @@ def analyze(
             "nothing to analyse; give --db study.db, --responses responses.csv, or --scores scores.csv"
         )
     from analysis.design import design_from_file
-    from analysis.load import read_curves_csv, read_scores_csv
     from analysis.report import OUTPUTS, clear_outputs
-    from analysis.sources import report_from_db, report_from_files
-    from study.store.db import database_errors, explain
-    from study.store.files import private_files
 
     start = time.perf_counter()
     design = design_from_file(protocol) if protocol is not None else None
     # pandas and matplotlib write the tables and figures: the umask makes new files 0600; the
     # outputs an earlier run left behind are removed first (--force), so none is written through a link.
     clear_outputs(out, force=force)
+    report = _report(out, db, responses, scores, curves, test, holm, design, include_incomplete)
+    path, banner = report.path, "  [SIMULATED DATA]" if report.simulated else ""
+    typer.echo(f"wrote {path} ({time.perf_counter() - start:.1f} s){banner}")
+    for name in sorted(p.name for p in path.parent.iterdir() if p.stem in OUTPUTS):
+        typer.echo(f"  {path.parent / name}")
+
+
+def _report(
+    out: Path,
+    db: str | None,
+    responses: Path | None,
+    scores: Path | None,
+    curves: Path | None,
+    test: str,
+    holm: bool,
+    design,
+    include_incomplete: bool,
+):
+    """The report from the store (``db``) or the exported files, written into ``out`` with private files."""
+    from analysis.load import read_curves_csv, read_scores_csv
+    from analysis.sources import report_from_db, report_from_files
+    from study.store.db import database_errors, explain
+    from study.store.files import private_files
+
     with private_files():
         try:
             if db is not None:
-                report = report_from_db(
+                return report_from_db(
                     db,
                     out,
                     test=test,
@@ -83,23 +103,18 @@ def analyze(
                     curves_df=read_curves_csv(curves) if curves is not None else None,
                     include_incomplete=include_incomplete,
                 )
-            else:
-                report = report_from_files(
-                    out,
-                    responses=responses,
-                    scores=scores,
-                    curves=curves,
-                    test=test,
-                    holm=holm,
-                    design=design,
-                    include_incomplete=include_incomplete,
-                )
+            return report_from_files(
+                out,
+                responses=responses,
+                scores=scores,
+                curves=curves,
+                test=test,
+                holm=holm,
+                design=design,
+                include_incomplete=include_incomplete,
+            )
         except database_errors() as exc:  # one line, never a traceback (a damaged file is refused on open)
             raise explain(exc, str(db), "cannot read") from exc
-    path, banner = report.path, "  [SIMULATED DATA]" if report.simulated else ""
-    typer.echo(f"wrote {path} ({time.perf_counter() - start:.1f} s){banner}")
-    for name in sorted(p.name for p in path.parent.iterdir() if p.stem in OUTPUTS):
-        typer.echo(f"  {path.parent / name}")
 
 
 def power(
