@@ -280,6 +280,36 @@ def export_files(folder: Path) -> list[Path]:
     return [folder / n for n in names if os.path.lexists(folder / n)]
 
 
+def _parquet(wanted: bool | None) -> bool:
+    """Whether to write Parquet: as ``wanted``, or (None) if pyarrow is installed; True needs pyarrow."""
+    if wanted is None:
+        try:
+            import pyarrow  # noqa: F401
+
+            return True
+        except ImportError:
+            return False
+    if wanted:
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError as exc:
+            raise StoreError(
+                "Parquet needs pyarrow: pip install pyarrow, or export without --parquet"
+            ) from exc
+    return wanted
+
+
+def _leave_out_simulated(tables: dict) -> None:
+    """Drop the simulated participants' rows (ids ``SIM...``) from every table, their rounds' frames too."""
+    sim = set(tables["participants"].loc[tables["participants"]["simulated"], "participant"])
+    rounds_sim = set(tables["rounds"].loc[tables["rounds"]["participant"].isin(sim), "round_id"])
+    for name, df in tables.items():
+        if "participant" in df.columns:
+            tables[name] = df[~df["participant"].isin(sim)]
+        elif name == "frames":
+            tables[name] = df[~df["round_id"].isin(rounds_sim)]
+
+
 def export(
     conn: Connection,
     out: str | Path,
@@ -306,20 +336,7 @@ def export(
             f"--out {folder} holds an earlier export ({earlier[0].name} and {len(earlier) - 1} more); "
             "give --force to replace it all, or export into a new folder"
         )
-    if parquet is None:
-        try:
-            import pyarrow  # noqa: F401
-
-            parquet = True
-        except ImportError:
-            parquet = False
-    elif parquet:
-        try:
-            import pyarrow  # noqa: F401
-        except ImportError as exc:
-            raise StoreError(
-                "Parquet needs pyarrow: pip install pyarrow, or export without --parquet"
-            ) from exc
+    parquet = _parquet(parquet)
     try:
         tables = _snapshot(conn)
     except database_errors() as exc:
@@ -329,13 +346,7 @@ def export(
     except OSError as exc:
         raise StoreError(f"cannot create the export folder {folder}: {exc.strerror}") from exc
     if not simulated:
-        sim = set(tables["participants"].loc[tables["participants"]["simulated"], "participant"])
-        rounds_sim = set(tables["rounds"].loc[tables["rounds"]["participant"].isin(sim), "round_id"])
-        for name, df in tables.items():
-            if "participant" in df.columns:
-                tables[name] = df[~df["participant"].isin(sim)]
-            elif name == "frames":
-                tables[name] = df[~df["round_id"].isin(rounds_sim)]
+        _leave_out_simulated(tables)
     written: list[Path] = []
     columns: dict[str, list[str]] = {}
     try:
