@@ -47,6 +47,25 @@ class LeanPPO(PPO):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "rollout_rewards"]  # the env's part, not the model's
 
+    def _add_row(
+        self,
+        buf: RolloutBuffer,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        values: torch.Tensor,
+        log_probs: torch.Tensor,
+    ) -> None:
+        """``RolloutBuffer.add``, row for row: the step taken from ``_last_obs``."""
+        pos = buf.pos
+        buf.observations[pos] = self._last_obs
+        buf.actions[pos] = actions
+        buf.rewards[pos] = rewards
+        buf.episode_starts[pos] = self._last_episode_starts
+        buf.values[pos] = values.numpy().ravel()
+        buf.log_probs[pos] = log_probs.numpy()
+        buf.pos = pos + 1
+        buf.full = buf.pos == buf.buffer_size
+
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
         if (
             self.use_sde
@@ -108,16 +127,7 @@ class LeanPPO(PPO):
                         bootstraps.append((buf.pos, int(idx), terminal_value))
                     else:
                         rewards[idx] += self.gamma * terminal_value
-            # RolloutBuffer.add, row for row
-            pos = buf.pos
-            buf.observations[pos] = self._last_obs
-            buf.actions[pos] = actions.reshape(n_envs, buf.action_dim)
-            buf.rewards[pos] = rewards
-            buf.episode_starts[pos] = self._last_episode_starts
-            buf.values[pos] = values.numpy().ravel()
-            buf.log_probs[pos] = log_probs.numpy()
-            buf.pos = pos + 1
-            buf.full = buf.pos == buf.buffer_size
+            self._add_row(buf, actions.reshape(n_envs, buf.action_dim), rewards, values, log_probs)
             self._last_obs = new_obs
             self._last_episode_starts = dones
         if later is not None:
