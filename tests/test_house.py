@@ -2,9 +2,10 @@
 each other, lazily or not").
 
 Every ``import`` counts, at a module's top or inside a function (a lazy import is still a
-dependency); only those under ``if TYPE_CHECKING:`` do not, since they never run. The goal of
-issue 29 is no circle anywhere among the modules of ``study/`` and ``analysis/``; for now the
-rooms whose circles are gone are checked (``CHECKED``), and ``circles`` lists what is left.
+dependency); only those under ``if TYPE_CHECKING:`` do not, since they never run. Issue 29's
+goal holds: no circle anywhere among the modules of ``study/`` and ``analysis/`` (``CHECKED``
+names the whole trees and, so a failure says where, the rooms within them), and no function
+in them over 80 lines (``SHORT``).
 """
 
 from __future__ import annotations
@@ -16,8 +17,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 TREES = ("study", "analysis")
-# the whole tree is issue 29's goal
-CHECKED = ("study.game", "study.store", "study.session", "study.definition", "analysis")
+CHECKED = ("study", "study.game", "study.store", "study.session", "study.definition", "analysis")
 
 
 def modules() -> dict[str, Path]:
@@ -125,8 +125,8 @@ def test_no_import_circle_within(package: str):
     assert not found, f"import circles in {package} (lazy imports count): {found}"
 
 
-# Issue 29: no function over 80 lines (one screen); the rooms that hold to it so far.
-SHORT = ("study/session", "study/definition", "analysis")
+# Issue 29: no function over 80 lines (one screen), anywhere in the two trees.
+SHORT = TREES
 MAX_LINES = 80
 
 
