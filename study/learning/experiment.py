@@ -366,8 +366,10 @@ def run_preliminary(
         runs[outcome.key] = run
         status[outcome.key] = {"status": "done", "node": outcome.node, "seconds": run["seconds"]}
         _write_tables(config, out, runs)
+        score = run["mean_score"]
+        score = "no complete test round" if score != score else f"mean score {score:+.2f}"
         return (
-            f"{run['player']} {run['method']} seed {run['seed']}: mean score {run['mean_score']:+.2f}, "
+            f"{run['player']} {run['method']} seed {run['seed']}: {score}, "
             f"fidelity {run['fidelity']:.2f}, {run['steps_per_s']:.0f} steps/s, "
             f"{time.perf_counter() - t_start:.0f} s so far"
         )

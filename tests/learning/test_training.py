@@ -252,15 +252,20 @@ def test_experiment_preliminary_quick(tmp_path, monkeypatch):
     assert summary["simulated"] is True and summary["teacher"] == "skill"
     assert (summary["frame_skip"], summary["steps"], summary["seeds"]) == (1, 1280, 1)
     assert {"mean_diff", "t", "p", "test"} <= set(summary["gailhf_vs_gail"])
-    assert summary["gailhf_vs_gail"]["n_players"] == 2
+    # paired over the players whose GAIL and GAILHF both finished a test round (a tiny budget's
+    # rallies may all run to the frame cap)
+    both = [e for e in summary["players"].values() if e["gail"] is not None and e["gailhf"] is not None]
+    assert 1 <= summary["gailhf_vs_gail"]["n_players"] == len(both)
+    assert set(summary["means"]) >= {"demonstrations", "gail", "gailhf"}
     assert set(summary["measures"]) == {"waits_high", "margin"}
     for block in summary["measures"].values():
-        assert {"gail", "gailhf", "mean_diff", "t", "p"} <= set(block) and block["n_players"] == 2
-    margin, players = summary["measures"]["margin"], summary["players"].values()
+        assert {"gail", "gailhf", "mean_diff", "t", "p"} <= set(block) and 1 <= block["n_players"] <= 2
+    margin = summary["measures"]["margin"]
+    assert margin["n_players"] == len(both)
     for method in ("gail", "gailhf"):
-        assert margin[method] == pytest.approx(np.mean([p[method] for p in players]))
+        assert margin[method] == pytest.approx(np.mean([p[method] for p in both]))
     assert margin["mean_diff"] == pytest.approx(summary["gailhf_vs_gail"]["mean_diff"])
-    assert all(p["measures"]["margin"]["gail"] == pytest.approx(p["gail"]) for p in players)
+    assert all(p["measures"]["margin"]["gail"] == pytest.approx(p["gail"]) for p in both)
     for side in (tmp_path / "models").glob("*.json"):  # the models were trained at the study's frame skip
         assert json.loads(side.read_text())["frame_skip"] == summary["frame_skip"]
 
