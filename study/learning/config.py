@@ -45,8 +45,8 @@ class PPOConfig:
     normalize_reward: bool = True  # scale the learned reward as VecNormalize (adversarial.ReturnNormalizer)
 
 
-# The imitation methods' generator: no entropy bonus (lr 3e-4: at 1e-4 PPO moved the policy less
-# than the BC anchor did) and a wider net, which a demonstrator's fine control needs.
+# The imitation methods' generator: no entropy bonus and a wider net, for a demonstrator's fine
+# control (models/README.md says what the choices gave).
 IMITATION_PPO = PPOConfig(ent_coef=0.0, net_arch=(128, 128))
 
 
@@ -79,8 +79,7 @@ def defaults_for(method: str) -> MethodDefaults:
 class BCConfig:
     """Behaviour-cloning warm start of the policy from the demonstrations."""
 
-    epochs: int = 60  # with the imitation net (128, 128): a Strategy 1 clone +4.7 against s2; 30 epochs
-    # of (64, 64) gave +2.0 (20 rounds each)
+    epochs: int = 60  # passes over the demonstrated pairs (models/README.md: what 30 and 60 gave)
     batch_size: int = 256
     lr: float = 1e-3
     anchor_steps: int = 40  # BC mini-batch steps before each rollout at the start of training
@@ -115,9 +114,8 @@ class TrainConfig:
     feedback_delay: tuple[int, int] = HUMAN_DELAY_FRAMES  # its key press comes this many frames late
     credit: CreditWindow = field(default_factory=CreditWindow)  # which state a press labels (game.feedback)
     eval_every: int | None = None  # steps between periodic evaluations (None: ten over the run, at
-    # least 10,000 steps apart; 0: none). Each is ``eval_rounds`` whole 5-point rounds (a good
-    # policy's 2 rounds against s1 took 7 s here, so one every 10,000 steps was a third of a
-    # PPO run's time at 1,000 steps/s)
+    # least 10,000 steps apart; 0: none), each ``eval_rounds`` whole rounds; they change nothing
+    # that is learned
     eval_rounds: int = 2
     init: str | None = None  # a model made by 'haru train' whose policy weights training starts from
     critic_warmup: int = 2  # gail/gailhf: first rounds whose PPO update fits the value head alone
