@@ -16,12 +16,26 @@ from __future__ import annotations
 from typing import Protocol
 
 import numpy as np
+import stable_baselines3
 import torch
 from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 
-__all__ = ["LeanPPO", "RolloutRewards"]
+__all__ = ["LeanPPO", "RolloutRewards", "SB3_VERSION", "check_sb3"]
+
+SB3_VERSION = "2.9.2"  # the stable-baselines3 whose rollout internals LeanPPO and LeanPolicy follow
+
+
+def check_sb3(found: str | None = None) -> None:
+    """Refuse, in one line, a stable-baselines3 other than the one this loop was written for."""
+    found = stable_baselines3.__version__ if found is None else found
+    if found != SB3_VERSION:
+        raise RuntimeError(
+            f"stable-baselines3 {found} is installed, but haru-study's lean rollout loop follows "
+            f"{SB3_VERSION}'s internals (study/learning/lean_ppo.py); pip install "
+            f"stable-baselines3=={SB3_VERSION}"
+        )
 
 
 class RolloutRewards(Protocol):
@@ -43,6 +57,10 @@ class LeanPPO(PPO):
     """
 
     rollout_rewards: RolloutRewards | None = None
+
+    def __init__(self, *args, **kwargs) -> None:
+        check_sb3()
+        super().__init__(*args, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "rollout_rewards"]  # the env's part, not the model's

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
@@ -79,3 +80,17 @@ def test_other_action_spaces_take_sb3s_own_loop():
     ours, _, _ = _trained(LeanPPO, box_actions=True)
     sb3, _, _ = _trained(PPO, box_actions=True)
     assert all(torch.equal(a, b) for a, b in zip(ours, sb3, strict=True))
+
+
+def test_another_stable_baselines3_is_refused_in_one_line(monkeypatch):
+    import stable_baselines3
+
+    from study.learning import lean_ppo
+
+    lean_ppo.check_sb3()  # the pinned one passes
+    with pytest.raises(RuntimeError, match=r"stable-baselines3 2\.10\.0 is installed.*==2\.9\.2") as err:
+        lean_ppo.check_sb3("2.10.0")
+    assert "\n" not in str(err.value)
+    monkeypatch.setattr(stable_baselines3, "__version__", "2.10.0")
+    with pytest.raises(RuntimeError, match="2.10.0"):
+        lean_ppo.LeanPPO("MlpPolicy", "CartPole-v1")
