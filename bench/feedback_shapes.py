@@ -113,7 +113,9 @@ def run(method: str, seed: int, args, demos) -> dict:
     from study.learning.train import train
 
     measure = getattr(feedback_shapes, args.teacher)
-    bc = BCConfig(anchor_steps=args.anchor_steps, anchor_until=args.anchor_until)
+    bc = BCConfig(
+        anchor_steps=args.anchor_steps, anchor_until=args.anchor_until, anchor_release=args.anchor_release
+    )
     config = TrainConfig.for_method(
         method,
         ppo={"learning_rate": args.lr or None},  # no --lr (or 0): the method's
@@ -174,6 +176,9 @@ def main() -> None:
     parser.add_argument("--human-weight", type=float, default=1.0, help="weight of r_h beside D's reward")
     parser.add_argument("--anchor-steps", type=int, default=40, help="BC anchor steps a rollout, at first")
     parser.add_argument("--anchor-until", type=float, default=None, help="fade the BC anchor by this share")
+    parser.add_argument(
+        "--anchor-release", action="store_true", help="the anchor lets go where H has an opinion (opt-in)"
+    )
     parser.add_argument("--critic-warmup", type=int, default=2, help="first rounds fitting the critic alone")
     parser.add_argument("--h-inputs", default="next_state", help="H's input: next_state or state_action")
     parser.add_argument("--lr", type=float, default=None, help="PPO learning rate (default: the method's)")

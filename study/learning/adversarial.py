@@ -36,15 +36,19 @@ from study.learning.human_reward import HumanReward
 __all__ = ["combine_rewards", "bc_step", "LearnedRewardVecEnv", "ReturnNormalizer"]
 
 
-def bc_step(policy, optimizer, obs, actions) -> float:
-    """One behaviour-cloning step: ``optimizer`` lowers the policy's mean NLL of ``actions`` in ``obs``.
+def bc_step(policy, optimizer, obs, actions, weights=None) -> float:
+    """One behaviour-cloning step: ``optimizer`` lowers the policy's mean NLL of ``actions`` in ``obs``
+    (weighted by ``weights`` when given).
 
     ``obs`` and ``actions`` are one minibatch of tensors; returns the loss before the step. Only
     the actor is run (``get_distribution``): the value head, which ``evaluate_actions`` would also
     compute, has no part in this loss, so the gradients and the step are the same without it.
     """
     log_prob = policy.get_distribution(obs).log_prob(actions)
-    loss = -log_prob.mean()
+    if weights is None:
+        loss = -log_prob.mean()
+    else:
+        loss = -(weights * log_prob).sum() / weights.sum().clamp_min(1e-8)
     optimizer.zero_grad()
     loss.backward()
     optimizer.step()

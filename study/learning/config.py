@@ -86,6 +86,8 @@ class BCConfig:
     anchor_lr: float = 3e-4
     anchor_until: float | None = 1.0  # the steps fade linearly to 0 by this fraction of training (None:
     # never). The same for GAIL and GAILHF; bench/feedback_shapes.py measures what it lets feedback do
+    anchor_release: bool = False  # opt-in, gailhf: once H predicts, each demonstrated pair's BC weight
+    # is 1 - |H(s')| / 0.1, so the anchor lets go where the teacher has spoken (gailhf.Anchor)
 
 
 @dataclass(frozen=True, slots=True)

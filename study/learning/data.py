@@ -32,6 +32,7 @@ __all__ = [
     "Feedback",
     "decision_pairs",
     "decision_observations",
+    "decision_next_observations",
     "window_action",
     "serve_timing",
     "from_trajectories",
@@ -111,6 +112,17 @@ def decision_observations(demos: Demonstrations, frame_skip: int) -> tuple[np.nd
     index, actions, firsts = _decisions(demos, frame_skip)
     prev, prev2 = np.maximum(index - 1, firsts), np.maximum(index - 2, firsts)
     return observation(demos.states[index], demos.states[prev], demos.states[prev2]), actions
+
+
+def decision_next_observations(demos: Demonstrations, frame_skip: int) -> np.ndarray:
+    """The observation each decision led to (``frame_skip`` frames on, at most the round's last
+    frame), aligned with ``decision_observations``: H's s' of the demonstrated pairs."""
+    index, _, firsts = _decisions(demos, frame_skip)
+    starts = np.asarray(demos.round_starts)
+    ends = np.append(starts[1:], len(demos.states))[np.searchsorted(starts, firsts, side="right") - 1]
+    nxt = np.minimum(index + frame_skip, ends - 1)
+    prev, prev2 = np.maximum(nxt - 1, firsts), np.maximum(nxt - 2, firsts)
+    return observation(demos.states[nxt], demos.states[prev], demos.states[prev2])
 
 
 def serve_timing(demos: Demonstrations) -> ServeTiming:

@@ -60,6 +60,18 @@ class Anchor:
         self.rng = np.random.default_rng(seed)
         self.opt: torch.optim.Optimizer | None = None
         self.loss: float | None = None
+        self.release = None  # opt-in (``BCConfig.anchor_release``): (H, the pairs' H inputs)
+
+    def release_where_judged(self, human, inputs: np.ndarray) -> None:
+        """Weight each pair's BC loss by ``1 - |H(x)| / 0.1`` (clipped to [0, 1]) once H predicts:
+        the anchor lets go of the demonstrated states the teacher has an opinion on."""
+        self.release = (human, np.asarray(inputs, np.float32))
+
+    def _weights(self) -> torch.Tensor | None:
+        if self.release is None or not self.release[0].predicting:
+            return None
+        human, inputs = self.release
+        return torch.as_tensor(np.clip(1.0 - np.abs(human.predict(inputs)) / 0.1, 0.0, 1.0))
 
     def set_demonstrations(self, obs: np.ndarray, actions: np.ndarray) -> None:
         """Anchor to these demonstrated pairs from now on (live teaching: new rounds came in)."""
@@ -81,10 +93,12 @@ class Anchor:
             return 0
         if self.opt is None:
             self.opt = torch.optim.Adam(policy.parameters(), lr=self.lr, foreach=True)
+        weights = self._weights()
         policy.set_training_mode(True)
         for _ in range(n):
             idx = torch.as_tensor(self.rng.integers(0, len(self.obs), self.batch_size))
-            self.loss = bc_step(policy, self.opt, self.obs[idx], self.actions[idx])
+            w = None if weights is None else weights[idx]
+            self.loss = bc_step(policy, self.opt, self.obs[idx], self.actions[idx], w)
         policy.set_training_mode(False)
         return n
 

@@ -28,7 +28,13 @@ from study.game.model_file import file_sha256, sidecar_path, write_sidecar
 from study.game.players import PolicyActor
 from study.learning.adversarial import LearnedRewardVecEnv, ReturnNormalizer, bc_step
 from study.learning.config import TrainConfig, to_dict
-from study.learning.data import Demonstrations, Feedback, decision_observations, serve_timing
+from study.learning.data import (
+    Demonstrations,
+    Feedback,
+    decision_next_observations,
+    decision_observations,
+    serve_timing,
+)
 from study.learning.discriminator import DiscriminatorTrainer
 from study.learning.env import make_vec_env, opponent_factory
 from study.learning.evaluate import EvalConfig
@@ -186,6 +192,8 @@ def train(
     if config.method != "ppo":
         assert demos is not None
         demo_pairs = decision_observations(demos, config.env.frame_skip)
+        if config.bc is not None and config.bc.anchor_release:  # H's s' of the pairs, for the anchor
+            demo_pairs = (*demo_pairs, decision_next_observations(demos, config.env.frame_skip))
         # Serving is learned apart from steering: the demonstrator's own serve delays.
         config = dataclasses.replace(config, env=dataclasses.replace(config.env, serve=serve_timing(demos)))
     venv = make_vec_env(
@@ -260,7 +268,12 @@ def build_trainer(
     progress: object | None = None,
     extra: list[BaseCallback] | None = None,
 ) -> Trainer:
-    """PPO on an open vec env: reward wrappers, the warm start (``init`` or behaviour cloning)."""
+    """PPO on an open vec env: reward wrappers, the warm start (``init`` or behaviour cloning).
+
+    ``demo_pairs``: the demonstrated (observations, actions), and with ``BCConfig.anchor_release``
+    their next observations third."""
+    demo_next = demo_pairs[2] if demo_pairs is not None and len(demo_pairs) > 2 else None
+    demo_pairs = demo_pairs[:2] if demo_pairs is not None else None
     reward_env = None
     callbacks: list[BaseCallback] = []
     if demo_pairs is not None:
@@ -299,6 +312,9 @@ def build_trainer(
                 batch_size=bc.batch_size,
                 seed=config.seed,
             )
+        if anchor is not None and demo_next is not None and reward_env.human is not None:
+            human = reward_env.human
+            anchor.release_where_judged(human, human.features(*demo_pairs, demo_next))
         learner = GAILHF(model, reward_env, anchor=anchor, critic_warmup=config.critic_warmup)
     if config.numpy_rollouts:
         model.policy.numpy_rollouts(config.seed)

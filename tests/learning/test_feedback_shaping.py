@@ -168,3 +168,22 @@ def test_the_critic_warm_start_fits_the_value_head_alone():
     assert any(not torch.equal(warm[n], p) for n, p in policy.named_parameters() if n in actor)
     assert trainer.learner.history[-1].critic_only is False
     venv.close()
+
+
+def test_the_opt_in_anchor_release_lets_go_where_h_has_an_opinion():
+    from study.learning.gailhf import Anchor
+
+    class FakeH:  # H's two states: not yet predicting, then an opinion on the first half of the pairs
+        predicting = False
+
+        def predict(self, x):
+            return np.where(np.arange(len(x)) < len(x) // 2, -0.1, 0.0).astype(np.float32)
+
+    pairs = (np.zeros((8, OBS_DIM), np.float32), np.zeros(8, np.int64))
+    anchor = Anchor(pairs, steps=1, lr=1e-3, until=float("inf"), total=0, batch_size=8, seed=0)
+    assert anchor._weights() is None  # no release opted in: every pair held alike
+    h = FakeH()
+    anchor.release_where_judged(h, pairs[0])
+    assert anchor._weights() is None  # opted in, but H does not predict yet
+    h.predicting = True
+    np.testing.assert_allclose(anchor._weights().numpy(), [0, 0, 0, 0, 1, 1, 1, 1])
