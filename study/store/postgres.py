@@ -25,6 +25,7 @@ transaction, so a station whose session paused for a lost server goes on once it
 
 from __future__ import annotations
 
+import logging
 import sys
 import threading
 from functools import lru_cache
@@ -34,6 +35,11 @@ from urllib.parse import parse_qs, urlsplit
 from study.store.errors import StoreError
 from study.store.pg_url import URL_FORM, check_url, mask
 from study.store.schema import PG_MIGRATIONS as MIGRATIONS
+
+# psycopg logs what it cannot clean up after a lost connection ("error ignored terminating
+# <psycopg.Pipeline [BAD]>") through Python's last-resort handler, a second stderr line beside
+# the store's own one-line report of the loss; the report is the store's, so those stay quiet.
+logging.getLogger("psycopg").addHandler(logging.NullHandler())
 
 # psycopg is imported where a connection uses it, never at the top: it is optional
 # (haru-study[postgres]), and a SQLite study never loads it.
