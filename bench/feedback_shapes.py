@@ -18,7 +18,8 @@ built-in ``random`` teacher instead (target 9b: it should move nothing).
 Everything is simulated: the demonstrator, the teacher and the opponents.
 
 Usage: ``python bench/feedback_shapes.py [--teacher rests_high] [--null] [--seeds 5] [--steps 20000]
-[--human-weight 1] [--anchor-steps 40] [--anchor-until F] [--lr F] [--critic-warmup 2]
+[--human-weight 1] [--anchor-steps 40] [--anchor-until F] [--anchor-on all|returns] [--lr F]
+[--critic-warmup 2]
 [--h-inputs next_state|state_action] [--disc-reward softplus|logit] [--jobs 2] [--out DIR]``.
 Prints one line per run and the paired test; with ``--out``, writes ``runs.csv`` and
 ``summary.json`` there.
@@ -38,6 +39,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # this file is the teacher's module too
 
 from study.game.pong import PADDLE_HEIGHT, PLAY_HEIGHT  # noqa: E402
+from study.learning.config import ANCHOR_ON, BCConfig  # noqa: E402
 from study.learning.measures import waits_high  # noqa: E402, F401 (the waits_high teacher's measure)
 from study.learning.teachers import FEEDBACK, TeacherRule, moving  # noqa: E402
 
@@ -106,7 +108,7 @@ def run(method: str, seed: int, args, demos) -> dict:
     import feedback_shapes  # this file as the plug-in module the teacher is named in
 
     from study.game.players import PolicyActor
-    from study.learning.config import BCConfig, TrainConfig
+    from study.learning.config import TrainConfig
     from study.learning.discriminator import DiscConfig
     from study.learning.evaluate import EvalConfig, evaluate
     from study.learning.human_reward import HumanRewardConfig
@@ -114,7 +116,10 @@ def run(method: str, seed: int, args, demos) -> dict:
 
     measure = getattr(feedback_shapes, args.teacher)
     bc = BCConfig(
-        anchor_steps=args.anchor_steps, anchor_until=args.anchor_until, anchor_release=args.anchor_release
+        anchor_steps=args.anchor_steps,
+        anchor_until=args.anchor_until or None,
+        anchor_release=args.anchor_release,
+        anchor_on=args.anchor_on,
     )
     config = TrainConfig.for_method(
         method,
@@ -175,7 +180,15 @@ def main() -> None:
     parser.add_argument("--test-rounds", type=int, default=4)
     parser.add_argument("--human-weight", type=float, default=1.0, help="weight of r_h beside D's reward")
     parser.add_argument("--anchor-steps", type=int, default=40, help="BC anchor steps a rollout, at first")
-    parser.add_argument("--anchor-until", type=float, default=None, help="fade the BC anchor by this share")
+    parser.add_argument(
+        "--anchor-until",
+        type=float,
+        default=BCConfig().anchor_until,
+        help="fade the BC anchor to 0 by this share of training (default: BCConfig's; 0: never fades)",
+    )
+    parser.add_argument(
+        "--anchor-on", choices=ANCHOR_ON, default="all", help="which demonstrated pairs the anchor holds"
+    )
     parser.add_argument(
         "--anchor-release", action="store_true", help="the anchor lets go where H has an opinion (opt-in)"
     )

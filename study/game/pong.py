@@ -67,6 +67,7 @@ __all__ = [
     "mirror_state",
     "observation",
     "intercept_y",
+    "ball_coming",
     "intercept_one",
     "PADDLE_FACE_X",
     "COAST_FRAMES",
@@ -205,6 +206,13 @@ def intercept_one(bx: float, by: float, dx: float, dy: float) -> float:
         return by
     y = (by + dy * max((bx - PADDLE_FACE_X) / -dx, 0.0)) % (2 * PLAY_HEIGHT)
     return 2 * PLAY_HEIGHT - y if y > PLAY_HEIGHT else y
+
+
+def ball_coming(obs: np.ndarray) -> np.ndarray:
+    """Which rows of ``observation`` features (shape (n, OBS_DIM)) have a ball in play coming
+    towards the own paddle: the moments a return is at stake."""
+    obs = np.asarray(obs)
+    return (obs[..., 3] >= 0.5) & (obs[..., 1] < 0)
 
 
 def observation(

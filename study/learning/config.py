@@ -21,6 +21,7 @@ __all__ = [
     "MethodDefaults",
     "defaults_for",
     "BCConfig",
+    "ANCHOR_ON",
     "TrainConfig",
     "to_dict",
 ]
@@ -75,6 +76,9 @@ def defaults_for(method: str) -> MethodDefaults:
     return _DEFAULTS[method]
 
 
+ANCHOR_ON: tuple[str, ...] = ("all", "returns")  # BCConfig.anchor_on (gailhf.Anchor)
+
+
 @dataclass(frozen=True, slots=True)
 class BCConfig:
     """Behaviour-cloning warm start of the policy from the demonstrations."""
@@ -88,6 +92,12 @@ class BCConfig:
     # never). The same for GAIL and GAILHF; bench/feedback_shapes.py measures what it lets feedback do
     anchor_release: bool = False  # opt-in, gailhf: once H predicts, each demonstrated pair's BC weight
     # is 1 - |H(s')| / 0.1, so the anchor lets go where the teacher has spoken (gailhf.Anchor)
+    anchor_on: str = "all"  # which demonstrated pairs the anchor holds: "all", or opt-in "returns" (the
+    # ball coming towards Haru: the skill of returning it, leaving the play between returns to D and H)
+
+    def __post_init__(self) -> None:
+        if self.anchor_on not in ANCHOR_ON:
+            raise ValueError(f"anchor_on={self.anchor_on!r} unknown; use one of {', '.join(ANCHOR_ON)}")
 
 
 @dataclass(frozen=True, slots=True)

@@ -30,6 +30,7 @@ import torch
 from stable_baselines3.common.utils import explained_variance
 from torch.nn import functional as F
 
+from study.game.pong import ball_coming
 from study.learning.adversarial import LearnedRewardVecEnv, bc_step
 from study.learning.lean_ppo import LeanPPO
 
@@ -40,7 +41,8 @@ class Anchor:
     """Behaviour-cloning steps towards the demonstrations before each rollout, fading out.
 
     ``steps`` mini-batch steps of its own Adam (``lr``) at the start, fading linearly to 0 at
-    ``until`` (a fraction of ``total`` steps; ``inf``: never)."""
+    ``until`` (a fraction of ``total`` steps; ``inf``: never). ``on="returns"`` holds only the
+    pairs with the ball coming towards Haru (``pong.ball_coming``); ``"all"`` holds every pair."""
 
     def __init__(
         self,
@@ -52,9 +54,10 @@ class Anchor:
         total: int,
         batch_size: int,
         seed: int,
+        on: str = "all",
     ) -> None:
-        self.obs = torch.as_tensor(pairs[0], dtype=torch.float32)
-        self.actions = torch.as_tensor(pairs[1], dtype=torch.long)
+        self.on = on
+        self.set_demonstrations(*pairs)
         self.steps, self.lr, self.until, self.total = steps, lr, until, total
         self.batch_size = batch_size
         self.rng = np.random.default_rng(seed)
@@ -65,7 +68,7 @@ class Anchor:
     def release_where_judged(self, human, inputs: np.ndarray) -> None:
         """Weight each pair's BC loss by ``1 - |H(x)| / 0.1`` (clipped to [0, 1]) once H predicts:
         the anchor lets go of the demonstrated states the teacher has an opinion on."""
-        self.release = (human, np.asarray(inputs, np.float32))
+        self.release = (human, np.asarray(inputs, np.float32)[self.held])
 
     def _weights(self) -> torch.Tensor | None:
         if self.release is None or not self.release[0].predicting:
@@ -74,9 +77,14 @@ class Anchor:
         return torch.as_tensor(np.clip(1.0 - np.abs(human.predict(inputs)) / 0.1, 0.0, 1.0))
 
     def set_demonstrations(self, obs: np.ndarray, actions: np.ndarray) -> None:
-        """Anchor to these demonstrated pairs from now on (live teaching: new rounds came in)."""
-        self.obs = torch.as_tensor(obs, dtype=torch.float32)
-        self.actions = torch.as_tensor(actions, dtype=torch.long)
+        """Anchor to these demonstrated pairs (of them, those ``on`` holds) from now on (live
+        teaching: new rounds came in)."""
+        obs = np.asarray(obs, np.float32)
+        self.held = ball_coming(obs) if self.on == "returns" else np.ones(len(obs), bool)
+        if not self.held.any():
+            raise ValueError(f"the anchor on {self.on!r} holds none of the {len(obs)} demonstrated pairs")
+        self.obs = torch.as_tensor(obs[self.held])
+        self.actions = torch.as_tensor(np.asarray(actions)[self.held], dtype=torch.long)
 
     def steps_at(self, done: int) -> int:
         """BC steps before the rollout that starts after ``done`` env steps."""

@@ -311,6 +311,7 @@ def build_trainer(
                 total=config.steps,
                 batch_size=bc.batch_size,
                 seed=config.seed,
+                on=bc.anchor_on,
             )
         if anchor is not None and demo_next is not None and reward_env.human is not None:
             human = reward_env.human

@@ -187,3 +187,36 @@ def test_the_opt_in_anchor_release_lets_go_where_h_has_an_opinion():
     assert anchor._weights() is None  # opted in, but H does not predict yet
     h.predicting = True
     np.testing.assert_allclose(anchor._weights().numpy(), [0, 0, 0, 0, 1, 1, 1, 1])
+
+
+def test_the_opt_in_anchor_on_returns_holds_only_the_pairs_with_the_ball_coming():
+    from study.game.pong import observation
+    from study.learning.config import BCConfig
+    from study.learning.gailhf import Anchor
+
+    # ego states [ball_x, ball_y, ball_dx, ball_dy, own_y, opp_y, in_play]: coming, going away, no ball
+    states = np.array(
+        [[80, 50, -2, 1, 90, 90, 1], [80, 50, 2, 1, 90, 90, 1], [80, 50, -2, 1, 90, 90, 0]] * 3, np.float32
+    )
+    obs = observation(states)
+    actions = np.arange(len(obs)) % 4
+    held = Anchor(
+        (obs, actions), steps=1, lr=1e-3, until=float("inf"), total=0, batch_size=4, seed=0, on="returns"
+    )
+    np.testing.assert_array_equal(held.obs.numpy(), obs[0::3])
+    np.testing.assert_array_equal(held.actions.numpy(), actions[0::3])
+    every = Anchor((obs, actions), steps=1, lr=1e-3, until=float("inf"), total=0, batch_size=4, seed=0)
+    assert len(every.obs) == len(obs)
+    with pytest.raises(ValueError, match="holds none"):
+        Anchor(
+            (obs[1:2], actions[1:2]),
+            steps=1,
+            lr=1e-3,
+            until=1.0,
+            total=10,
+            batch_size=4,
+            seed=0,
+            on="returns",
+        )
+    with pytest.raises(ValueError, match="anchor_on='sometimes' unknown"):
+        BCConfig(anchor_on="sometimes")
