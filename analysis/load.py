@@ -16,11 +16,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from analysis.design import StudyDesign
 from study.definition.ids import is_simulated_id
+from study.store import read
+from study.store.db import is_url, open_db
+from study.tables import METHODS, read_csv, require_columns, truthy
+from study.tables import read_curves as read_curves_csv
+from study.tables import read_scores as read_scores_csv
 
 __all__ = [
     "METHODS",
@@ -43,16 +47,14 @@ __all__ = [
     "INCOMPLETE_STATUSES",
 ]
 
-METHODS: tuple[str, ...] = ("demonstrations", "gail", "gailhf")
 # Sessions that are still going (their participant may yet finish); ``abandoned`` is never kept.
 INCOMPLETE_STATUSES = ("registered", "running", "paused")
 NO_SESSION = "no session record"
 
 RESPONSE_COLUMNS = ("participant", "condition", "item", "score")
 SESSION_COLUMNS = ("participant", "order", "status", "simulated")
-SCORE_COLUMNS = ("player", "method", "round", "score")
-CURVE_COLUMNS = ("method", "strategy", "seed", "step", "episode_reward")
 PROTOCOL_COLUMNS = ("protocol_id", "name", "yaml_text")
+EXPORT = "haru export"  # the writer of responses.csv, sessions.csv and protocols.csv
 
 
 @dataclass(frozen=True)
@@ -64,28 +66,6 @@ class Cleaned:
     notes: tuple[str, ...] = field(default_factory=tuple)
 
 
-def _read_csv(path: str | Path, what: str, columns: tuple[str, ...], hint: str) -> pd.DataFrame:
-    file = Path(path)
-    if not file.is_file():
-        raise ValueError(f"no {what} file at {file}; {hint}")
-    try:
-        df = pd.read_csv(file)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read {file} as CSV ({exc}); {hint}") from exc
-    _require_columns(df, columns, str(file))
-    return df
-
-
-def _require_columns(df: pd.DataFrame, columns: tuple[str, ...], where: str) -> None:
-    missing = [c for c in columns if c not in df.columns]
-    if missing:
-        raise ValueError(
-            f"{where} lacks column(s) {', '.join(missing)}; it has "
-            f"{', '.join(map(str, df.columns)) or 'none'} and needs {','.join(columns)} "
-            "(as written by haru export)"
-        )
-
-
 def check_responses(df: pd.DataFrame, where: str = "responses") -> pd.DataFrame:
     """Validate a responses frame and return a clean copy.
 
@@ -95,7 +75,7 @@ def check_responses(df: pd.DataFrame, where: str = "responses") -> pd.DataFrame:
         Columns ``participant`` (str), ``condition`` (str), ``item`` (str), ``score`` (float,
         NaN where missing).
     """
-    _require_columns(df, RESPONSE_COLUMNS, where)
+    require_columns(df, RESPONSE_COLUMNS, where, EXPORT)
     out = df.loc[:, list(RESPONSE_COLUMNS)].copy()
     for col in ("participant", "condition", "item"):
         if out[col].isna().any():
@@ -142,91 +122,31 @@ def check_sessions(df: pd.DataFrame, where: str = "sessions") -> pd.DataFrame:
         Columns ``participant`` (str), ``order`` (str), ``status`` (str), ``simulated`` (bool),
         plus any further columns given.
     """
-    _require_columns(df, SESSION_COLUMNS, where)
+    require_columns(df, SESSION_COLUMNS, where, EXPORT)
     out = df.copy()
     out["participant"] = out["participant"].astype(str).str.strip()
     out["order"] = out["order"].fillna("").astype(str)
     out["status"] = out["status"].fillna("").astype(str)
-    out["simulated"] = out["simulated"].map(_truthy)
+    out["simulated"] = out["simulated"].map(truthy)
     return out
-
-
-def _truthy(value: object) -> bool:
-    if isinstance(value, str):
-        return value.strip().lower() in {"1", "true", "yes", "y", "t"}
-    if value is None or (isinstance(value, float) and np.isnan(value)):
-        return False
-    return bool(value)
 
 
 def read_responses_csv(path: str | Path) -> pd.DataFrame:
     """Read an exported ``responses.csv`` (``participant,condition,item,score``); see ``check_responses``."""
     hint = "give --responses the responses.csv written by haru export"
-    return check_responses(_read_csv(path, "responses", RESPONSE_COLUMNS, hint), str(path))
+    return check_responses(read_csv(path, "responses", RESPONSE_COLUMNS, hint, EXPORT), str(path))
 
 
 def read_sessions_csv(path: str | Path) -> pd.DataFrame:
     """Read an exported ``sessions.csv`` (``participant,order,status,simulated``); see ``check_sessions``."""
     hint = "put the sessions.csv written by haru export beside responses.csv"
-    return check_sessions(_read_csv(path, "sessions", SESSION_COLUMNS, hint), str(path))
-
-
-def read_scores_csv(path: str | Path) -> pd.DataFrame:
-    """Read the learning study's ``scores.csv``.
-
-    Returns
-    -------
-    pandas.DataFrame
-        Columns ``player`` (str), ``method`` (one of ``METHODS``), ``round`` (int), ``score``
-        (float), ``simulated`` (bool: the file's own column if it has one, else True, since the
-        platform's learning-study players are simulated).
-    """
-    hint = "give --scores the scores.csv written by haru experiment preliminary"
-    df = _read_csv(path, "scores", SCORE_COLUMNS, hint)
-    out = df.copy()
-    out["player"] = out["player"].astype(str).str.strip()
-    out["method"] = out["method"].astype(str).str.strip().str.lower()
-    unknown = sorted(set(out["method"]) - set(METHODS))
-    if unknown:
-        raise ValueError(f"{path}: unknown method(s) {', '.join(unknown)}; methods are {', '.join(METHODS)}")
-    out["score"] = _numeric(out["score"], f"{path}: column score")
-    out["round"] = _numeric(out["round"], f"{path}: column round").astype(int)
-    out["simulated"] = out["simulated"].map(_truthy) if "simulated" in out.columns else True
-    return out
-
-
-def read_curves_csv(path: str | Path) -> pd.DataFrame:
-    """Read the learning study's ``curves.csv``.
-
-    Returns
-    -------
-    pandas.DataFrame
-        Columns ``method``, ``strategy`` (str), ``seed`` (int), ``step`` (int),
-        ``episode_reward`` (float).
-    """
-    hint = "give --curves the curves.csv written by haru experiment preliminary"
-    df = _read_csv(path, "curves", CURVE_COLUMNS, hint)
-    out = df.loc[:, list(CURVE_COLUMNS)].copy()
-    out["method"] = out["method"].astype(str).str.strip().str.lower()
-    out["strategy"] = out["strategy"].astype(str).str.strip()
-    for col in ("seed", "step"):
-        out[col] = _numeric(out[col], f"{path}: column {col}").astype(int)
-    out["episode_reward"] = _numeric(out["episode_reward"], f"{path}: column episode_reward")
-    return out
-
-
-def _numeric(col: pd.Series, where: str) -> pd.Series:
-    num = pd.to_numeric(col, errors="coerce")
-    if num.isna().any():
-        first = col[num.isna()].iloc[0]
-        raise ValueError(f"{where} has {first!r}, which is not a number; every row needs one")
-    return num.astype(float)
+    return check_sessions(read_csv(path, "sessions", SESSION_COLUMNS, hint, EXPORT), str(path))
 
 
 def read_protocols_csv(path: str | Path) -> pd.DataFrame:
     """Read an exported ``protocols.csv`` (``protocol_id, name, yaml_text``, one row per protocol)."""
     hint = "put the protocols.csv written by haru export beside responses.csv, or give --protocol"
-    return _read_csv(path, "protocols", PROTOCOL_COLUMNS, hint)
+    return read_csv(path, "protocols", PROTOCOL_COLUMNS, hint, EXPORT)
 
 
 def read_db(path: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
@@ -238,9 +158,6 @@ def read_db(path: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame,
         ``(responses, sessions, rounds, protocols)`` with the columns of ``check_responses``,
         ``check_sessions`` and the store's ``rounds`` and ``protocols`` readers.
     """
-    from study.store import read
-    from study.store.db import is_url, open_db
-
     if not is_url(path) and not Path(path).is_file():
         raise ValueError(f"no database at {path}; give --db the study's .db file")
     conn = open_db(path, create=False, readonly=True)
@@ -306,7 +223,7 @@ def simulated_participants(ids: set[str] | list[str], sessions: pd.DataFrame | N
     ids = {str(p) for p in ids}
     out = {p for p in ids if is_simulated_id(p)}
     if sessions is not None and len(sessions):
-        flagged = sessions.loc[sessions["simulated"].map(_truthy), "participant"].astype(str)
+        flagged = sessions.loc[sessions["simulated"].map(truthy), "participant"].astype(str)
         out |= set(flagged) & ids
     return out
 
@@ -317,7 +234,7 @@ def is_simulated(responses: pd.DataFrame, sessions: pd.DataFrame | None = None) 
     if simulated_participants(ids, sessions):
         return True
     if sessions is not None and len(sessions) and not ids:
-        return bool(sessions["simulated"].map(_truthy).any())
+        return bool(sessions["simulated"].map(truthy).any())
     return False
 
 

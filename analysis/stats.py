@@ -27,6 +27,7 @@ from scipy import stats as st
 
 from analysis.design import StudyDesign
 from analysis.load import aggregate_replicates, paired_wide
+from study.ttest import t_test
 
 __all__ = [
     "TESTS",
@@ -150,17 +151,8 @@ def paired_test(
             row["cohen_dz"] = diff / sd_d if sd_d > 0 else float("nan")
             sd_av = np.sqrt((sd_x**2 + sd_y**2) / 2)
             row["cohen_dav"] = diff / sd_av if sd_av > 0 else float("nan")
-            res = pg.ttest(x, y, paired=(test == "paired"), correction=False)
-            # pingouin rounds its CI95 to two decimals; scipy gives the same interval unrounded
-            sp = st.ttest_rel(x, y) if test == "paired" else st.ttest_ind(x, y, equal_var=True)
-            ci = sp.confidence_interval(0.95)
-        row.update(
-            t=float(res["T"].iloc[0]),
-            dof=float(res["dof"].iloc[0]),
-            p=float(res["p_val"].iloc[0]),
-            ci_low=float(ci.low),
-            ci_high=float(ci.high),
-        )
+        res = t_test(x, y, paired=(test == "paired"))
+        row.update(t=res.t, dof=res.dof, p=res.p, ci_low=res.ci_low, ci_high=res.ci_high)
         row["wilcoxon_W"], row["wilcoxon_p"], _ = wilcoxon_test(x, y)
     return pd.DataFrame([row], columns=columns)
 

@@ -20,20 +20,17 @@ test round.
 ``teacher``, per player (``players``, keyed by name) the mean scores, fidelity, reward
 diagnostics (``diagnostics``, see ``train.reward_diagnostics``) and measures, and
 ``gailhf_vs_gail``: the paired t-test over players of their mean GAILHF and GAIL scores
-(``paired_test``: ``scipy.stats.ttest_rel``, two-sided), ``gailhf_vs_demonstrations`` the
+(``paired_test``, through ``study.ttest``), ``gailhf_vs_demonstrations`` the
 same test of GAILHF against the demonstrators' own scores, ``means`` the means over players
 (``demonstrations``, ``gail``, ``gailhf`` and each method's style fidelity); ``measures`` holds per measure
 the mean over players of each method's per-player means (``gail``, ``gailhf``) and the same
 paired test of them (``mean_diff``, ``t``, ``p``, ``n_players``).
 
-Outputs in ``out``: ``scores.csv`` (``player,method,round,score`` and a column per measure,
-empty for demonstration rounds and where a measure gave NaN; methods ``demonstrations``,
-``gail``, ``gailhf``; gail/gailhf rounds are the complete ones, numbered across seeds),
-``curves.csv`` (``method,strategy,seed,step,episode_reward``; strategy =
-the player), ``summary.json``, the models under ``models/`` and one record per finished
-run under ``runs/`` (what ``resume`` reads). Each (player, method, seed) run is one job
-of ``distributed.run_jobs`` (``run_one``: demonstrations, training, evaluation), in this
-process or as a Ray task; ``summary["runs"]`` gives each one's status, node and error.
+Outputs in ``out``: ``scores.csv`` and ``curves.csv`` (their contract: ``study.tables``),
+``summary.json``, the models under ``models/`` and one record per finished run under ``runs/``
+(what ``resume`` reads). Each (player, method, seed) run is one job of ``distributed.run_jobs``
+(``run_one``: demonstrations, training, evaluation), in this process or as a Ray task;
+``summary["runs"]`` gives each one's status, node and error.
 """
 
 from __future__ import annotations
@@ -56,6 +53,8 @@ from study.learning.evaluate import EvalConfig, evaluate
 from study.learning.measures import apply_measure, load_measure, measure_name
 from study.learning.simulated import record_demonstrations
 from study.learning.teachers import teacher_class
+from study.tables import TRAINED, write_curves, write_scores
+from study.ttest import t_test
 
 __all__ = [
     "SimPlayer",
@@ -72,7 +71,7 @@ __all__ = [
     "paired_test",
 ]
 
-METHODS: tuple[str, ...] = ("gail", "gailhf")  # the methods each player's demonstrations train
+METHODS: tuple[str, ...] = TRAINED  # the methods each player's demonstrations train
 
 
 @dataclass(frozen=True, slots=True)
@@ -185,9 +184,8 @@ def study_frame_skip() -> int:
 
 
 def paired_test(gailhf: list[float], gail: list[float]) -> dict:
-    """GAILHF minus GAIL over players (paired t-test on their means, ``scipy.stats.ttest_rel``)."""
-    from scipy import stats
-
+    """GAILHF minus GAIL over players: ``study.ttest``'s paired t-test on their means, as the summary
+    gives it (``t`` and ``p`` None with fewer than two players or no spread in the differences)."""
     a, b = np.asarray(gailhf, float), np.asarray(gail, float)
     out: dict = {
         "test": "paired t-test over players' means (scipy.stats.ttest_rel, two-sided)",
@@ -197,8 +195,8 @@ def paired_test(gailhf: list[float], gail: list[float]) -> dict:
         "p": None,
     }
     if len(a) >= 2 and np.std(a - b) > 0:
-        res = stats.ttest_rel(a, b)
-        out.update(t=float(res.statistic), p=float(res.pvalue))
+        res = t_test(a, b, paired=True)
+        out.update(t=res.t, p=res.p)
     return out
 
 
@@ -392,16 +390,16 @@ def run_preliminary(
 
 
 def _write_tables(config: ExperimentConfig, out: Path, runs: dict[str, dict]) -> None:
-    """``scores.csv`` and ``curves.csv`` from the finished runs, in the plan's order."""
+    """``scores.csv`` and ``curves.csv`` (``study.tables``) from the finished runs, in the plan's order."""
     names = [measure_name(spec) for spec in config.measures]
-    score_rows = [",".join(["player", "method", "round", "score", *names])]
-    blank = "," * len(names)
-    curve_rows = ["method,strategy,seed,step,episode_reward"]
+    scores: list[tuple] = []
+    curves: list[tuple] = []
     for name in resolve_players(config.players):
         mine = [runs[k] for k in (run_key(name, m, s) for _, m, s in _plan_of(config, name)) if k in runs]
         if mine:
-            score_rows += [
-                f"{name},demonstrations,{i + 1},{s}{blank}" for i, s in enumerate(mine[0]["demo_scores"])
+            blank = [None] * len(names)
+            scores += [
+                (name, "demonstrations", i + 1, s, *blank) for i, s in enumerate(mine[0]["demo_scores"])
             ]
         for method in METHODS:
             n = 0
@@ -409,13 +407,12 @@ def _write_tables(config: ExperimentConfig, out: Path, runs: dict[str, dict]) ->
                 run = runs.get(run_key(name, method, seed))
                 if run is None:
                     continue
-                curve_rows += [f"{method},{name},{seed},{step},{r:g}" for step, r in run["curve"]]
+                curves += [(method, name, seed, step, r) for step, r in run["curve"]]
                 for i, s in enumerate(run["scores"]):
                     n += 1
-                    values = ["" if (v := run["measures"][m][i]) is None else f"{v:g}" for m in names]
-                    score_rows.append(",".join([name, method, str(n), str(s), *values]))
-    (out / "scores.csv").write_text("\n".join(score_rows) + "\n")
-    (out / "curves.csv").write_text("\n".join(curve_rows) + "\n")
+                    scores.append((name, method, n, s, *(run["measures"][m][i] for m in names)))
+    write_scores(out / "scores.csv", names, scores)
+    write_curves(out / "curves.csv", curves)
 
 
 def _plan_of(config: ExperimentConfig, name: str) -> list[tuple[str, str, int]]:

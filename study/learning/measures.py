@@ -19,10 +19,9 @@ import numpy as np
 from study.game.match import Trajectory
 from study.game.players import load_plugin
 from study.game.pong import PLAY_HEIGHT
+from study.tables import SCORE_COLUMNS
 
 __all__ = ["Measure", "waits_high", "load_measure", "measure_name", "apply_measure"]
-
-RESERVED = ("player", "method", "round", "score")  # scores.csv's own columns
 
 
 class Measure(Protocol):
@@ -60,7 +59,7 @@ def load_measure(spec: str) -> Measure:
     """The measure function ``package.module:function`` names; a bad spec is a one-line ValueError."""
     fn = load_plugin(spec, what="measure", kind="function")
     name = measure_name(spec)
-    if name in RESERVED:
+    if name in SCORE_COLUMNS:
         raise ValueError(f"measure {spec!r}: {name!r} is a column of scores.csv already; rename the function")
     return fn
 
