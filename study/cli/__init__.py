@@ -1,9 +1,18 @@
 """The ``haru`` command: parse, call, print.
 
-Each room registers its commands from its own module here; heavy imports (torch,
-stable-baselines3, pygame, matplotlib) happen inside the commands, so ``haru --help``
-answers at once. Library errors a user can fix (``ValueError`` and the domain errors)
-become one line on stderr and exit status 2.
+Each room registers its commands from its own module here. Library errors a user can fix
+(``ValueError`` and the domain errors) become one line on stderr and exit status 2.
+
+Imports sit at the top of a module, with these exceptions only, where import time matters:
+
+- the commands import their rooms (torch, stable-baselines3, Ray, pygame, matplotlib) inside
+  the command, so ``haru --help`` answers at once;
+- the optional extras (Ray, psycopg, pyarrow) and the Unix-only ``termios`` where they are used;
+- a light module that needs a heavy library on one path only imports it there: torch through
+  ``policy_file`` (``players``), in ``env.make`` and ``live_files.save_once``; the emulator in
+  ``pong.PongGame``; pygame in ``console``; scikit-learn in ``fidelity.fit_classifier``; and the
+  session's learning room in ``teaching`` and ``simulate`` (a session without teaching never
+  loads it).
 """
 
 from __future__ import annotations

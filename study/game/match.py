@@ -11,6 +11,7 @@ returns a ``Trajectory``.
 from __future__ import annotations
 
 import gc
+import io
 import time
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -20,6 +21,7 @@ import numpy as np
 from study.game.feedback import CreditWindow, StateHistory
 from study.game.players import Player
 from study.game.pong import STATE_DIM, PongGame
+from study.store.files import write_once
 
 __all__ = [
     "MatchConfig",
@@ -155,10 +157,6 @@ class Trajectory:
 
     def save(self, path) -> None:
         """Write the trajectory to a compressed ``.npz`` file ``0600``, no link followed."""
-        import io
-
-        from study.store.files import write_once
-
         fb = self.feedback
         buf = io.BytesIO()
         np.savez_compressed(

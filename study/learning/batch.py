@@ -17,8 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from study.learning.config import TrainConfig
-from study.learning.data import Demonstrations, Feedback
+from study.learning.data import Demonstrations, Feedback, from_store
 from study.learning.distributed import Engine, Job, Outcome, pack_model, run_jobs, unpack_model
+from study.learning.train import record_run, train, write_curve_csv
+from study.store.db import open_db
+from study.store.read import rounds
 
 __all__ = ["BatchRun", "stored_participants", "train_one", "train_participants"]
 
@@ -37,9 +40,6 @@ class BatchRun:
 
 def stored_participants(db: str | Path, conditions: list[str] | None = None) -> list[str]:
     """Participants with at least one finished recorded round (of ``conditions``, when given), sorted."""
-    from study.store.db import open_db
-    from study.store.read import rounds
-
     conn = open_db(db, create=False)
     try:
         table = rounds(conn)
@@ -53,8 +53,6 @@ def stored_participants(db: str | Path, conditions: list[str] | None = None) -> 
 
 def train_one(config: TrainConfig, demos: Demonstrations, feedback: Feedback, name: str, data: dict) -> dict:
     """Train one participant's model (a job's body); the model as bytes, its sidecar and curve."""
-    from study.learning.train import train
-
     result = train(config, demos, feedback)
     model, sidecar = pack_model(result, name=name, data=data)
     return {
@@ -78,9 +76,6 @@ def train_participants(
     log: Callable[[str], None] = print,
 ) -> list[BatchRun]:
     """Train ``config.method`` for each participant (default: all with rounds); a ``BatchRun`` each."""
-    from study.learning.data import from_store
-    from study.learning.train import record_run, write_curve_csv
-
     engine = engine or Engine()
     if config.method not in ("gail", "gailhf"):
         raise ValueError(f"--batch learns from participants' rounds: use gail or gailhf, not {config.method}")

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
+import logging
 import socket
 import sys
 import tempfile
@@ -29,6 +30,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import torch
+from tqdm import tqdm
+
+from study.game.model_file import write_sidecar
+from study.learning.train import save_model
+from study.store.files import private_dir, write_once
 
 __all__ = [
     "Job",
@@ -95,8 +103,6 @@ def ray_available() -> bool:
 
 def _call(fn: Callable[..., Any], args: tuple) -> tuple[Any, str, float]:
     """A job's body in a worker: one torch thread; (value, node id, seconds)."""
-    import torch
-
     torch.set_num_threads(1)
     node = "local"
     if "ray" in sys.modules:
@@ -130,8 +136,6 @@ def _check_reachable(address: str) -> None:
 
 
 def _init_ray(engine: Engine) -> Any:
-    import logging
-
     import ray
 
     common = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
@@ -148,8 +152,6 @@ def _init_ray(engine: Engine) -> Any:
 
 
 def _bar(total: int, progress: bool) -> Any:
-    from tqdm import tqdm
-
     return tqdm(total=total, desc="runs", unit="run", disable=not progress, file=sys.stderr)
 
 
@@ -247,8 +249,6 @@ def _on_ray(jobs: Sequence[Job], engine: Engine, bar: Any, finish: Callable, out
 
 def pack_model(result: Any, *, name: str, data: dict, command: str = "") -> tuple[bytes, dict]:
     """A trained model as bytes and its sidecar, made in a worker (``train.save_model`` in a temp dir)."""
-    from study.learning.train import save_model
-
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"{name}.zip"
         meta = save_model(result, path, name=name, data=data, command=command)
@@ -257,9 +257,6 @@ def pack_model(result: Any, *, name: str, data: dict, command: str = "") -> tupl
 
 def unpack_model(path: str | Path, blob: bytes, meta: dict) -> None:
     """Write a packed model and its sidecar at ``path`` (the driver's side of ``pack_model``)."""
-    from study.game.model_file import write_sidecar
-    from study.store.files import private_dir, write_once
-
     path = Path(path)
     private_dir(path.parent)
     write_sidecar(path, meta)

@@ -19,7 +19,7 @@ import numpy as np
 from study.game.match import MatchConfig, Trajectory, play_match
 from study.game.players import Player, ScriptedConfig, make_player
 from study.game.pong import SCREEN_WIDTH
-from study.learning.fidelity import StrategyClassifier, round_features
+from study.learning.fidelity import STRATEGIES, StrategyClassifier, default_classifier, round_features
 
 __all__ = ["EvalConfig", "EvalResult", "evaluate", "make_opponent", "round_skill"]
 
@@ -94,8 +94,6 @@ class EvalResult:
         }
 
     def strategy_fractions(self) -> dict[str, float]:
-        from study.learning.fidelity import STRATEGIES
-
         return {s: float(np.mean([label == s for label in self.labels])) for s in STRATEGIES}
 
     def summary(self) -> dict:
@@ -133,8 +131,6 @@ def evaluate(
 
     ``side="right"`` scores and classifies the right paddle instead (for demonstrations).
     """
-    from study.learning.fidelity import default_classifier
-
     cfg = config or EvalConfig()
     clf = classifier or default_classifier()
     statuses, labels, points, skills, kept = [], [], [], [], []

@@ -48,11 +48,12 @@ import numpy as np
 from study.game.players import PolicyActor, ScriptedConfig, scripted_class
 from study.learning.config import BCConfig, TrainConfig, defaults_for
 from study.learning.data import from_trajectories
-from study.learning.distributed import Engine, Job, Outcome, run_jobs, unpack_model
+from study.learning.distributed import Engine, Job, Outcome, pack_model, run_jobs, unpack_model
 from study.learning.evaluate import EvalConfig, evaluate
 from study.learning.measures import apply_measure, load_measure, measure_name
 from study.learning.simulated import record_demonstrations
 from study.learning.teachers import teacher_class
+from study.learning.train import train
 from study.tables import TRAINED, write_curves, write_scores
 from study.ttest import t_test
 
@@ -241,9 +242,6 @@ def run_one(config: ExperimentConfig, name: str, method: str, seed: int, one_cor
     Writes nothing: the model comes back as bytes (``model``, ``sidecar``), so a worker on
     any node can run it. ``one_core`` trains in this process (a worker's one core).
     """
-    from study.learning.distributed import pack_model
-    from study.learning.train import train
-
     player = resolve_players(config.players)[name]
     trajs = demonstrations(config, name)
     demos = from_trajectories(trajs, source=f"simulated {name}")

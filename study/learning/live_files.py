@@ -10,11 +10,17 @@ can, and never fails itself.
 from __future__ import annotations
 
 import os
+import shutil
+import sys
 import time
+import traceback
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from study.game.model_file import sidecar_path
+from study.store.db import open_db
+from study.store.files import append_private, private_dir, private_temp_dir, publish
+from study.store.records import add_learner_error
 
 if TYPE_CHECKING:
     from study.learning.live import LearnerSpec
@@ -24,13 +30,6 @@ __all__ = ["save_once", "report_failure"]
 
 def report_failure(spec: LearnerSpec, exc: BaseException) -> None:
     """The learner's failure as one line: on stderr, in the store and in ``learner.log``, each if it can."""
-    import sys
-    import traceback
-
-    from study.store.db import open_db
-    from study.store.files import append_private, private_dir
-    from study.store.records import add_learner_error
-
     line = " ".join(f"{type(exc).__name__}: {exc}".split())
     log = Path(spec.out_dir) / "learner.log"
     where = []
@@ -65,10 +64,6 @@ def save_once(result: Any, final: Path, **kwargs: Any) -> dict:
     A stored version is written once: an existing ``final`` (or its sidecar) is refused, and
     nothing is written through a link. The folder is ``0700``, the files ``0600``.
     """
-    import shutil
-
-    from study.store.files import private_dir, private_temp_dir, publish
-
     folder = private_dir(final.parent)
     sidecar = sidecar_path(final)
     for path in (final, sidecar):

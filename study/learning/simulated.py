@@ -19,7 +19,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from study.game.feedback import HUMAN_DELAY_FRAMES
-from study.game.players import ScriptedConfig, scripted_class, scripted_player
+from study.game.match import MatchConfig, play_match
+from study.game.players import ScriptedConfig, make_player, scripted_class, scripted_player
 from study.learning.teachers import FEEDBACK, check_teacher, make_rule
 
 __all__ = ["EvaluatorConfig", "SimulatedEvaluator", "record_demonstrations", "FEEDBACK"]
@@ -106,9 +107,6 @@ def record_demonstrations(
     ``player_config``'s skill (default: 4-frame reaction, 5% noise).
     Returns the ``Trajectory`` list; they are simulated data.
     """
-    from study.game.match import MatchConfig, play_match
-    from study.game.players import make_player
-
     scripted_class(strategy)  # a bad strategy fails before any round is played
     trajs = []
     for r in range(rounds):

@@ -22,6 +22,8 @@ from study.definition.protocol import (
     protocol_from_text,
     search_roots,
 )
+from study.game.model_file import ModelFileError, verify_file
+from study.game.players import PolicyPlayer, make_player
 from study.session.counterbalance import TAKING_STATUSES, assign
 from study.session.manager import (
     RESTORE,
@@ -32,6 +34,9 @@ from study.session.manager import (
     agent_records,
     registered_agents,
 )
+from study.store import lookups, read, records
+from study.store.db import db_path, now, write
+from study.store.recovery import process_alive, recover_interrupted
 
 __all__ = [
     "ParticipantExists",
@@ -50,8 +55,6 @@ class ParticipantExists(ValueError):
 
 def taken_orders(conn: sqlite3.Connection, protocol_name: str) -> list[tuple[str, ...]]:
     """Orders held by this protocol's sessions that are complete or in progress (abandoned ones are free)."""
-    from study.store import lookups
-
     return lookups.taken_orders(conn, protocol_name, TAKING_STATUSES)
 
 
@@ -75,9 +78,6 @@ def register(
     registrations on one database from several processes at once are serialised, so
     each takes its own slot of the counterbalancing.
     """
-    from study.store import read, records
-    from study.store.db import now, write
-
     simulated = bool(frontend.simulated)
     check_participant_id(participant, simulated=simulated, pattern=protocol.participant_id_pattern)
     existing = read.session_for(conn, participant)
@@ -134,9 +134,6 @@ def existing_message(participant: str, status: str) -> str:
 
 def open_session(conn: sqlite3.Connection, participant: str) -> tuple[Session, Protocol]:
     """The participant's unfinished session and its stored protocol, for resuming."""
-    from study.store import lookups, read
-    from study.store.db import db_path
-
     row = read.session_for(conn, participant)
     if row is None:
         known = lookups.recent_participants(conn, 5)
@@ -147,7 +144,6 @@ def open_session(conn: sqlite3.Connection, participant: str) -> tuple[Session, P
         )
     if row["status"] in ("complete", "abandoned"):
         raise ValueError(f"{participant}'s session is {row['status']}; there is nothing to resume")
-    from study.store.recovery import process_alive, recover_interrupted
 
     live = lookups.running_writers(conn, row["id"])
     if any(pid and process_alive(int(pid), start) for pid, start in live):
@@ -189,9 +185,6 @@ def load_agents(
     is refused. Each agent's ``path`` is relative (``protocol.portable_agent``): what is stored
     names no home folder; ``roots`` find it again.
     """
-    from study.game.model_file import ModelFileError, verify_file
-    from study.game.players import PolicyPlayer, make_player
-
     where = source or protocol.name
     registered = registered or {}
     lookup = protocol

@@ -11,12 +11,13 @@ import json
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pandas as pd
 
-from study.state import STATE_DIM
+from study.state import STATE_DIM, STATE_FIELDS
+from study.store.db import table_names
+from study.store.schema import PARTICIPANT
 
 if TYPE_CHECKING:
-    import pandas as pd
-
     from study.store.db import Connection
 
 __all__ = [
@@ -49,8 +50,6 @@ ORDER_SEP = ">"
 
 
 def _frame(conn: Connection, sql: str, params: tuple = (), columns: list[str] | None = None):
-    import pandas as pd
-
     cur = conn.execute(sql, params)
     names = columns or [d[0] for d in cur.description]
     return pd.DataFrame([tuple(r) for r in cur.fetchall()], columns=names)
@@ -112,8 +111,6 @@ def sessions(conn: Connection) -> pd.DataFrame:
 def participants(conn: Connection) -> pd.DataFrame:
     """One row per participant: ``participant, simulated, consent_time`` and one
     ``demo_<key>`` column per demographic answer the protocol asked for."""
-    import pandas as pd
-
     rows = conn.execute(
         "SELECT participant, simulated, consent_time, demographics FROM participants ORDER BY participant"
     ).fetchall()
@@ -140,8 +137,6 @@ def rounds(conn: Connection) -> pd.DataFrame:
     ``model_sha256, frames, feedback, started_at, finished_at``.
     Every round is listed: only those with status ``complete`` have a finished score.
     """
-    from study.store.schema import PARTICIPANT
-
     df = _frame(
         conn,
         "SELECT s.participant, r.session_id, r.condition, r.round_index AS round, r.opponent, "
@@ -170,8 +165,6 @@ def _taught_version(data: object) -> int | None:
 
 
 def _nullable_ints(values: list[int | None]):
-    import pandas as pd
-
     return pd.array(values, dtype="Int64")
 
 
@@ -281,10 +274,6 @@ def frames(conn: Connection, *, round_ids: list[int] | None = None) -> pd.DataFr
     """One row per frame: ``round_id, frame, time, action_haru, action_human, reward_haru,
     reward_human, score_haru, score_human``, then Haru's ego state as ``haru_<field>`` and
     the human's as ``human_<field>`` for each of ``pong.STATE_FIELDS``."""
-    import pandas as pd
-
-    from study.state import STATE_FIELDS
-
     where, params = _round_filter(None, round_ids, None)
     rows = conn.execute(
         "SELECT f.round_id, f.idx, f.t, f.action_left, f.action_right, f.reward_left, f.reward_right, "
@@ -338,8 +327,6 @@ def feedback_events(conn: Connection) -> pd.DataFrame:
     """One row per feedback event: ``participant, round_id, press_frame`` (the frame of the
     press), ``credited_frame`` (the frame whose state it labels; empty where not recorded),
     ``value, simulated, given_at`` and Haru's ego state at the credited frame as ``haru_<field>``."""
-    from study.state import STATE_FIELDS
-
     df = _frame(
         conn,
         "SELECT s.participant, b.round_id, b.frame AS press_frame, b.credited_frame, b.value, b.simulated, "
@@ -392,7 +379,5 @@ def protocols(conn: Connection) -> pd.DataFrame:
 
 def table_counts(conn: Connection) -> dict[str, int]:
     """Rows per table of the schema."""
-    from study.store.db import table_names
-
     names = table_names(conn)
     return {n: int(conn.execute(f'SELECT COUNT(*) FROM "{n}"').fetchone()[0]) for n in names}
