@@ -260,7 +260,7 @@ def observation(
 def _observation_one(s: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
     """``observation`` of one state (float32 arrays) on scalars, every step in the array version's
     precision: float32 for the state's arithmetic, float64 for the crossing point and the offsets.
-    The env and ``PolicyActor`` call it every decision; it is some 15 times faster than the arrays.
+    The env and ``PolicyActor`` call it every decision, so it avoids the arrays' per-call overhead.
     """
     own, own_before = s[4], p1[4]  # numpy float32 scalars: float32 arithmetic, as on arrays
     own_dy = own - own_before
@@ -330,12 +330,12 @@ class PongGame:
     once: one RAM read per frame, the ego state computed at most once per frame.
 
     Seeding: the emulator is seeded when it loads the ROM (ALE's ``random_seed``), and
-    a load takes about 0.1 s. ``PongGame(seed=s)`` loads it seeded with ``s`` as it is
+    a load is slow (``bench/README.md``). ``PongGame(seed=s)`` loads it seeded with ``s`` as it is
     built, resets the game once and keeps a snapshot of the whole emulator
     (``cloneSystemState``, its random state included) with frame 0's RAM and screen.
     ``reset()`` and ``reset(s)`` restore that snapshot, which is byte for byte the
-    state PettingZoo's ``reset(seed=s)`` leaves (ROM reloaded, game reset), in well
-    under a millisecond. Only a seed other than the loaded one reloads the ROM (and
+    state PettingZoo's ``reset(seed=s)`` leaves (ROM reloaded, game reset), without a
+    reload. Only a seed other than the loaded one reloads the ROM (and
     takes a new snapshot); ``reset()`` after that goes back to the game's own seed, as
     before. So every game from the same seed starts in the same emulator state however
     many came before. With ``seed=None`` PettingZoo draws a seed as the game is built

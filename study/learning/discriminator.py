@@ -66,7 +66,7 @@ class DiscConfig:
 
 # The generator's reward of D's logit l: -log(1 - D) = softplus(l), GAIL's; or log D - log(1 - D) = l,
 # zero where D cannot tell (D = 0.5), so the return's scale is set by what D tells apart, not by
-# softplus's log 2 on every step (an opt-in: issue 26, item 4).
+# softplus's log 2 on every step (opt-in: ``DiscConfig.reward``).
 REWARDS = {"softplus": nn.functional.softplus, "logit": lambda logit: logit}
 
 

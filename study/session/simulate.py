@@ -35,9 +35,9 @@ from study.store.lookups import participant_ids
 __all__ = ["SimulatedParticipant", "simulate_study", "next_sim_ids", "session_seed", "STALL_REPLAYS"]
 
 STALL_REPLAYS = 2  # a stalled round is played again at most this often, then left stalled
-# A simulated evaluator's chance of pressing at a frame its rule has an opinion on. In a teaching
-# session's watch rounds: a person's pace, about one press every 1 to 2 s of watching
-# (bench/teaching.py prints the pace it gives). Elsewhere: the rate simulated studies used.
+# A simulated evaluator's chance of pressing at a frame its rule has an opinion on: in a teaching
+# session's watch rounds a person's pace, about one press every 1 to 2 s of watching
+# (bench/teaching.py prints the pace it gives); in every other labelled round ``PRESS_RATE``.
 TEACHING_PRESS_RATE = 0.016
 PRESS_RATE = 0.02
 
