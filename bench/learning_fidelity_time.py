@@ -10,11 +10,9 @@ is measured) and classify them. Checkpoint 0 is the warm start alone.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
-import subprocess
 import time
 
+from machine import machine_line
 from stable_baselines3.common.callbacks import BaseCallback
 
 from study.game.players import PolicyActor
@@ -66,10 +64,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args()
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-    ).stdout.strip()
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus; commit {commit}")
+    print(machine_line())
     t0 = time.perf_counter()
     demos = from_trajectories(record_demonstrations("s1", rounds=4, seed=args.seed))
     cb = Checkpoints(t0, args.every, args.rounds)

@@ -9,10 +9,9 @@ demonstrations are 4 simulated Strategy 1 rounds. Prints steps/s of each and the
 from __future__ import annotations
 
 import argparse
-import os
-import platform
-import subprocess
 import time
+
+from machine import machine_line
 
 from study.learning.config import PPOConfig, TrainConfig
 from study.learning.data import from_trajectories
@@ -26,10 +25,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=20_000)
     ap.add_argument("--n-envs", type=int, default=2)
     args = ap.parse_args()
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-    ).stdout.strip()
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus; commit {commit}")
+    print(machine_line())
     demos = from_trajectories(record_demonstrations("s1", rounds=4, seed=0))
     env = EnvConfig(opponents=("s1", "s2"))
     ppo = PPOConfig(learning_rate=1e-4, ent_coef=0.0)

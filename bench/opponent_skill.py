@@ -17,10 +17,9 @@ Everything here is simulated.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
-import subprocess
 import time
+
+from machine import machine_line
 
 from study.game.players import HUMANLIKE, PolicyActor, ScriptedConfig, make_player
 from study.learning.config import TrainConfig
@@ -64,9 +63,7 @@ def main() -> None:
     ap.add_argument("--methods", default="gail,gailhf")
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout
-    machine = platform.processor() or platform.machine()
-    print(f"machine: {machine}, {os.cpu_count()} cpus; commit {commit.strip()}")
+    print(machine_line())
     ev = EvalConfig(rounds=args.rounds, seed=7)
     misses = []
     for spec in args.demonstrators.split(","):

@@ -32,14 +32,13 @@ import argparse
 import dataclasses
 import multiprocessing
 import os
-import platform
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from machine import machine_line
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
@@ -48,9 +47,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _header() -> None:
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
-    cpu = platform.processor() or platform.machine()
-    print(f"machine: {cpu}, {os.cpu_count()} cpus; commit {commit.stdout.strip()}; load {os.getloadavg()}")
+    print(machine_line(load=True))
 
 
 def teach_session(protocol_path: str, strategy: str, db: Path, seed: int, points: int | None = None):
