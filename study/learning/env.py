@@ -24,7 +24,6 @@ edit them (``tests/learning/test_env_conformance.py`` runs Gymnasium's and SB3's
 from __future__ import annotations
 
 import copy
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -177,6 +176,8 @@ def make_vec_env(
 
     The envs, their seeds and so what is learned are the same in-process or in any layout of workers.
     """
+    import os
+
     from study.learning.vec import LeanDummyVecEnv, WorkerVecEnv
 
     fns: Sequence[Callable[[], gym.Env]] = [_env_fn(config, seed + 7919 * i) for i in range(n_envs)]
