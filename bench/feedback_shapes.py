@@ -18,7 +18,7 @@ built-in ``random`` teacher instead (target 9b: it should move nothing).
 Everything is simulated: the demonstrator, the teacher and the opponents.
 
 Usage: ``python bench/feedback_shapes.py [--teacher rests_high] [--null] [--seeds 5] [--steps 20000]
-[--human-weight 1] [--anchor-steps 40] [--anchor-until F] [--anchor-on all|returns] [--lr F]
+[--human-weight 1] [--anchor-steps 40] [--anchor-until F] [--anchor-on all|returns] [--lr F] [--ent-coef F]
 [--critic-warmup 2]
 [--h-inputs next_state|state_action] [--disc-reward softplus|logit] [--jobs 2] [--out DIR]``.
 Prints one line per run and the paired test; with ``--out``, writes ``runs.csv`` and
@@ -123,7 +123,7 @@ def run(method: str, seed: int, args, demos) -> dict:
     )
     config = TrainConfig.for_method(
         method,
-        ppo={"learning_rate": args.lr or None},  # no --lr (or 0): the method's
+        ppo={"learning_rate": args.lr or None, "ent_coef": args.ent_coef},  # not given: the method's
         steps=args.steps,
         seed=seed,
         n_envs=2,
@@ -195,6 +195,9 @@ def main() -> None:
     parser.add_argument("--critic-warmup", type=int, default=2, help="first rounds fitting the critic alone")
     parser.add_argument("--h-inputs", default="next_state", help="H's input: next_state or state_action")
     parser.add_argument("--lr", type=float, default=None, help="PPO learning rate (default: the method's)")
+    parser.add_argument(
+        "--ent-coef", type=float, default=None, help="PPO entropy bonus, both methods (default: the method's)"
+    )
     parser.add_argument("--disc-reward", default="softplus", help="D's reward form: softplus or logit")
     parser.add_argument("--jobs", type=int, default=1, help="runs at once, each in one process")
     parser.add_argument("--out", type=Path, default=None, help="folder for runs.csv and summary.json")
