@@ -231,8 +231,8 @@ def train_steps_per_s(config: TrainConfig, demos, seconds: float) -> tuple[float
 
 # The parts of a train step, each a method timed where it runs (inclusive): (label, class path, method)
 PARTS = (
-    ("env step (the emulator and scripted opponents)", "study.learning.vec:LeanDummyVecEnv", "step_wait"),
-    ("policy forward in the rollout", "study.learning.lean_policy:LeanPolicy", "forward"),
+    ("env step (the emulator and scripted opponents)", "study.learning.rollout:LeanDummyVecEnv", "step_wait"),
+    ("policy forward in the rollout", "study.learning.rollout:LeanPolicy", "forward"),
     (
         "reward wrapper per step (feedback polls, record)",
         "study.learning.adversarial:LearnedRewardVecEnv",
@@ -251,7 +251,7 @@ PARTS = (
     ("D's update (after each rollout)", "study.learning.discriminator:DiscriminatorTrainer", "update"),
     ("H's fit (after each rollout)", "study.learning.human_reward:HumanReward", "fit"),
     ("critic warm-up (the first rounds' value fit)", "study.learning.gailhf:GAILHF", "_fit_critic"),
-    ("PPO update", "study.learning.lean_ppo:LeanPPO", "train"),
+    ("PPO update", "study.learning.rollout:LeanPPO", "train"),
 )
 
 

@@ -10,7 +10,7 @@ The file's sha256 against the sidecar is its caller's check (``PolicyPlayer``, t
 The policy it returns answers a single deterministic ``predict`` with a numpy forward of
 its actor (tens of microseconds, against about a millisecond through SB3), so the 60 Hz
 loop keeps its frame; where the two best actions' logits lie within ``TIE`` of each other
-it asks SB3 instead, so every action is the one SB3 would choose.
+it asks SB3 instead, so every action is the one SB3 would choose. The forward is ``mlp``'s.
 """
 
 from __future__ import annotations
@@ -25,43 +25,23 @@ import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from study.game.mlp import Layers, actor_decision, actor_layers
 from study.game.model_file import FIX, PolicyFileError, net_arch
 from study.game.pong import ACTION_SPACE, OBS_DIM, OBSERVATION_SPACE
 
-__all__ = [
-    "actor_decision",
-    "load_policy",
-    "LoadedPolicy",
-    "WEIGHTS_MEMBER",
-]
+__all__ = ["load_policy", "LoadedPolicy", "WEIGHTS_MEMBER"]
 
 WEIGHTS_MEMBER = "policy.pth"
-TIE = 1e-4  # logits closer than this: SB3 decides (float32 sums in another order could swap them)
-
-
-def actor_decision(layers: list[tuple[np.ndarray, np.ndarray]], obs: np.ndarray) -> np.int64 | None:
-    """The deterministic action of a tanh MLP actor given as numpy ``(weight.T, bias)`` layers, the
-    last one the action head; None where the two best logits lie within ``TIE`` (SB3 decides)."""
-    h = obs
-    for w, b in layers[:-1]:
-        h = np.tanh(h @ w + b)
-    w, b = layers[-1]
-    logits = h @ w + b
-    top2 = np.partition(logits, -2)[-2:]
-    return None if top2[1] - top2[0] < TIE else np.int64(logits.argmax())
 
 
 class LoadedPolicy(ActorCriticPolicy):
     """A loaded, frozen policy whose single deterministic ``predict`` runs its actor in numpy."""
 
-    _layers: list[tuple[np.ndarray, np.ndarray]] | None = None
+    _layers: Layers | None = None
 
     def freeze(self) -> None:
         """Copy the actor's weights to numpy (after the weights are loaded; they never change after)."""
-        sd = {k: v.detach().numpy() for k, v in self.state_dict().items()}
-        n = sum(1 for k in sd if k.startswith("mlp_extractor.policy_net.") and k.endswith(".weight"))
-        names = [f"mlp_extractor.policy_net.{2 * i}" for i in range(n)] + ["action_net"]
-        self._layers = [(sd[f"{m}.weight"].T.copy(), sd[f"{m}.bias"].copy()) for m in names]
+        self._layers = actor_layers({k: v.detach().numpy() for k, v in self.state_dict().items()})
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         obs = np.asarray(observation, np.float32)

@@ -36,7 +36,7 @@ import torch
 from torch import nn
 
 from study.game.pong import OBS_DIM
-from study.learning.lean_policy import lean_forward
+from study.learning.rollout import lean_forward
 
 __all__ = ["DiscConfig", "Discriminator", "DiscriminatorTrainer", "one_hot"]
 

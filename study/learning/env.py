@@ -178,7 +178,8 @@ def make_vec_env(
     """
     import os
 
-    from study.learning.vec import LeanDummyVecEnv, WorkerVecEnv
+    from study.learning.rollout import LeanDummyVecEnv
+    from study.learning.vec import WorkerVecEnv
 
     fns: Sequence[Callable[[], gym.Env]] = [_env_fn(config, seed + 7919 * i) for i in range(n_envs)]
     if subproc and n_envs > 1:

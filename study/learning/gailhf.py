@@ -31,7 +31,7 @@ from stable_baselines3.common.utils import explained_variance
 from torch.nn import functional as F
 
 from study.learning.adversarial import LearnedRewardVecEnv, bc_step
-from study.learning.lean_ppo import LeanPPO
+from study.learning.rollout import LeanPPO
 
 __all__ = ["Anchor", "Round", "GAILHF"]
 

@@ -100,7 +100,7 @@ def _warm_imports() -> None:
     from pettingzoo.atari import pong_v3  # noqa: F401
     from stable_baselines3.common import monitor, vec_env  # noqa: F401
 
-    import study.learning.lean_policy  # noqa: F401
+    import study.learning.rollout  # noqa: F401
     import study.learning.train  # noqa: F401
     import study.learning.vec  # noqa: F401
 

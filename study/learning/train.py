@@ -40,8 +40,7 @@ from study.learning.env import make_vec_env, opponent_factory
 from study.learning.evaluate import EvalConfig
 from study.learning.gailhf import GAILHF, Anchor
 from study.learning.human_reward import HumanReward
-from study.learning.lean_policy import LeanPolicy, NumpyActor
-from study.learning.lean_ppo import LeanPPO
+from study.learning.rollout import LeanPolicy, LeanPPO, NumpyActor
 from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
 
 __all__ = [
@@ -154,7 +153,7 @@ def quick_eval(model: PPO, config: TrainConfig) -> dict:
 
     Rounds run to the test rounds' frame cap (``EvalConfig``), not the training episodes' shorter
     one: good players' 5-point rounds outlast a training episode, and a capped round is no score.
-    The policy plays through ``lean_policy.NumpyActor``: SB3's actions, faster.
+    The policy plays through ``rollout.NumpyActor``: SB3's actions, faster.
     """
     cap = max(config.env.max_frames, EvalConfig().max_frames)
     scores = []
@@ -280,8 +279,8 @@ def build_trainer(
         reward_env = _reward_env(venv, config, demo_pairs, feedback)
         venv = reward_env
     p = config.ppo
-    model = LeanPPO(  # SB3's PPO with a lean rollout loop, the same numbers (lean_ppo.LeanPPO)
-        LeanPolicy,  # SB3's MlpPolicy with a lean rollout forward: the same numbers (lean_policy.LeanPolicy)
+    model = LeanPPO(  # SB3's PPO with a lean rollout loop, the same numbers (rollout.LeanPPO)
+        LeanPolicy,  # SB3's MlpPolicy with a lean rollout forward: the same numbers (rollout.LeanPolicy)
         venv,
         learning_rate=p.learning_rate,
         n_steps=p.n_steps,

@@ -2,8 +2,8 @@
 
 SB3's ``SubprocVecEnv`` runs one env per process; on 2 cores, 8 envs would be 8 processes
 contending for 2 cores. ``WorkerVecEnv`` splits ``n_envs`` envs over ``workers`` shares, each a
-``LeanDummyVecEnv`` (SB3's ``DummyVecEnv``: its auto-reset, infos, ``terminal_observation`` and
-seeding, without its deep copies), so training sees exactly what ``DummyVecEnv`` over the same
+``rollout.LeanDummyVecEnv`` (SB3's ``DummyVecEnv``: its auto-reset, infos, ``terminal_observation``
+and seeding, without its deep copies), so training sees exactly what ``DummyVecEnv`` over the same
 env functions gives, while the envs step on every core and the learner makes one policy forward
 for all of them (on a small MLP, the forward of 8 observations costs what one costs).
 
@@ -20,8 +20,12 @@ slow there), against 4 us for a flag in shared memory; with the other share's st
 step's actions and results go through a shared ``_Mailbox`` (pickled, as on a pipe), with
 semaphores to say whose turn it is; with ``local`` and no more processes than cores, each side
 polls its semaphore for up to ``SPIN_S`` before it sleeps. Other commands still take the pipe.
-What is sent and received is the same, so training is too. The policy's own lean forward is
-``lean_policy``'s.
+What is sent and received is the same, so training is too.
+
+This module is the fast rollout path's process and shared-memory half; the half that follows
+SB3's internals (the lean PPO loop, policy forward and ``DummyVecEnv``) is ``rollout``, whose
+contract and SB3 version check (``rollout.check_sb3``) ``WorkerVecEnv`` shares: it sets
+``DummyVecEnv``'s ``_seeds`` and ``_options`` in its shares as SB3's ``SubprocVecEnv`` workers do.
 """
 
 from __future__ import annotations
@@ -37,10 +41,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper
 
-__all__ = ["WorkerVecEnv", "LeanDummyVecEnv", "split", "SPIN_S"]
+from study.learning.rollout import LeanDummyVecEnv, check_sb3
+
+__all__ = ["WorkerVecEnv", "split", "SPIN_S"]
 
 SPIN_S = 0.002  # how long a waiting side polls before it sleeps (see ``spin``)
 _BOX = 1 << 20  # bytes of each shared mailbox; a larger message goes through the pipe
@@ -83,30 +89,6 @@ def _wait(sem, spin: float, alive: Callable[[], bool]) -> bool:
         if not alive():
             return False
     return True
-
-
-class LeanDummyVecEnv(DummyVecEnv):
-    """SB3's ``DummyVecEnv`` whose ``step_wait`` returns the same values without deep copies.
-
-    SB3 deep-copies the observation buffer and every info dict each step (some 100 us an env on
-    this machine, more than the policy's forward). The observation here is a plain copy of the
-    buffer; the info dicts are the envs' own, which are new every step (``PongEnv`` and
-    ``Monitor`` build a fresh dict, with fresh state arrays) and never touched again here, so a
-    caller may keep or change them as it could SB3's copies.
-    """
-
-    def step_wait(self):
-        for i in range(self.num_envs):
-            obs, self.buf_rews[i], terminated, truncated, info = self.envs[i].step(self.actions[i])
-            self.buf_dones[i] = terminated or truncated
-            info["TimeLimit.truncated"] = truncated and not terminated
-            if self.buf_dones[i]:
-                info["terminal_observation"] = obs
-                obs, self.reset_infos[i] = self.envs[i].reset()
-            self.buf_infos[i] = info
-            self._save_obs(i, obs)
-        obs = self.buf_obs[None].copy() if self.keys == [None] else self._obs_from_buf()
-        return obs, np.copy(self.buf_rews), np.copy(self.buf_dones), list(self.buf_infos)
 
 
 def split(n_envs: int, workers: int) -> list[range]:
@@ -175,6 +157,7 @@ class WorkerVecEnv(VecEnv):
         local: bool = True,
         spin: float | None = None,
     ) -> None:
+        check_sb3()
         self.shares = split(len(env_fns), workers)
         if spin is None:
             spin = SPIN_S if local and workers <= (os.cpu_count() or 1) else 0.0

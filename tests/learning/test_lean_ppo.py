@@ -11,8 +11,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from study.learning.lean_policy import LeanPolicy
-from study.learning.lean_ppo import LeanPPO
+from study.learning.rollout import LeanPolicy, LeanPPO
 
 
 class _Walk(gym.Env):
@@ -85,12 +84,12 @@ def test_other_action_spaces_take_sb3s_own_loop():
 def test_another_stable_baselines3_is_refused_in_one_line(monkeypatch):
     import stable_baselines3
 
-    from study.learning import lean_ppo
+    from study.learning import rollout
 
-    lean_ppo.check_sb3()  # the pinned one passes
+    rollout.check_sb3()  # the pinned one passes
     with pytest.raises(RuntimeError, match=r"stable-baselines3 2\.10\.0 is installed.*==2\.9\.2") as err:
-        lean_ppo.check_sb3("2.10.0")
+        rollout.check_sb3("2.10.0")
     assert "\n" not in str(err.value)
     monkeypatch.setattr(stable_baselines3, "__version__", "2.10.0")
     with pytest.raises(RuntimeError, match="2.10.0"):
-        lean_ppo.LeanPPO("MlpPolicy", "CartPole-v1")
+        rollout.LeanPPO("MlpPolicy", "CartPole-v1")

@@ -74,7 +74,7 @@ def test_lean_policy_forward_is_sb3s_bit_for_bit():
     """Actions, values and log-probabilities, and the torch random stream after them."""
     import torch
 
-    from study.learning.lean_policy import LeanPolicy
+    from study.learning.rollout import LeanPolicy
 
     lean, sb3 = _model(LeanPolicy), _model("MlpPolicy")
     lean.policy.load_state_dict(sb3.policy.state_dict())
@@ -95,7 +95,7 @@ def test_lean_policy_forward_is_sb3s_bit_for_bit():
 def test_quick_eval_plays_sb3s_actions(monkeypatch):
     """``quick_eval``'s numpy actor picks SB3's action for random features and plays the same rounds."""
     import study.learning.train as train_module
-    from study.learning.lean_policy import NumpyActor
+    from study.learning.rollout import NumpyActor
 
     model = _model("MlpPolicy", n_envs=1)
     actor = NumpyActor(model)
@@ -114,7 +114,7 @@ def test_numpy_rollouts_draw_from_the_policy_with_its_values():
     drawn with the policy's probabilities, the same draws from the same seed, new weights seen."""
     import torch
 
-    from study.learning.lean_policy import LeanPolicy
+    from study.learning.rollout import LeanPolicy
 
     model = _model(LeanPolicy)
     obs = torch.as_tensor(np.random.default_rng(0).uniform(-4, 4, (2, 12)), dtype=torch.float32)
