@@ -27,12 +27,15 @@ cut after ``--seconds`` and its rate counts whole rollout-and-update cycles afte
 (which warms up), so
 PPO's gradient steps, D's updates and the BC anchor are in it; periodic evaluation is off.
 
-With ``--breakdown``, one more run per method is split into its parts (the env's step, the
-rollout forward, the reward wrapper, the rewards per rollout, the BC anchor, D's update, H's
-fit, PPO's update and the rest): milliseconds per step and the share of the run's time.
+With ``--breakdown``, one more run per method is split into its parts (the env's step, the wait
+for the env workers, the rollout forward, the reward wrapper, the rewards per rollout, the BC
+anchor, D's update and H's fit with their mini-batch steps per rollout, PPO's update and the
+rest): milliseconds per step and the share of the run's time. With ``--lean-parts``, each part
+of the fast rollout path (``study.learning.rollout``) is timed against SB3's own in the same run,
+which says what each part saves.
 
 Usage: ``python bench/training_speed.py [--seconds 10] [--rounds 2] [--n-envs 2] [--workers N]
-[--no-local] [--numpy-rollouts] [--methods ppo,gailhf] [--breakdown]``
+[--no-local] [--numpy-rollouts] [--methods ppo,gailhf] [--breakdown] [--lean-parts]``
 (``--seconds 3 --rounds 1`` is the short run; beside the timed parts it records the
 demonstrations and runs each train's BC warm start, a few minutes on a busy 2-core machine).
 """
@@ -47,13 +50,19 @@ import subprocess
 import time
 import warnings
 
+import gymnasium as gym
 import numpy as np
+import torch
+from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from study.game.pong import rom_folder
 from study.learning.config import TrainConfig
 from study.learning.data import from_trajectories, serve_timing
 from study.learning.env import EnvConfig, PongEnv
+from study.learning.rollout import LeanDummyVecEnv, LeanPolicy, LeanPPO
 from study.learning.simulated import record_demonstrations
 from study.learning.train import train
 
@@ -229,30 +238,38 @@ def train_steps_per_s(config: TrainConfig, demos, seconds: float) -> tuple[float
     return cycles.rate(result.steps_per_s)
 
 
-# The parts of a train step, each a method timed where it runs (inclusive): (label, class path, method)
+# The parts of a train step, each a method timed where it runs (inclusive): (label, class path, method).
+# ``breakdown`` makes the env workers' and the wrapper's lines net of what they wait for.
+ENV, WORKERS, WRAPPER = "env", "workers", "wrapper"
 PARTS = (
-    ("env step (the emulator and scripted opponents)", "study.learning.rollout:LeanDummyVecEnv", "step_wait"),
+    (ENV, "study.learning.rollout:LeanDummyVecEnv", "step_wait"),
+    (WORKERS, "study.learning.vec:WorkerVecEnv", "step_wait"),
     ("policy forward in the rollout", "study.learning.rollout:LeanPolicy", "forward"),
-    (
-        "reward wrapper per step (feedback polls, record)",
-        "study.learning.adversarial:LearnedRewardVecEnv",
-        "step_wait",
-    ),
+    (WRAPPER, "study.learning.adversarial:LearnedRewardVecEnv", "step_wait"),
     (
         "rewards per rollout (D's and H's forward, scaling)",
         "study.learning.adversarial:LearnedRewardVecEnv",
         "rollout_rewards",
     ),
-    (
-        "BC anchor steps (before each rollout)",
-        "study.learning.gailhf:Anchor",
-        "step",
-    ),
-    ("D's update (after each rollout)", "study.learning.discriminator:DiscriminatorTrainer", "update"),
-    ("H's fit (after each rollout)", "study.learning.human_reward:HumanReward", "fit"),
+    ("anchor", "study.learning.gailhf:Anchor", "step"),
+    ("disc", "study.learning.discriminator:DiscriminatorTrainer", "update"),
+    ("human", "study.learning.human_reward:HumanReward", "fit"),
     ("critic warm-up (the first rounds' value fit)", "study.learning.gailhf:GAILHF", "_fit_critic"),
     ("PPO update", "study.learning.rollout:LeanPPO", "train"),
 )
+
+
+def part_labels(config: TrainConfig) -> dict[str, str]:
+    """The printed name of each part; the per-rollout ones with their mini-batch steps (the config's)."""
+    anchor = config.bc.anchor_steps if config.bc is not None else 0
+    return {
+        ENV: "env step in this process (emulator, scripted opponents)",
+        WORKERS: "waiting for the env workers' share",
+        WRAPPER: "reward wrapper per step (feedback polls, record)",
+        "anchor": f"BC anchor, {anchor} steps/rollout (BCConfig.anchor_steps)",
+        "disc": f"D's update, {config.disc.steps_per_round} steps/rollout (DiscConfig.steps_per_round)",
+        "human": f"H's fit, {config.human.steps_per_fit} steps/rollout (HumanRewardConfig.steps_per_fit)",
+    }
 
 
 class _Snapshots(_Cycles):
@@ -270,9 +287,12 @@ class _Snapshots(_Cycles):
 def breakdown(config: TrainConfig, demos, seconds: float) -> list[tuple[str, float, float]]:
     """Where a train step's time goes: (part, ms per step, share of the wall time), over whole
     rollout-and-update cycles after the first, as the rates are. Each part's method is timed
-    inclusively where it runs in the learner's process (with --vec subproc, env workers' own
-    stepping is not in "env step": run it with --vec dummy for the whole split); the reward
-    wrapper's line is net of the env step it waits for. A step is one env's step."""
+    inclusively where it runs in the learner's process: with --vec subproc the env workers' own
+    stepping is the learner's wait for them, net of its own share's step (run with --vec dummy for
+    the whole env split in one process); the reward wrapper's line is net of the env step it waits
+    for. The BC anchor's, D's and H's lines name their mini-batch steps per rollout, the config's
+    (``BCConfig.anchor_steps``, ``DiscConfig.steps_per_round``, ``HumanRewardConfig.steps_per_fit``).
+    A step is one env's step."""
     import importlib
 
     spent = {label: 0.0 for label, _, _ in PARTS}
@@ -307,12 +327,87 @@ def breakdown(config: TrainConfig, demos, seconds: float) -> list[tuple[str, flo
     (t1, _, s1), (t2, _, s2) = cycles.marks[1], cycles.marks[-1]
     wall, steps = t2 - t1, max(s2 - s1, 1)
     part = {k: cycles.copies[-1][k] - cycles.copies[1][k] for k in spent}
-    wrapper, env = PARTS[2][0], PARTS[0][0]
-    if part[wrapper]:
-        part[wrapper] -= part[env]
-    rows = [(label, 1e3 * t / steps, t / wall) for label, t in part.items() if t > 0]
+    stepped = part[WORKERS] or part[ENV]  # what the wrapper's step waits for, inclusive
+    if part[WORKERS]:  # the learner's own share steps inside the workers' step_wait
+        part[WORKERS] -= part[ENV]
+    if part[WRAPPER]:
+        part[WRAPPER] -= stepped
+    names = part_labels(config)
+    rows = [(names.get(label, label), 1e3 * t / steps, t / wall) for label, t in part.items() if t > 0]
     rest = wall - sum(part.values())
     return rows + [("the rest (SB3's loop, callbacks, buffers)", 1e3 * rest / steps, rest / wall)]
+
+
+def _per_call_us(fn, seconds: float) -> float:
+    """Microseconds per ``fn()``, called for about ``seconds`` after one warm-up call."""
+    fn()
+    n, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        fn()
+        n += 1
+    return 1e6 * (time.perf_counter() - start) / max(n, 1)
+
+
+def lean_parts(seconds: float) -> list[tuple[str, float, float]]:
+    """Each part of the fast rollout path (``study.learning.rollout``) against SB3's own, timed in
+    one run: (part, SB3's microseconds, the lean one's). The env step is 2 PongEnv envs at frame
+    skip 4 (DummyVecEnv against LeanDummyVecEnv); the forward one rollout forward of 2 observations
+    (MlpPolicy, LeanPolicy, LeanPolicy with numpy rollouts); the loop ``collect_rollouts`` per
+    step of 2 envs that cost nothing (PPO with MlpPolicy over DummyVecEnv against LeanPPO with
+    LeanPolicy over LeanDummyVecEnv), so that it is the loop's own cost."""
+    torch.set_num_threads(1)
+    each = seconds / 7
+    rows = []
+    env = EnvConfig(opponents=("s1",), frame_skip=4)
+    fns = [lambda i=i: Monitor(PongEnv(env, seed=7919 * i)) for i in range(2)]
+    sb3_env, lean_env = DummyVecEnv(fns), LeanDummyVecEnv(fns)
+    actions = np.array([2, 3])
+    times = []
+    for venv in (sb3_env, lean_env):
+        venv.reset()
+        times.append(_per_call_us(lambda v=venv: v.step(actions), each))
+    rows.append(("env step, 2 envs (DummyVecEnv / LeanDummyVecEnv)", *times))
+    obs = torch.as_tensor(np.random.default_rng(0).uniform(-4, 4, (2, 12)), dtype=torch.float32)
+    models = [
+        PPO(p, sb3_env, n_steps=64, device="cpu", seed=0) for p in ("MlpPolicy", LeanPolicy, LeanPolicy)
+    ]
+    models[2].policy.numpy_rollouts(0)
+    forward = []
+    for model in models:
+
+        def run(policy=model.policy):
+            with torch.no_grad():
+                policy(obs)
+
+        forward.append(_per_call_us(run, each))
+    rows.append(("rollout forward, 2 obs (MlpPolicy / LeanPolicy)", forward[0], forward[1]))
+    rows.append(("rollout forward, 2 obs (LeanPolicy / its numpy_rollouts)", forward[1], forward[2]))
+    sb3_env.close()
+    lean_env.close()
+
+    class Idle(gym.Env):
+        observation_space = gym.spaces.Box(-1.0, 1.0, (12,), np.float32)
+        action_space = gym.spaces.Discrete(4)
+
+        def reset(self, *, seed=None, options=None):
+            return np.zeros(12, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(12, np.float32), 0.0, False, False, {}
+
+    loop = []
+    for cls, policy, vec in ((PPO, "MlpPolicy", DummyVecEnv), (LeanPPO, LeanPolicy, LeanDummyVecEnv)):
+        model = cls(policy, vec([Idle, Idle]), n_steps=256, device="cpu", seed=0)
+        model._setup_learn(10**9, None)
+        callback = model._init_callback(None)
+
+        def collect(model=model, callback=callback):
+            model.collect_rollouts(model.env, callback, model.rollout_buffer, 256)
+
+        loop.append(_per_call_us(collect, 2 * each) / 256)
+        model.env.close()
+    rows.append(("collect_rollouts per step, 2 idle envs (PPO / LeanPPO)", *loop))
+    return rows
 
 
 def main() -> None:
@@ -342,6 +437,11 @@ def main() -> None:
         "--methods", default="ppo,gailhf", help="methods to time, comma-separated (default ppo,gailhf)"
     )
     parser.add_argument("--no-train", action="store_true", help="time the emulator and PongEnv only")
+    parser.add_argument(
+        "--lean-parts",
+        action="store_true",
+        help="also each part of the fast rollout path (study.learning.rollout) against SB3's own",
+    )
     parser.add_argument(
         "--breakdown",
         action="store_true",
@@ -423,7 +523,11 @@ def main() -> None:
         for m, cfg in configs.items():
             print(f"where a {m} step's time goes ({args.n_envs} envs, {layout}):")
             for label, ms, share in breakdown(cfg, demos, args.seconds):
-                print(f"  {label:52s}: {ms:6.3f} ms per step, {100 * share:5.1f}%")
+                print(f"  {label:66s}: {ms:6.3f} ms per step, {100 * share:5.1f}%")
+    if args.lean_parts:
+        print("the fast rollout path against SB3's own (microseconds per call, one run):")
+        for label, sb3, lean in lean_parts(args.seconds):
+            print(f"  {label:60s}: {sb3:7.1f} vs {lean:7.1f} us = {sb3 / lean:.2f}x faster")
     print(f"{load()} at the end")
 
 

@@ -201,9 +201,10 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         steps.actions.append(self.actions)
         steps.dones.append(np.asarray(dones, bool).copy())
         if self.human is not None:
-            after = obs.copy()
-            for i in np.flatnonzero(dones):  # s' of an ended episode: its last observation
+            after = obs  # s', copied only where an ended episode's last observation replaces a row
+            for i in np.flatnonzero(dones):
                 if infos[i].get("terminal_observation") is not None:
+                    after = after.copy() if after is obs else after
                     after[i] = infos[i]["terminal_observation"]
             steps.after.append(self.human.features(self.last_obs, self.actions, after))
             self._poll(infos, dones, len(steps) - 1)

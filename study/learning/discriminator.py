@@ -113,6 +113,7 @@ class DiscriminatorTrainer:
         self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr, foreach=True)
         self.set_demonstrations(demo_obs, demo_actions)
         self.last_stats: dict[str, float] = {}
+        self._last: tuple[int, np.ndarray, np.ndarray, torch.Tensor] | None = None  # ``_logit``'s memo
 
     def set_demonstrations(self, demo_obs: np.ndarray, demo_actions: np.ndarray) -> None:
         """The demonstrated pairs D learns from (the last ``holdout`` share kept out to measure D on).
@@ -194,7 +195,27 @@ class DiscriminatorTrainer:
     def reward(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """The generator's reward: ``-log(1 - D(s, a)) = softplus(logit)``, or the logit itself with
         ``config.reward = "logit"`` (see the module docstring)."""
-        return REWARDS[self.config.reward](self._logit(obs, actions)).numpy().astype(np.float32)
+        return (
+            REWARDS[self.config.reward](self._logit(obs, actions, remember=True)).numpy().astype(np.float32)
+        )
 
-    def _logit(self, obs: np.ndarray, actions: np.ndarray) -> torch.Tensor:
-        return self.net.lean(torch.as_tensor(obs, dtype=torch.float32).reshape(-1, OBS_DIM), one_hot(actions))
+    def _logit(self, obs: np.ndarray, actions: np.ndarray, remember: bool = False) -> torch.Tensor:
+        """D's logits of the pairs. A rollout's pairs are asked for twice with the same weights (its
+        rewards, then ``heldout`` before ``update``): ``remember`` keeps this call's pairs and logits,
+        and a later call for equal pairs while no weight has changed (their versions) gets those
+        logits, the numbers a second forward of the same batch would give."""
+        obs = np.asarray(obs, np.float32).reshape(-1, OBS_DIM)
+        actions = np.asarray(actions).reshape(-1).astype(np.int64)
+        version = sum(p._version for p in self.net.parameters())
+        last = self._last
+        if (
+            last is not None
+            and last[0] == version
+            and np.array_equal(last[1], obs)
+            and np.array_equal(last[2], actions)
+        ):
+            return last[3]
+        logits = self.net.lean(torch.as_tensor(obs), one_hot(actions))
+        if remember:  # copies: a caller's arrays (a rollout buffer) are refilled later
+            self._last = (version, obs.copy(), actions.copy(), logits)
+        return logits
