@@ -351,25 +351,38 @@ def _per_call_us(fn, seconds: float) -> float:
 def lean_parts(seconds: float) -> list[tuple[str, float, float]]:
     """Each part of the fast rollout path (``study.learning.rollout``) against SB3's own, timed in
     one run: (part, SB3's microseconds, the lean one's). The env step is 2 PongEnv envs at frame
-    skip 4 (DummyVecEnv against LeanDummyVecEnv); the forward one rollout forward of 2 observations
+    skip 4 and 1 (DummyVecEnv against LeanDummyVecEnv); the forward one rollout forward of 2 observations
     (MlpPolicy, LeanPolicy, LeanPolicy with numpy rollouts); the loop ``collect_rollouts`` per
     step of 2 envs that cost nothing (PPO with MlpPolicy over DummyVecEnv against LeanPPO with
     LeanPolicy over LeanDummyVecEnv), so that it is the loop's own cost."""
     torch.set_num_threads(1)
     each = seconds / 7
     rows = []
-    env = EnvConfig(opponents=("s1",), frame_skip=4)
-    fns = [lambda i=i: Monitor(PongEnv(env, seed=7919 * i)) for i in range(2)]
-    sb3_env, lean_env = DummyVecEnv(fns), LeanDummyVecEnv(fns)
     actions = np.array([2, 3])
-    times = []
-    for venv in (sb3_env, lean_env):
-        venv.reset()
-        times.append(_per_call_us(lambda v=venv: v.step(actions), each))
-    rows.append(("env step, 2 envs (DummyVecEnv / LeanDummyVecEnv)", *times))
+    for skip in (4, 1):
+        env = EnvConfig(opponents=("s1",), frame_skip=skip)
+        fns = [lambda i=i, env=env: Monitor(PongEnv(env, seed=7919 * i)) for i in range(2)]
+        times = []
+        for venv in (DummyVecEnv(fns), LeanDummyVecEnv(fns)):
+            venv.reset()
+            times.append(_per_call_us(lambda v=venv: v.step(actions), each / 2))
+            venv.close()
+        rows.append((f"env step, 2 envs at frame skip {skip} (DummyVecEnv / LeanDummyVecEnv)", *times))
+
+    class Idle(gym.Env):
+        observation_space = gym.spaces.Box(-1.0, 1.0, (12,), np.float32)
+        action_space = gym.spaces.Discrete(4)
+
+        def reset(self, *, seed=None, options=None):
+            return np.zeros(12, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(12, np.float32), 0.0, False, False, {}
+
     obs = torch.as_tensor(np.random.default_rng(0).uniform(-4, 4, (2, 12)), dtype=torch.float32)
     models = [
-        PPO(p, sb3_env, n_steps=64, device="cpu", seed=0) for p in ("MlpPolicy", LeanPolicy, LeanPolicy)
+        PPO(p, DummyVecEnv([Idle]), n_steps=64, device="cpu", seed=0)
+        for p in ("MlpPolicy", LeanPolicy, LeanPolicy)
     ]
     models[2].policy.numpy_rollouts(0)
     forward = []
@@ -382,19 +395,6 @@ def lean_parts(seconds: float) -> list[tuple[str, float, float]]:
         forward.append(_per_call_us(run, each))
     rows.append(("rollout forward, 2 obs (MlpPolicy / LeanPolicy)", forward[0], forward[1]))
     rows.append(("rollout forward, 2 obs (LeanPolicy / its numpy_rollouts)", forward[1], forward[2]))
-    sb3_env.close()
-    lean_env.close()
-
-    class Idle(gym.Env):
-        observation_space = gym.spaces.Box(-1.0, 1.0, (12,), np.float32)
-        action_space = gym.spaces.Discrete(4)
-
-        def reset(self, *, seed=None, options=None):
-            return np.zeros(12, np.float32), {}
-
-        def step(self, action):
-            return np.zeros(12, np.float32), 0.0, False, False, {}
-
     loop = []
     for cls, policy, vec in ((PPO, "MlpPolicy", DummyVecEnv), (LeanPPO, LeanPolicy, LeanDummyVecEnv)):
         model = cls(policy, vec([Idle, Idle]), n_steps=256, device="cpu", seed=0)
@@ -527,7 +527,7 @@ def main() -> None:
     if args.lean_parts:
         print("the fast rollout path against SB3's own (microseconds per call, one run):")
         for label, sb3, lean in lean_parts(args.seconds):
-            print(f"  {label:60s}: {sb3:7.1f} vs {lean:7.1f} us = {sb3 / lean:.2f}x faster")
+            print(f"  {label:66s}: {sb3:7.1f} vs {lean:7.1f} us = {sb3 / lean:.2f}x faster")
     print(f"{load()} at the end")
 
 
