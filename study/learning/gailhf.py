@@ -32,7 +32,7 @@ from torch.nn import functional as F
 
 from study.game.pong import ball_coming
 from study.learning.adversarial import LearnedRewardVecEnv, bc_step
-from study.learning.lean_ppo import LeanPPO
+from study.learning.rollout import LeanPPO
 
 __all__ = ["Anchor", "Round", "GAILHF"]
 
