@@ -112,7 +112,7 @@ class TrainConfig:
     workers: int | None = None  # env shares with subproc (None: one per CPU core, at most n_envs)
     local_envs: bool = True  # the first share steps in the learner's process (``vec.WorkerVecEnv``)
     numpy_rollouts: bool = False  # opt-in: the rollout's policy forward and draws in numpy (faster;
-    # learns the same way, not bit for bit: ``lean_policy.LeanPolicy``)
+    # learns the same way, not bit for bit: ``rollout.LeanPolicy``)
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     bc: BCConfig | None = field(default_factory=BCConfig)  # None: no warm start

@@ -33,7 +33,7 @@ import torch
 from torch import nn
 
 from study.game.pong import ACTIONS, OBS_DIM, observation
-from study.learning.lean_policy import lean_forward
+from study.learning.rollout import lean_forward
 
 __all__ = ["HumanRewardConfig", "HumanRewardNet", "HumanReward", "H_INPUTS"]
 
