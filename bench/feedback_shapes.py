@@ -20,7 +20,8 @@ Everything is simulated: the demonstrator, the teacher and the opponents.
 Usage: ``python bench/feedback_shapes.py [--teacher rests_high] [--null] [--seeds 5] [--steps 20000]
 [--human-weight 1] [--anchor-steps 40] [--anchor-until F] [--anchor-on all|returns] [--lr F] [--ent-coef F]
 [--critic-warmup 2]
-[--h-inputs next_state|state_action] [--disc-reward softplus|logit] [--jobs 2] [--out DIR]``.
+[--h-inputs next_state|state_action] [--disc-reward softplus|logit] [--jobs 2] [--out DIR]
+[--gail-from DIR]``.
 Prints one line per run and the paired test; with ``--out``, writes ``runs.csv`` and
 ``summary.json`` there.
 """
@@ -162,6 +163,41 @@ def run(method: str, seed: int, args, demos) -> dict:
     }
 
 
+def _settings(args) -> dict:
+    """The run's settings as summary.json records them (paths as strings)."""
+    return {
+        k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items() if k not in ("out", "jobs")
+    }
+
+
+def _gail_from(args) -> list[dict]:
+    """The GAIL rows of an earlier run whose settings equal these (``--null`` and ``--gail-from`` aside)."""
+    summary = json.loads((args.gail_from / "summary.json").read_text())
+    ours = {k: v for k, v in _settings(args).items() if k not in ("null", "gail_from")}
+    theirs = {k: summary.get(k) for k in ours}
+    if ours != theirs:
+        diff = {k: (ours[k], theirs[k]) for k in ours if ours[k] != theirs[k]}
+        raise SystemExit(f"--gail-from {args.gail_from}: its settings differ from these: {diff}")
+    lines = (args.gail_from / "runs.csv").read_text().splitlines()
+    keys = lines[0].split(",")
+    rows = []
+    for line in lines[1:]:
+        row = dict(zip(keys, line.split(","), strict=True))
+        if row["method"] == "gail" and int(row["seed"]) < args.seeds:
+            rows.append({k: _value(v) for k, v in row.items()} | {"method": "gail", "seed": int(row["seed"])})
+    return rows
+
+
+def _value(text: str):
+    """A runs.csv cell back as a number (or None), else the text."""
+    if text == "None":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def _one(job):
     method, seed, args, demos = job
     return run(method, seed, args, demos)
@@ -201,6 +237,13 @@ def main() -> None:
     parser.add_argument("--disc-reward", default="softplus", help="D's reward form: softplus or logit")
     parser.add_argument("--jobs", type=int, default=1, help="runs at once, each in one process")
     parser.add_argument("--out", type=Path, default=None, help="folder for runs.csv and summary.json")
+    parser.add_argument(
+        "--gail-from",
+        type=Path,
+        default=None,
+        help="take the GAIL runs from this earlier --out (its settings must equal these but --null): "
+        "GAIL learns nothing from the teacher, so a null control need not train it again",
+    )
     args = parser.parse_args()
     from concurrent.futures import ProcessPoolExecutor
 
@@ -210,18 +253,20 @@ def main() -> None:
     from study.learning.simulated import record_demonstrations
 
     demos = from_trajectories(record_demonstrations("s1", rounds=4, seed=1))
-    jobs = [(m, seed, args, demos) for seed in range(args.seeds) for m in ("gail", "gailhf")]
-    rows = []
+    rows = _gail_from(args) if args.gail_from else []
+    done = {(r["method"], r["seed"]) for r in rows}
+    jobs = [(m, s, args, demos) for s in range(args.seeds) for m in ("gail", "gailhf") if (m, s) not in done]
     with ProcessPoolExecutor(args.jobs) as pool:
         for row in pool.map(_one, jobs):
             rows.append(row)
             print(json.dumps(row), flush=True)
+    rows.sort(key=lambda r: (r["seed"], r["method"]))
     by = {m: np.array([r["measure"] for r in rows if r["method"] == m]) for m in ("gail", "gailhf")}
     score = {m: np.array([r["score"] for r in rows if r["method"] == m]) for m in ("gail", "gailhf")}
     diff = by["gailhf"] - by["gail"]
     paired = np.isfinite(diff)  # a seed whose model never let the ball go away has no measure
     test = stats.ttest_rel(by["gailhf"][paired], by["gail"][paired]) if paired.sum() > 1 else None
-    settings = {k: v for k, v in vars(args).items() if k not in ("out", "jobs")}
+    settings = _settings(args)
     summary = {
         "simulated": True,
         "teacher": "random (null control)"
