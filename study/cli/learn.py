@@ -89,6 +89,9 @@ def preliminary_cmd(
         "--teacher",
         help="the simulated evaluator's rule: style, skill, mixed, random (null control) or pkg.module:Class",
     ),
+    preset: str | None = typer.Option(
+        None, "--preset", help="gail/gailhf settings that go together, e.g. teachable (haru train --help)"
+    ),
     measure: list[str] = typer.Option(
         None,
         "--measure",
@@ -122,6 +125,7 @@ def preliminary_cmd(
     chosen = tuple(p.strip() for p in players.split(",")) if players else None
     given = {"steps": steps, "seeds": seeds, "test_rounds": rounds, "players": chosen, "teacher": teacher}
     given["measures"] = tuple(measure) if measure else None
+    given["preset"] = preset
     overrides = {k: v for k, v in given.items() if v is not None}
     config = ExperimentConfig(**{**base.as_kwargs(), **overrides})
     engine = Engine(workers=workers, address=address, retries=retries)

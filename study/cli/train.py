@@ -105,11 +105,20 @@ Teacher = Annotated[
     ),
 ]
 HumanWeight = Annotated[
-    float,
+    float | None,
     typer.Option(
         "--human-weight",
         min=0.0,
-        help="weight of the human reward beside D's (r = r_D + w r_h; paper: 1)",
+        help="weight of the human reward beside D's (r = r_D + w r_h; default 1, the paper's; the preset's)",
+    ),
+]
+PresetName = Annotated[
+    str | None,
+    typer.Option(
+        "--preset",
+        help="gail/gailhf settings that go together (study.learning.config.PRESETS): teachable (an "
+        "entropy bonus, the BC anchor on returns only, the human reward weighted 10, PPO lr 1e-3), "
+        "under which feedback shaped Haru in results/feedback_shapes",
     ),
 ]
 Opponent = Annotated[
@@ -184,7 +193,8 @@ def train_cmd(
     simulate: Simulate = None,
     feedback: Feedback = None,
     teacher: Teacher = None,
-    human_weight: HumanWeight = 1.0,
+    human_weight: HumanWeight = None,
+    preset: PresetName = None,
     opponent: Opponent = None,
     n_envs: NEnvs = 2,
     frame_skip: FrameSkip = None,
@@ -226,7 +236,8 @@ def train_cmd(
             steps=steps,
             seed=seed,
             n_envs=n_envs,
-            human=HumanRewardConfig(weight=human_weight),
+            preset=preset,
+            **({} if human_weight is None else {"human": HumanRewardConfig(weight=human_weight)}),
             eval_every=eval_every,
             **fields,
         )

@@ -23,6 +23,8 @@ __all__ = [
     "BCConfig",
     "ANCHOR_ON",
     "TrainConfig",
+    "Preset",
+    "PRESETS",
     "to_dict",
 ]
 
@@ -101,6 +103,31 @@ class BCConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class Preset:
+    """Settings of gail and gailhf that go together, over the method's defaults and under what is
+    given (``TrainConfig.for_method(preset=NAME)``): fields of ``PPOConfig``, ``BCConfig`` and
+    ``HumanRewardConfig``."""
+
+    ppo: Mapping[str, Any]
+    bc: Mapping[str, Any]
+    human: Mapping[str, Any]
+    about: str
+
+
+PRESETS: dict[str, Preset] = {
+    # results/feedback_shapes/README.md: under these, a teacher's feedback moved a behaviour the
+    # demonstrations never show, where at the defaults it moved nothing
+    "teachable": Preset(
+        ppo={"learning_rate": 1e-3, "ent_coef": 0.01},
+        bc={"anchor_on": "returns", "anchor_until": None},
+        human={"weight": 10.0},
+        about="an entropy bonus to explore, the BC anchor on returns only and never fading, "
+        "the human reward weighted 10 and PPO's learning rate 1e-3",
+    ),
+}
+
+
+@dataclass(frozen=True, slots=True)
 class TrainConfig:
     """Everything ``train`` needs besides the data."""
 
@@ -131,6 +158,7 @@ class TrainConfig:
     eval_rounds: int = 2
     init: str | None = None  # a model made by 'haru train' whose policy weights training starts from
     critic_warmup: int = 2  # gail/gailhf: first rounds whose PPO update fits the value head alone
+    preset: str | None = None  # the ``PRESETS`` entry ``for_method`` applied (None: the method's defaults)
 
     @classmethod
     def for_method(
@@ -139,23 +167,32 @@ class TrainConfig:
         *,
         env: Mapping[str, Any] | None = None,
         ppo: Mapping[str, Any] | None = None,
+        preset: str | None = None,
         **fields: Any,
     ) -> TrainConfig:
-        """``method``'s config: its defaults (``defaults_for``: opponents, frame skip, PPO settings)
-        under the ``env`` and ``ppo`` fields given (a None keeps the method's), then ``fields``.
+        """``method``'s config: its defaults (``defaults_for``: opponents, frame skip, PPO settings),
+        then the ``preset``'s settings (``PRESETS``; gail and gailhf), under the ``env`` and ``ppo``
+        fields given (a None keeps the method's), then ``fields`` (a ``bc`` or ``human`` given
+        replaces the preset's whole).
 
         The one way ``haru train``, the live learner, the experiment and bench/ build a config.
-        An unknown method is refused (``ValueError``).
+        An unknown method or preset is refused (``ValueError``).
         """
         defaults = defaults_for(method)
         env_given = {k: v for k, v in (env or {}).items() if v is not None}
         ppo_given = {k: v for k, v in (ppo or {}).items() if v is not None}
+        chosen = _preset(preset, method)
+        if chosen is not None:
+            ppo_given = {**chosen.ppo, **ppo_given}
+            fields.setdefault("bc", BCConfig(**chosen.bc))
+            fields.setdefault("human", HumanRewardConfig(**chosen.human))
         return cls(
             method=method,
             env=EnvConfig(
                 **{"opponents": defaults.opponents, "frame_skip": defaults.frame_skip, **env_given}
             ),
             ppo=dataclasses.replace(defaults.ppo, **ppo_given),
+            preset=preset,
             **fields,
         )
 
@@ -182,6 +219,17 @@ class TrainConfig:
         if self.n_envs < 1:
             raise ValueError(f"n_envs={self.n_envs} must be at least 1")
         check_teacher(self.teacher)
+
+
+def _preset(name: str | None, method: str) -> Preset | None:
+    """The preset ``name`` for ``method`` (None: none); an unknown one, or one for ppo, is refused."""
+    if name is None:
+        return None
+    if name not in PRESETS:
+        raise ValueError(f"preset {name!r} unknown; use one of {', '.join(PRESETS)}")
+    if method == "ppo":
+        raise ValueError(f"preset {name!r} is for gail and gailhf, which learn from demonstrations; not ppo")
+    return PRESETS[name]
 
 
 def to_dict(config: Any) -> dict:

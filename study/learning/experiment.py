@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from study.game.players import PolicyActor, ScriptedConfig, scripted_class
-from study.learning.config import BCConfig, TrainConfig, defaults_for
+from study.learning.config import TrainConfig, defaults_for
 from study.learning.data import from_trajectories
 from study.learning.distributed import Engine, Job, Outcome, pack_model, run_jobs, unpack_model
 from study.learning.evaluate import EvalConfig, evaluate
@@ -118,9 +118,11 @@ class ExperimentConfig:
     subproc: bool = True
     teacher: str = "style"  # the simulated evaluator's rule (teachers)
     measures: tuple[str, ...] = ()  # behaviour measures, package.module:function (measures.Measure)
+    preset: str | None = None  # gail/gailhf settings that go together (config.PRESETS); None: the defaults
 
     def __post_init__(self) -> None:
         teacher_class(self.teacher)  # a plug-in is imported and checked before any run
+        TrainConfig.for_method("gailhf", preset=self.preset)  # an unknown preset is refused here
         resolve_players(self.players)
         for spec in self.measures:
             load_measure(spec)
@@ -226,7 +228,7 @@ def train_config(
         seed=seed,
         n_envs=config.n_envs,
         subproc=config.subproc and not one_core,
-        bc=BCConfig(),
+        preset=config.preset,
         feedback_strategy=player.strategy if method == "gailhf" else None,
         teacher=config.teacher,
         feedback_rate=config.feedback_rate,

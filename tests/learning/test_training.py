@@ -324,3 +324,23 @@ def test_for_method_is_the_methods_defaults_under_what_is_given():
     assert given.ppo == dataclasses.replace(IMITATION_PPO, n_epochs=9)
     with pytest.raises(ValueError, match="unknown method 'bc'"):
         TrainConfig.for_method("bc")
+
+
+def test_a_preset_sits_over_the_methods_defaults_and_under_what_is_given():
+    from study.learning.config import PRESETS, BCConfig
+    from study.learning.human_reward import HumanRewardConfig
+
+    teachable = PRESETS["teachable"]
+    c = TrainConfig.for_method("gailhf", preset="teachable")
+    assert c.preset == "teachable" and TrainConfig.for_method("gailhf").preset is None
+    assert {k: getattr(c.ppo, k) for k in teachable.ppo} == dict(teachable.ppo)
+    assert c.ppo.net_arch == TrainConfig.for_method("gailhf").ppo.net_arch  # the rest: the method's
+    assert c.bc == BCConfig(**teachable.bc) and c.human == HumanRewardConfig(**teachable.human)
+    assert c.bc != BCConfig() and c.human != HumanRewardConfig()
+    given = TrainConfig.for_method("gail", preset="teachable", ppo={"learning_rate": 5e-4}, bc=None)
+    assert given.ppo.learning_rate == 5e-4 and given.ppo.ent_coef == teachable.ppo["ent_coef"]
+    assert given.bc is None
+    with pytest.raises(ValueError, match="preset 'loud' unknown; use one of teachable"):
+        TrainConfig.for_method("gailhf", preset="loud")
+    with pytest.raises(ValueError, match="is for gail and gailhf"):
+        TrainConfig.for_method("ppo", preset="teachable")
