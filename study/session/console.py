@@ -145,7 +145,20 @@ class Console(QuestionnairePrompt):
             except ValueError as exc:
                 self.warn(str(exc))
 
+    def discard_typeahead(self) -> None:
+        """Drop what was typed at the terminal but not yet read (keys pressed during a round), so it
+        cannot answer the next prompt; nothing off a terminal."""
+        if not self.tty:
+            return
+        try:
+            import termios  # Unix only, like the questionnaire's raw keys
+
+            termios.tcflush(self.stdin.fileno(), termios.TCIFLUSH)
+        except (ImportError, OSError, ValueError):  # pragma: no cover - not a real terminal
+            pass
+
     def ready(self, caption: str) -> None:
+        self.discard_typeahead()
         self.line(f"{caption}: press Enter when the participant is ready (the game window opens). ")
 
     def play_round(
@@ -182,6 +195,8 @@ class Console(QuestionnairePrompt):
             )
         except KeyboardInterrupt:
             return None
+        finally:
+            self.discard_typeahead()  # keys typed at the terminal during the round answer nothing
         haru_score, right = trajectory.final_score
         if opponent is not None and trajectory.status in ("complete", "capped"):  # a watch round's end
             name = getattr(opponent, "name", "the opponent")

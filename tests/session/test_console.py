@@ -227,3 +227,29 @@ def test_session_run_refuses_before_anyone_sits_down(tmp_path: Path, protocol_fi
         assert child.exitstatus == 2
         assert "haru: error: " in log.getvalue() and message in log.getvalue()
     assert "consent" not in log.getvalue().lower()
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="a pseudo-terminal is Unix's")
+def test_keys_typed_at_the_terminal_during_a_round_answer_no_prompt():
+    import os
+    import time
+
+    from study.session.console import Console
+
+    master, slave = os.openpty()
+    stdin, out = os.fdopen(slave, "r"), os.fdopen(os.dup(slave), "w")
+    try:
+        console = Console(stdin=stdin, stdout=out)
+        assert console.tty
+        os.write(master, b"5\n")  # typed while nothing reads: kept for the next prompt...
+        time.sleep(0.1)
+        assert console.line("") == "5"
+        os.write(master, b"5\n")
+        time.sleep(0.1)
+        console.discard_typeahead()  # ...unless dropped, as after a round and before "ready"
+        os.write(master, b"fresh\n")
+        assert console.line("") == "fresh"
+    finally:
+        stdin.close()
+        out.close()
+        os.close(master)
