@@ -312,7 +312,7 @@ class _Learner:
         from study.learning.data import serve_timing
         from study.learning.live_files import save_once
         from study.store.db import open_db
-        from study.store.records import add_model, set_run_model
+        from study.store.records import add_model_file, set_run_model
 
         result = self.trainer.result
         config = result.config
@@ -345,15 +345,7 @@ class _Learner:
         )
         conn = open_db(self.spec.db, create=False)
         try:
-            model_id = add_model(
-                conn,
-                kind=meta["kind"],
-                path=str(final),
-                sha256=meta["sha256"],
-                config=meta["config"],
-                data=meta["data"],
-                metrics=meta["metrics"],
-            )
+            model_id = add_model_file(conn, str(final), meta)
             set_run_model(conn, self.run_id, model_id)
         finally:
             conn.close()

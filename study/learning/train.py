@@ -523,19 +523,11 @@ def record_run(
     recorded rounds were learned from goes into the run's config as ``participant``.
     """
     from study.store.db import open_db
-    from study.store.records import add_curve_points, add_model, add_training_run
+    from study.store.records import add_curve_points, add_model_file, add_training_run
 
     conn = open_db(db)
     try:
-        model_id = add_model(
-            conn,
-            kind=meta["kind"],
-            path=str(path),
-            sha256=meta["sha256"],
-            config=meta["config"],
-            data=meta["data"],
-            metrics=meta["metrics"],
-        )
+        model_id = add_model_file(conn, str(path), meta)
         run_config = {**meta["config"], "participant": participant} if participant else meta["config"]
         run_id = add_training_run(
             conn, model_id=model_id, method=meta["kind"], strategy=strategy, seed=seed, config=run_config

@@ -33,6 +33,7 @@ __all__ = [
     "RoundRecorder",
     "record_answer",
     "add_model",
+    "add_model_file",
     "add_training_run",
     "add_curve_points",
     "add_learner_error",
@@ -239,6 +240,20 @@ def add_model(
             ),
         )
         return int(cur.fetchall()[0][0])  # to the end: the statement is done
+
+
+def add_model_file(conn: Connection, path: str, meta: dict) -> int:
+    """Record a model file from its sidecar ``meta`` (``kind``, ``sha256``, ``config``, ``data``,
+    ``metrics``: ``study.game.model_file``); its id."""
+    return add_model(
+        conn,
+        kind=meta["kind"],
+        path=str(path),
+        sha256=meta["sha256"],
+        config=meta["config"],
+        data=meta["data"],
+        metrics=meta["metrics"],
+    )
 
 
 def add_training_run(
