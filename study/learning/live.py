@@ -91,9 +91,9 @@ def budget(spec: LearnerSpec, rounds: int, labels: int) -> int:
 
 
 def _warm_imports() -> None:
-    """Import what building the learner needs (some 10 s on a busy machine) before it is needed.
+    """Import what building the learner needs (seconds: torch, SB3, the emulator) before it is needed.
 
-    The first optimizer imports torch's compiler stack (5-6 s here), so one is made and dropped.
+    The first optimizer imports torch's compiler stack (seconds of its own), so one is made and dropped.
     """
     import stable_baselines3  # noqa: F401
     import torch

@@ -13,14 +13,13 @@ step theirs, then collects. With 2 shares on 2 cores there are 2 busy processes,
 one mostly waits, and half the envs pay no pipe round trip (a woken worker on a loaded machine
 can wait a time slice for a core). Without ``local`` every share has its own process.
 
-Steps through shared memory: on this project's 2-core virtual machine a pipe's round trip
-between two processes took some 230 us even with both sides polling it (its system calls are
-slow there), against 4 us for a flag in shared memory; with the other share's step of about
-1 ms at frame skip 4, that and a sleeping side's wake-up added half a step to every step. So a
-step's actions and results go through a shared ``_Mailbox`` (pickled, as on a pipe), with
-semaphores to say whose turn it is; with ``local`` and no more processes than cores, each side
-polls its semaphore for up to ``SPIN_S`` before it sleeps. Other commands still take the pipe.
-What is sent and received is the same, so training is too.
+Steps through shared memory: a pipe's round trip between two processes costs far more than a
+flag in shared memory on a virtual machine with slow system calls (``bench/README.md`` has the
+figures), and with a sleeping side's wake-up it can add half a step to every step. So a step's
+actions and results go through a shared ``_Mailbox`` (pickled, as on a pipe), with semaphores to
+say whose turn it is; with ``local`` and no more processes than cores, each side polls its
+semaphore for up to ``SPIN_S`` before it sleeps. Other commands still take the pipe. What is
+sent and received is the same, so training is too.
 
 This module is the fast rollout path's process and shared-memory half; the half that follows
 SB3's internals (the lean PPO loop, policy forward and ``DummyVecEnv``) is ``rollout``, whose
