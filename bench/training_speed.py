@@ -11,7 +11,8 @@ Prints, in one run on this machine (everything real: the ROM, the scripted playe
     configures them (ppo: opponent s1, frame skip 4; gailhf: s1/s2, frame skip 1, the simulated
     S1 evaluator, 4 simulated S1 rounds as demonstrations), with ``--n-envs`` envs laid out as
     ``--workers`` and ``--no-local`` say (``env.make_vec_env``), each beside the single-process
-    ``PongEnv`` rate of the same env settings and the ratio (target: 1.0), per second and per CPU
+    ``PongEnv`` rate of the same env settings and the ratio (issue 28's targets, ``TARGETS``: ppo 1.0,
+    gailhf 0.5), per second and per CPU
     second (the learner's and its env workers' CPU together: on a machine shared with other jobs
     this is what the run cost, however many cores it got);
   - the machine (CPUs, model, load average before and after) and the commit.
@@ -65,6 +66,8 @@ from study.learning.env import EnvConfig, PongEnv
 from study.learning.rollout import LeanDummyVecEnv, LeanPolicy, LeanPPO
 from study.learning.simulated import record_demonstrations
 from study.learning.train import train
+
+TARGETS = {"ppo": 1.0, "gailhf": 0.5}  # issue 28: train steps/s over one PongEnv stepping alone
 
 
 def machine() -> str:
@@ -514,9 +517,10 @@ def main() -> None:
             if per_cpu
             else ""
         )
+        target = TARGETS.get(m, "-")
         print(
             f"train {m:6s} ({args.n_envs} envs, {layout}){' ' * max(0, 22 - len(layout))}: {rate:8.0f} "
-            f"steps/s = {rate / env_rate[name]:.2f}x PongEnv single-process (target >= 1.0){cpu}; "
+            f"steps/s = {rate / env_rate[name]:.2f}x PongEnv single-process (target >= {target}){cpu}; "
             f"by round {', '.join(f'{x:.2f}x' for x in rounds)}"
         )
     if args.breakdown:
