@@ -111,18 +111,16 @@ class Preset:
     ppo: Mapping[str, Any]
     bc: Mapping[str, Any]
     human: Mapping[str, Any]
-    about: str
 
 
 PRESETS: dict[str, Preset] = {
-    # results/feedback_shapes/README.md: under these, a teacher's feedback moved a behaviour the
-    # demonstrations never show, where at the defaults it moved nothing
+    # An entropy bonus to explore, the BC anchor on returns only and never fading, the human reward
+    # weighted 10: under these a teacher's feedback moved a behaviour the demonstrations never show,
+    # where at the defaults it moved nothing (results/feedback_shapes/README.md)
     "teachable": Preset(
         ppo={"learning_rate": 1e-3, "ent_coef": 0.01},
         bc={"anchor_on": "returns", "anchor_until": None},
         human={"weight": 10.0},
-        about="an entropy bonus to explore, the BC anchor on returns only and never fading, "
-        "the human reward weighted 10 and PPO's learning rate 1e-3",
     ),
 }
 
