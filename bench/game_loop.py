@@ -25,7 +25,7 @@ import numpy as np
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
-from study.game.match import MatchConfig, play_match  # noqa: E402
+from study.game.match import Listener, MatchConfig, play_match  # noqa: E402
 from study.game.players import make_player  # noqa: E402
 from study.game.pong import PongGame, rom_folder  # noqa: E402
 
@@ -53,20 +53,11 @@ def per_frame_times(frames: int, render: bool) -> np.ndarray:
     times: list[float] = []
     last = [time.perf_counter()]
 
-    class Timer:
+    class Timer(Listener):
         def on_frame(self, frame):
             now = time.perf_counter()
             times.append(now - last[0])
             last[0] = now
-
-        def on_point(self, *a):
-            pass
-
-        def on_feedback(self, e):
-            pass
-
-        def on_end(self, t):
-            pass
 
     listeners: tuple = (Timer(),)
     game = PongGame(seed=0, render=render)

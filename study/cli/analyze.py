@@ -90,29 +90,14 @@ def _report(
     from study.store.db import database_errors, explain
     from study.store.files import private_files
 
+    options = {"test": test, "holm": holm, "design": design, "include_incomplete": include_incomplete}
     with private_files():
         try:
             if db is not None:
-                return report_from_db(
-                    db,
-                    out,
-                    test=test,
-                    holm=holm,
-                    design=design,
-                    scores_df=read_scores_csv(scores) if scores is not None else None,
-                    curves_df=read_curves_csv(curves) if curves is not None else None,
-                    include_incomplete=include_incomplete,
-                )
-            return report_from_files(
-                out,
-                responses=responses,
-                scores=scores,
-                curves=curves,
-                test=test,
-                holm=holm,
-                design=design,
-                include_incomplete=include_incomplete,
-            )
+                scores_df = read_scores_csv(scores) if scores is not None else None
+                curves_df = read_curves_csv(curves) if curves is not None else None
+                return report_from_db(db, out, scores_df=scores_df, curves_df=curves_df, **options)
+            return report_from_files(out, responses=responses, scores=scores, curves=curves, **options)
         except database_errors() as exc:  # one line, never a traceback (a damaged file is refused on open)
             raise explain(exc, str(db), "cannot read") from exc
 

@@ -29,6 +29,7 @@ __all__ = [
     "Serve",
     "ROUND_ENDS",
     "FeedbackEvent",
+    "Listener",
     "Trajectory",
     "MatchListener",
     "FeedbackSource",
@@ -243,6 +244,22 @@ class MatchListener(Protocol):
     def on_point(self, scorer: str, score_left: int, score_right: int) -> None: ...
     def on_feedback(self, event: FeedbackEvent) -> None: ...
     def on_end(self, trajectory: Trajectory) -> None: ...
+
+
+class Listener:
+    """A ``MatchListener`` that ignores every event: subclass it and override the events you need."""
+
+    def on_frame(self, frame: Frame) -> None:
+        """One frame was played."""
+
+    def on_point(self, scorer: str, score_left: int, score_right: int) -> None:
+        """``scorer`` scored; the score is now ``score_left`` - ``score_right``."""
+
+    def on_feedback(self, event: FeedbackEvent) -> None:
+        """The person (or a simulated evaluator) gave feedback."""
+
+    def on_end(self, trajectory: Trajectory) -> None:
+        """The match ended."""
 
 
 class FeedbackSource(Protocol):

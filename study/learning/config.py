@@ -47,6 +47,20 @@ class PPOConfig:
     net_arch: tuple[int, ...] = (64, 64)
     normalize_reward: bool = True  # scale the learned reward as VecNormalize (adversarial.ReturnNormalizer)
 
+    def sb3_kwargs(self) -> dict:
+        """The keyword arguments of stable-baselines3's ``PPO`` that this config sets."""
+        names = (
+            "learning_rate",
+            "n_steps",
+            "batch_size",
+            "n_epochs",
+            "gamma",
+            "gae_lambda",
+            "clip_range",
+            "ent_coef",
+        )
+        return {name: getattr(self, name) for name in names}
+
 
 # The imitation methods' generator: no entropy bonus and a wider net, for a demonstrator's fine
 # control (models/README.md says what the choices gave).

@@ -282,14 +282,7 @@ def build_trainer(
     model = LeanPPO(  # SB3's PPO with a lean rollout loop, the same numbers (rollout.LeanPPO)
         LeanPolicy,  # SB3's MlpPolicy with a lean rollout forward: the same numbers (rollout.LeanPolicy)
         venv,
-        learning_rate=p.learning_rate,
-        n_steps=p.n_steps,
-        batch_size=p.batch_size,
-        n_epochs=p.n_epochs,
-        gamma=p.gamma,
-        gae_lambda=p.gae_lambda,
-        clip_range=p.clip_range,
-        ent_coef=p.ent_coef,
+        **p.sb3_kwargs(),
         # SB3's own Adam settings (eps 1e-5), stepped with foreach kernels: the same numbers, less overhead
         policy_kwargs={"net_arch": list(p.net_arch), "optimizer_kwargs": {"eps": 1e-5, "foreach": True}},
         seed=config.seed,

@@ -13,8 +13,8 @@ import sys
 from typing import Any, TextIO
 
 from study.definition.instrument import shown, whole_number
-from study.definition.protocol import Condition, Demographic
-from study.session.contract import PLAIN_ROUND, STALLED, RoundOptions, SessionAbandoned, SessionPaused
+from study.definition.protocol import Demographic
+from study.session.contract import STALLED, RoundRequest, SessionAbandoned, SessionPaused
 from study.session.questionnaire_prompt import PASTE_CHARS, QuestionnairePrompt
 
 __all__ = ["Console", "PASTE_CHARS"]
@@ -161,17 +161,7 @@ class Console(QuestionnairePrompt):
         self.discard_typeahead()
         self.line(f"{caption}: press Enter when the participant is ready (the game window opens). ")
 
-    def play_round(
-        self,
-        haru: Any,
-        *,
-        config: Any,
-        listeners: tuple,
-        caption: str,
-        condition: Condition,
-        round_index: int,
-        options: RoundOptions = PLAIN_ROUND,
-    ) -> Any:
+    def play_round(self, request: RoundRequest) -> Any:
         # The window brings pygame: imported when a round opens, so that a missing pygame is
         # said then, in one line.
         try:
@@ -180,13 +170,14 @@ class Console(QuestionnairePrompt):
             raise ValueError(
                 f"the game window cannot open ({exc}); install pygame (pip install -e .)"
             ) from exc
+        options, caption = request.options, request.caption
         opponent = options.opponent
         try:
             trajectory = play_in_window(
-                haru,
+                request.haru,
                 "human" if opponent is None else opponent,
-                config=config,
-                listeners=listeners,
+                config=request.config,
+                listeners=request.listeners,
                 caption=caption,
                 fullscreen=self.fullscreen,
                 feedback=self.feedback if options.feedback is None else options.feedback,

@@ -22,6 +22,8 @@ __all__ = [
     "Agent",
     "RoundOptions",
     "PLAIN_ROUND",
+    "RoundRequest",
+    "SectionRequest",
     "Frontend",
     "SessionPaused",
     "SessionAbandoned",
@@ -86,6 +88,34 @@ class RoundOptions:
 PLAIN_ROUND = RoundOptions()  # a round of a session without teaching
 
 
+@dataclass(frozen=True, slots=True)
+class RoundRequest:
+    """One round for a frontend to play against ``haru``: the match ``config``, the ``listeners``
+    that get its events (the first one records the round), the window's ``caption``, where it
+    stands in the session (``condition``, ``round_index``) and its ``options``."""
+
+    haru: Any
+    config: Any
+    listeners: tuple
+    caption: str
+    condition: Condition
+    round_index: int
+    options: RoundOptions = PLAIN_ROUND
+
+
+@dataclass(frozen=True, slots=True)
+class SectionRequest:
+    """One questionnaire section to answer: ``label`` names Haru in its text, ``answers`` are those
+    already stored (a resumed session), and ``commit(item, value)`` stores each answer given."""
+
+    instrument: Instrument
+    section: Section
+    label: str
+    condition: str
+    answers: dict[str, int]
+    commit: Callable[[str, int], None]
+
+
 class Frontend(TypingProtocol):
     """Whoever takes part: the terminal console (a person) or a simulated participant."""
 
@@ -103,33 +133,11 @@ class Frontend(TypingProtocol):
     def ready(self, caption: str) -> None:
         """Wait until the participant is ready for the round ``caption`` (before anything is stored)."""
 
-    def play_round(
-        self,
-        haru: Any,
-        *,
-        config: Any,
-        listeners: tuple,
-        caption: str,
-        condition: Condition,
-        round_index: int,
-        options: RoundOptions = PLAIN_ROUND,
-    ) -> Any:
-        """Play one round against ``haru`` at once, as ``options`` say; the trajectory, or None if it was cut.
-
-        Every listener gets the match's events (the first one records the round).
-        """
+    def play_round(self, request: RoundRequest) -> Any:
+        """Play the round at once, as its options say; the trajectory, or None if it was cut."""
 
     def replay_interrupted(self, description: str) -> bool:
         """A round was cut: True to play it again now, False to pause (a stalled round: to go on)."""
 
-    def answer_section(
-        self,
-        instrument: Instrument,
-        section: Section,
-        *,
-        label: str,
-        condition: str,
-        answers: dict[str, int],
-        commit: Callable[[str, int], None],
-    ) -> None:
-        """Answer a section's items, calling ``commit(item, value)`` for every answer given."""
+    def answer_section(self, request: SectionRequest) -> None:
+        """Answer the section's items, calling ``request.commit(item, value)`` for every answer given."""

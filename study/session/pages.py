@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from study.definition.protocol import Protocol
-from study.session.contract import Agent, Frontend, Session, SessionPaused
+from study.session.contract import Agent, Frontend, SectionRequest, Session, SessionPaused
 from study.session.teaching import LiveTeaching
 from study.store import read, records
 
@@ -243,12 +243,14 @@ class QuestionnairePart(Page):
             )
 
         context.frontend.answer_section(
-            instrument,
-            section,
-            label=context.protocol.label(step.position),
-            condition=step.condition,
-            answers=stored(),
-            commit=commit,
+            SectionRequest(
+                instrument,
+                section,
+                label=context.protocol.label(step.position),
+                condition=step.condition,
+                answers=stored(),
+                commit=commit,
+            )
         )
         missing = [i.id for i in section.items if i.id not in stored()]
         if missing:

@@ -20,7 +20,8 @@ import os
 from collections.abc import Callable, Iterator
 from typing import TextIO, TypeVar
 
-from study.definition.instrument import Instrument, Item, Section, parse_answer, shown, whole_number
+from study.definition.instrument import Instrument, Item, parse_answer, shown, whole_number
+from study.session.contract import SectionRequest
 from study.session.manager import SessionPaused
 
 __all__ = ["QuestionnairePrompt", "PASTE_CHARS", "split_keys", "middle"]
@@ -43,17 +44,9 @@ class QuestionnairePrompt:
     out: TextIO
     tty: bool
 
-    def answer_section(
-        self,
-        instrument: Instrument,
-        section: Section,
-        *,
-        label: str,
-        condition: str,
-        answers: dict[str, int],
-        commit: Callable[[str, int], None],
-    ) -> None:
-        given = dict(answers)
+    def answer_section(self, request: SectionRequest) -> None:
+        instrument, section, label = request.instrument, request.section, request.label
+        given = dict(request.answers)
         items = section.items
         self.clear()
         self.say(
@@ -76,7 +69,7 @@ class QuestionnairePrompt:
                         self.warn("this is the first question of this part")
                     index = max(0, index - 1)
                     continue
-                commit(item.id, value)
+                request.commit(item.id, value)
                 given[item.id] = value
                 index = next((i for i, it in enumerate(items) if it.id not in given), len(items))
             change = self._review(items, label, given)

@@ -19,7 +19,7 @@ import numpy as np
 from study.definition.protocol import TAUGHT, Condition, Protocol
 from study.game.match import MatchConfig
 from study.game.players import ScriptedConfig, make_player
-from study.session.contract import PLAIN_ROUND, STALLED, Agent, RoundOptions, SessionPaused
+from study.session.contract import PLAIN_ROUND, STALLED, Agent, RoundOptions, RoundRequest, SessionPaused
 from study.session.pages import Context, Page, Step, stem
 from study.store import records
 from study.store.lookups import model_id_for, round_state
@@ -229,13 +229,15 @@ def play(
     trajectory = None
     try:
         trajectory = frontend.play_round(
-            agent.player,
-            config=config,
-            listeners=(recorder, *setup.listeners),
-            caption=caption,
-            condition=condition,
-            round_index=step.round_index,
-            options=setup.options,
+            RoundRequest(
+                agent.player,
+                config=config,
+                listeners=(recorder, *setup.listeners),
+                caption=caption,
+                condition=condition,
+                round_index=step.round_index,
+                options=setup.options,
+            )
         )
     finally:
         stored = close_round(conn, round_id, recorder)

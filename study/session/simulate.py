@@ -23,11 +23,11 @@ import numpy as np
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from study.definition.ids import simulated_id, simulated_number
-from study.definition.instrument import Instrument, Section
-from study.definition.protocol import Condition, Demographic, Protocol
+from study.definition.instrument import Instrument
+from study.definition.protocol import Demographic, Protocol
 from study.game.match import play_match
 from study.game.players import ScriptedConfig, make_player
-from study.session.contract import PLAIN_ROUND, STALLED, Agent, RoundOptions
+from study.session.contract import STALLED, Agent, RoundRequest, SectionRequest
 from study.session.manager import SessionRunner
 from study.session.registration import ParticipantExists, register
 from study.store.lookups import participant_ids
@@ -97,19 +97,10 @@ class SimulatedParticipant:
     def ready(self, caption: str) -> None:
         """A simulated participant is always ready."""
 
-    def play_round(
-        self,
-        haru: Any,
-        *,
-        config: Any,
-        listeners: tuple,
-        caption: str,
-        condition: Condition,
-        round_index: int,
-        options: RoundOptions = PLAIN_ROUND,
-    ) -> Any:
+    def play_round(self, request: RoundRequest) -> Any:
+        condition, options, config = request.condition, request.options, request.config
         strategy = condition.strategy or self.strategy
-        round_seed = self.round_seed(condition.id, round_index, config.seed or 0)
+        round_seed = self.round_seed(condition.id, request.round_index, config.seed or 0)
         human = make_player(strategy, config=dataclasses.replace(self.skill, seed=round_seed))
         if options.opponent is not None:  # a watch round: Haru plays the opponent, the person judges Haru
             human = options.opponent
@@ -118,10 +109,10 @@ class SimulatedParticipant:
         sources = self._evaluator(strategy, round_seed, rate) if labels else ()
         # A teaching session is played in real time: Haru learns while the rounds go on.
         trajectory = play_match(
-            haru,
+            request.haru,
             human,
             config=config if self.protocol.teaches else dataclasses.replace(config, paced=False),
-            listeners=listeners,
+            listeners=request.listeners,
             feedback_sources=sources,
         )
         if self.on_round is not None:
@@ -161,19 +152,10 @@ class SimulatedParticipant:
         noise = float(_rng(self.seed, condition, item, "answer").normal(0.0, model.noise_sd))
         return int(np.clip(round(model.base + self.offset + effect + noise), 1, instrument.points))
 
-    def answer_section(
-        self,
-        instrument: Instrument,
-        section: Section,
-        *,
-        label: str,
-        condition: str,
-        answers: dict[str, int],
-        commit: Callable[[str, int], None],
-    ) -> None:
-        for item in section.items:
-            if item.id not in answers:
-                commit(item.id, self.answer(instrument, condition, item.id))
+    def answer_section(self, request: SectionRequest) -> None:
+        for item in request.section.items:
+            if item.id not in request.answers:
+                request.commit(item.id, self.answer(request.instrument, request.condition, item.id))
 
 
 def next_sim_ids(conn: sqlite3.Connection, count: int) -> list[str]:

@@ -89,16 +89,7 @@ class LiveTeaching:
             conditions=teach,
             label_conditions=watch,
             out_dir=str(self.folder()),
-            method=t.method,
-            steps=t.steps,
-            round_steps=t.round_steps,
-            label_steps=t.label_steps,
-            chunk=t.chunk,
-            n_envs=t.n_envs,
-            opponents=t.opponents,
-            frame_skip=t.frame_skip,
-            points=t.points,
-            threshold=t.threshold,
+            **t.model_dump(exclude={"version_wait"}),  # the rest of the teaching block is the learner's
             seed=self.session.seed % (2**31),
             simulated=self.session.simulated,
             command=f"haru session run --protocol {self.protocol.name} --participant {who} "

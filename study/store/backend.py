@@ -17,7 +17,7 @@ from typing import Any, Protocol
 
 from study.store.errors import StoreError
 
-__all__ = ["Backend"]
+__all__ = ["Backend", "MEMBERS"]
 
 
 class Backend(Protocol):
@@ -91,3 +91,9 @@ class Backend(Protocol):
 
     def after_copy(self, conn: Any, tables: list[str]) -> None:
         """Make the next row of each of ``tables`` (copied in with their ids) get a new id."""
+
+
+# What a backend module exports: every member of ``Backend`` (each backend's ``__all__`` starts with it).
+MEMBERS: tuple[str, ...] = tuple(
+    dict.fromkeys([*Backend.__annotations__, *(n for n in vars(Backend) if not n.startswith("_"))])
+)

@@ -77,30 +77,29 @@ class CheckReport:
         ):
             if ids:
                 out.append(f"{status} rounds: {len(ids)} (round{'s' if len(ids) > 1 else ''} {_ids(ids)})")
-        if self.stand_ins:
-            out.append(f"rounds played by a random stand-in (no taught version): {_ids(self.stand_ins)}")
-        for sid, message in self.learner_failures:
-            out.append(f"learner failed in session #{sid}: {message}")
-        if self.watched:
-            out.append(
+        sessions = ", ".join(f"{p} #{i} {st}" for i, p, st in self.unfinished_sessions)
+        stand_ins = _ids(self.stand_ins)
+        notes = [  # (whether it is shown, the line)
+            (stand_ins, f"rounds played by a random stand-in (no taught version): {stand_ins}"),
+            *((True, f"learner failed in session #{sid}: {text}") for sid, text in self.learner_failures),
+            (
+                self.watched,
                 f"watch rounds: {len(self.watched)} (Haru against a scripted opponent; capped at their set "
-                "time is how they end, not a problem)"
-            )
-        if self.recovered:
-            out.append(
+                "time is how they end, not a problem)",
+            ),
+            (
+                self.recovered,
                 f"recovered: rounds {_ids(self.recovered)} were left running by a process that is gone; "
-                "now marked interrupted"
-            )
-        if self.running_alive:
-            out.append(f"running now (writer alive): rounds {_ids(self.running_alive)}")
-        for rid, host in self.running_elsewhere:
-            out.append(f"round {rid} is running on host {host}; run 'haru db check' there to recover it")
-        if self.unfinished_sessions:
-            out.append(
-                f"unfinished sessions: {len(self.unfinished_sessions)} ("
-                + ", ".join(f"{p} #{sid} {st}" for sid, p, st in self.unfinished_sessions)
-                + ")"
-            )
+                "now marked interrupted",
+            ),
+            (self.running_alive, f"running now (writer alive): rounds {_ids(self.running_alive)}"),
+            *(
+                (True, f"round {rid} is running on host {host}; run 'haru db check' there to recover it")
+                for rid, host in self.running_elsewhere
+            ),
+            (sessions, f"unfinished sessions: {len(self.unfinished_sessions)} ({sessions})"),
+        ]
+        out += [line for shown, line in notes if shown]
         out.append("problems: " + ("; ".join(self.problems) if self.problems else "none"))
         return out
 
@@ -196,13 +195,13 @@ def _check(conn: Connection, *, recover: bool, strict: bool, other_hosts: bool) 
         recovered=recovered,
         running_elsewhere=elsewhere,
         running_alive=alive,
-        unfinished_sessions=unfinished,
-        problems=problems,
         stalled=ended["stalled"],
-        watched=watched,
         capped=ended["capped"],
+        watched=watched,
         stand_ins=stand_ins,
+        unfinished_sessions=unfinished,
         learner_failures=failures,
+        problems=problems,
     )
 
 

@@ -32,9 +32,10 @@ from functools import lru_cache
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
+from study.store import schema
+from study.store.backend import MEMBERS
 from study.store.errors import StoreError
 from study.store.pg_url import URL_FORM, check_url, mask
-from study.store.schema import PG_MIGRATIONS as MIGRATIONS
 
 # psycopg logs what it cannot clean up after a lost connection ("error ignored terminating
 # <psycopg.Pipeline [BAD]>") through Python's last-resort handler, a second stderr line beside
@@ -44,33 +45,9 @@ logging.getLogger("psycopg").addHandler(logging.NullHandler())
 # psycopg is imported where a connection uses it, never at the top: it is optional
 # (haru-study[postgres]), and a SQLite study never loads it.
 
-__all__ = [
-    "NAME",
-    "MIGRATIONS",
-    "REBUILDS",
-    "Connection",
-    "ServerError",
-    "Row",
-    "connect",
-    "check",
-    "shown",
-    "explain",
-    "errors",
-    "location",
-    "timeout",
-    "set_timeout",
-    "begin",
-    "commit",
-    "rollback",
-    "begin_snapshot",
-    "schema_version",
-    "set_version",
-    "integrity",
-    "table_names",
-    "reopen",
-    "after_copy",
-    "sql",
-]
+__all__ = [*MEMBERS, "Connection", "ServerError", "Row", "sql"]  # a Backend (backend.MEMBERS) and its own
+
+MIGRATIONS = schema.PG_MIGRATIONS
 
 NAME = "postgresql"
 BUSY_TIMEOUT_S = 30.0

@@ -8,6 +8,7 @@ are never returned).
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -221,7 +222,7 @@ def agents_for(conn: Connection, session_id: int) -> dict[str, dict[str, str | N
     return {r["condition"]: {"path": r["path"], "sha256": r["sha256"]} for r in rows} or None
 
 
-def _round_filter(participant: str | None, round_ids: list[int] | None, conditions: list[str] | None):
+def _round_filter(participant: str | None, round_ids: list[int] | None):
     where, params = [], []
     if participant is not None:
         where.append("s.participant = ?")
@@ -229,52 +230,39 @@ def _round_filter(participant: str | None, round_ids: list[int] | None, conditio
     if round_ids is not None:
         where.append(f"r.id IN ({','.join('?' * len(round_ids))})" if round_ids else "1 = 0")
         params.extend(int(i) for i in round_ids)
-    if conditions is not None:
-        where.append(f"r.condition IN ({','.join('?' * len(conditions))})" if conditions else "1 = 0")
-        params.extend(conditions)
     return (" WHERE " + " AND ".join(where)) if where else "", tuple(params)
 
 
+def _states_with(conn: Connection, select: str, order: str, dtype, participant, round_ids):
+    """``select``'s (state blob, value) rows of the rounds chosen, as states and a ``dtype`` array."""
+    where, params = _round_filter(participant, round_ids)
+    sql = f"{select} JOIN sessions s ON s.id = r.session_id{where} ORDER BY {order}"
+    rows = conn.execute(sql, params).fetchall()
+    return states_from_blobs([r[0] for r in rows]), np.array([r[1] for r in rows], dtype=dtype)
+
+
 def demonstrations(
-    conn: Connection,
-    *,
-    participant: str | None = None,
-    round_ids: list[int] | None = None,
-    conditions: list[str] | None = None,
+    conn: Connection, *, participant: str | None = None, round_ids: list[int] | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The human's (right side's) ego states ``(n, 7)`` float32 and actions ``(n,)`` int64,
     in round then frame order, from the rounds selected (all by default)."""
-    where, params = _round_filter(participant, round_ids, conditions)
-    rows = conn.execute(
-        "SELECT f.state_right, f.action_right FROM frames f JOIN rounds r ON r.id = f.round_id "
-        f"JOIN sessions s ON s.id = r.session_id{where} ORDER BY f.round_id, f.idx",
-        params,
-    ).fetchall()
-    return states_from_blobs([r[0] for r in rows]), np.array([r[1] for r in rows], dtype=np.int64)
+    select = "SELECT f.state_right, f.action_right FROM frames f JOIN rounds r ON r.id = f.round_id"
+    return _states_with(conn, select, "f.round_id, f.idx", np.int64, participant, round_ids)
 
 
 def feedback(
-    conn: Connection,
-    *,
-    participant: str | None = None,
-    round_ids: list[int] | None = None,
-    conditions: list[str] | None = None,
+    conn: Connection, *, participant: str | None = None, round_ids: list[int] | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Haru's ego states ``(n, 7)`` float32 at each feedback event and the values ``(n,)`` float32."""
-    where, params = _round_filter(participant, round_ids, conditions)
-    rows = conn.execute(
-        "SELECT b.state, b.value FROM feedback b JOIN rounds r ON r.id = b.round_id "
-        f"JOIN sessions s ON s.id = r.session_id{where} ORDER BY b.round_id, b.frame, b.id",
-        params,
-    ).fetchall()
-    return states_from_blobs([r[0] for r in rows]), np.array([r[1] for r in rows], dtype=np.float32)
+    select = "SELECT b.state, b.value FROM feedback b JOIN rounds r ON r.id = b.round_id"
+    return _states_with(conn, select, "b.round_id, b.frame, b.id", np.float32, participant, round_ids)
 
 
 def frames(conn: Connection, *, round_ids: list[int] | None = None) -> pd.DataFrame:
     """One row per frame: ``round_id, frame, time, action_haru, action_human, reward_haru,
     reward_human, score_haru, score_human``, then Haru's ego state as ``haru_<field>`` and
     the human's as ``human_<field>`` for each of ``pong.STATE_FIELDS``."""
-    where, params = _round_filter(None, round_ids, None)
+    where, params = _round_filter(None, round_ids)
     rows = conn.execute(
         "SELECT f.round_id, f.idx, f.t, f.action_left, f.action_right, f.reward_left, f.reward_right, "
         "f.score_left, f.score_right, f.state_left, f.state_right FROM frames f "
@@ -304,7 +292,7 @@ def frames(conn: Connection, *, round_ids: list[int] | None = None) -> pd.DataFr
 def serves(conn: Connection, round_ids: list[int] | None = None) -> pd.DataFrame:
     """One row per serve: ``participant, round_id, frame`` (first frame with the ball in play),
     ``side`` (left = Haru, right = the human), ``delay_frames`` (from the point), ``source``."""
-    where, params = _round_filter(None, round_ids, None)
+    where, params = _round_filter(None, round_ids)
     return _frame(
         conn,
         "SELECT s.participant, v.round_id, v.frame, v.side, v.delay_frames, v.source FROM serves v "
@@ -343,38 +331,39 @@ def feedback_events(conn: Connection) -> pd.DataFrame:
     return df
 
 
-def curves(conn: Connection) -> pd.DataFrame:
-    """Learning curves: ``method, strategy, seed, step, episode_reward, run_id, model_id``."""
-    return _frame(
-        conn,
-        "SELECT t.method, t.strategy, t.seed, c.step, c.episode_reward, t.id AS run_id, t.model_id "
-        "FROM curve_points c JOIN training_runs t ON t.id = c.run_id ORDER BY t.id, c.step",
-    )
+def _listing(name: str, doc: str, sql: str) -> Callable[[Connection], pd.DataFrame]:
+    """A reader named ``name`` of one table's rows as ``sql`` selects them, documented by ``doc``."""
+
+    def read(conn: Connection) -> pd.DataFrame:
+        return _frame(conn, sql)
+
+    read.__name__ = read.__qualname__ = name
+    read.__doc__ = doc
+    return read
 
 
-def models(conn: Connection) -> pd.DataFrame:
-    """Models: ``model_id, kind, path, sha256, config, data, metrics`` (JSON text), ``created_at``."""
-    return _frame(
-        conn,
-        "SELECT id AS model_id, kind, path, sha256, config, data, metrics, created_at "
-        "FROM models ORDER BY id",
-    )
-
-
-def training_runs(conn: Connection) -> pd.DataFrame:
-    """Training runs: ``run_id, model_id, method, strategy, seed, config`` (JSON text), ``created_at``."""
-    return _frame(
-        conn,
-        "SELECT id AS run_id, model_id, method, strategy, seed, config, created_at "
-        "FROM training_runs ORDER BY id",
-    )
-
-
-def protocols(conn: Connection) -> pd.DataFrame:
-    """Protocols: ``protocol_id, name, sha256, yaml_text, created_at``."""
-    return _frame(
-        conn, "SELECT id AS protocol_id, name, sha256, yaml_text, created_at FROM protocols ORDER BY id"
-    )
+curves = _listing(
+    "curves",
+    "Learning curves: ``method, strategy, seed, step, episode_reward, run_id, model_id``.",
+    "SELECT t.method, t.strategy, t.seed, c.step, c.episode_reward, t.id AS run_id, t.model_id "
+    "FROM curve_points c JOIN training_runs t ON t.id = c.run_id ORDER BY t.id, c.step",
+)
+models = _listing(
+    "models",
+    "Models: ``model_id, kind, path, sha256, config, data, metrics`` (JSON text), ``created_at``.",
+    "SELECT id AS model_id, kind, path, sha256, config, data, metrics, created_at FROM models ORDER BY id",
+)
+training_runs = _listing(
+    "training_runs",
+    "Training runs: ``run_id, model_id, method, strategy, seed, config`` (JSON text), ``created_at``.",
+    "SELECT id AS run_id, model_id, method, strategy, seed, config, created_at "
+    "FROM training_runs ORDER BY id",
+)
+protocols = _listing(
+    "protocols",
+    "Protocols: ``protocol_id, name, sha256, yaml_text, created_at``.",
+    "SELECT id AS protocol_id, name, sha256, yaml_text, created_at FROM protocols ORDER BY id",
+)
 
 
 def table_counts(conn: Connection) -> dict[str, int]:

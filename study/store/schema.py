@@ -45,6 +45,31 @@ def _in(values: tuple[str, ...]) -> str:
     return "(" + ", ".join(f"'{v}'" for v in values) + ")"
 
 
+_OLD_WINNERS = ("haru", "human", "tie")  # versions 1 to 5
+_WRITER_COLUMNS = ("writer_pid INTEGER", "writer_host TEXT", "writer_start TEXT")  # version 2 on
+
+
+def _rounds_table(name: str, winners: tuple[str, ...], statuses: tuple[str, ...], *more: str) -> str:
+    """The ``rounds`` table's CREATE as a version made it: its CHECKs' values and its later columns."""
+    columns = (
+        "id INTEGER PRIMARY KEY",
+        "session_id INTEGER NOT NULL REFERENCES sessions(id)",
+        "condition TEXT NOT NULL",
+        "round_index INTEGER NOT NULL",
+        "agent TEXT NOT NULL",
+        "model_id INTEGER REFERENCES models(id)",
+        "model_sha256 TEXT",
+        "score_left INTEGER",
+        "score_right INTEGER",
+        f"winner TEXT CHECK (winner IN {_in(winners)})",
+        f"status TEXT NOT NULL CHECK (status IN {_in(statuses)})",
+        "started_at TEXT NOT NULL",
+        "finished_at TEXT",
+        *more,
+    )
+    return f"CREATE TABLE {name} (\n        " + ",\n        ".join(columns) + "\n    )"
+
+
 _V1 = [
     """CREATE TABLE schema_migrations (
         version INTEGER PRIMARY KEY,
@@ -95,21 +120,7 @@ _V1 = [
         metrics TEXT NOT NULL DEFAULT '{{}}',
         created_at TEXT NOT NULL
     )""",
-    f"""CREATE TABLE rounds (
-        id INTEGER PRIMARY KEY,
-        session_id INTEGER NOT NULL REFERENCES sessions(id),
-        condition TEXT NOT NULL,
-        round_index INTEGER NOT NULL,
-        agent TEXT NOT NULL,
-        model_id INTEGER REFERENCES models(id),
-        model_sha256 TEXT,
-        score_left INTEGER,
-        score_right INTEGER,
-        winner TEXT CHECK (winner IN ('haru', 'human', 'tie')),
-        status TEXT NOT NULL CHECK (status IN {_in(_ROUND_STATUSES_V1)}),
-        started_at TEXT NOT NULL,
-        finished_at TEXT
-    )""",
+    _rounds_table("rounds", _OLD_WINNERS, _ROUND_STATUSES_V1),
     "CREATE INDEX rounds_session ON rounds(session_id)",
     """CREATE TABLE frames (
         round_id INTEGER NOT NULL REFERENCES rounds(id),
@@ -178,24 +189,7 @@ _ROUND_COLUMNS = (
     "winner, status, started_at, finished_at, writer_pid, writer_host, writer_start"
 )
 _V3 = [
-    f"""CREATE TABLE rounds_v3 (
-        id INTEGER PRIMARY KEY,
-        session_id INTEGER NOT NULL REFERENCES sessions(id),
-        condition TEXT NOT NULL,
-        round_index INTEGER NOT NULL,
-        agent TEXT NOT NULL,
-        model_id INTEGER REFERENCES models(id),
-        model_sha256 TEXT,
-        score_left INTEGER,
-        score_right INTEGER,
-        winner TEXT CHECK (winner IN ('haru', 'human', 'tie')),
-        status TEXT NOT NULL CHECK (status IN {_in(_ROUND_STATUSES_V3)}),
-        started_at TEXT NOT NULL,
-        finished_at TEXT,
-        writer_pid INTEGER,
-        writer_host TEXT,
-        writer_start TEXT
-    )""",
+    _rounds_table("rounds_v3", _OLD_WINNERS, _ROUND_STATUSES_V3, *_WRITER_COLUMNS),
     f"INSERT INTO rounds_v3 ({_ROUND_COLUMNS}) SELECT {_ROUND_COLUMNS} FROM rounds",
     "DROP TABLE rounds",
     "ALTER TABLE rounds_v3 RENAME TO rounds",
@@ -266,25 +260,13 @@ def winner_case(left: str = "score_left", right: str = "score_right", opponent: 
 # ``opponent`` instead of ``human``, and a feedback row records the frame its press credits
 # (``credited_frame``; NULL for rows stored before: the rule was not recorded with them). The
 # watch rounds stored before are found from their session's protocol (``mark_watch_rounds``).
-_V6_ROUNDS = f"""CREATE TABLE rounds_v6 (
-        id INTEGER PRIMARY KEY,
-        session_id INTEGER NOT NULL REFERENCES sessions(id),
-        condition TEXT NOT NULL,
-        round_index INTEGER NOT NULL,
-        agent TEXT NOT NULL,
-        model_id INTEGER REFERENCES models(id),
-        model_sha256 TEXT,
-        score_left INTEGER,
-        score_right INTEGER,
-        winner TEXT CHECK (winner IN {_in(WINNERS)}),
-        status TEXT NOT NULL CHECK (status IN {_in(_ROUND_STATUSES_V3)}),
-        started_at TEXT NOT NULL,
-        finished_at TEXT,
-        writer_pid INTEGER,
-        writer_host TEXT,
-        writer_start TEXT,
-        opponent TEXT NOT NULL DEFAULT '{PARTICIPANT}'
-    )"""
+_V6_ROUNDS = _rounds_table(
+    "rounds_v6",
+    WINNERS,
+    _ROUND_STATUSES_V3,
+    *_WRITER_COLUMNS,
+    f"opponent TEXT NOT NULL DEFAULT '{PARTICIPANT}'",
+)
 _V6_OLD_WINNER = f"CASE winner WHEN 'human' THEN '{PARTICIPANT}' ELSE winner END"
 _V6_FEEDBACK = "ALTER TABLE feedback ADD COLUMN credited_frame INTEGER"
 

@@ -27,38 +27,14 @@ import threading
 import weakref
 from pathlib import Path
 
+from study.store import schema
+from study.store.backend import MEMBERS
 from study.store.errors import StoreError
 from study.store.files import create_private
-from study.store.schema import MIGRATIONS, REBUILDS
 
-__all__ = [
-    "NAME",
-    "MIGRATIONS",
-    "REBUILDS",
-    "DEFAULT_DB",
-    "connect",
-    "check",
-    "shown",
-    "explain",
-    "damaged",
-    "errors",
-    "location",
-    "timeout",
-    "set_timeout",
-    "begin",
-    "commit",
-    "rollback",
-    "begin_snapshot",
-    "schema_version",
-    "set_version",
-    "foreign_keys_off",
-    "foreign_keys_on",
-    "foreign_key_violations",
-    "integrity",
-    "table_names",
-    "reopen",
-    "after_copy",
-]
+__all__ = [*MEMBERS, "DEFAULT_DB", "damaged"]  # a Backend (backend.MEMBERS) and its own
+
+MIGRATIONS, REBUILDS = schema.MIGRATIONS, schema.REBUILDS
 
 NAME = "sqlite"
 DEFAULT_DB = "study.db"

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from study.definition.instrument import load_instrument
 from study.session.console import Console
+from study.session.contract import SectionRequest
 from study.session.manager import SessionAbandoned, SessionPaused
 
 INSTRUMENT = Path(__file__).resolve().parents[2] / "questionnaires" / "haru_experience.yaml"
@@ -25,12 +26,14 @@ def main() -> None:
     stored: list[str] = []
     try:
         console.answer_section(
-            instrument,
-            section,
-            label="Haru A",
-            condition="imitated",
-            answers={},
-            commit=lambda item, value: stored.append(f"{item}={value}"),
+            SectionRequest(
+                instrument,
+                section,
+                label="Haru A",
+                condition="imitated",
+                answers={},
+                commit=lambda item, value: stored.append(f"{item}={value}"),
+            )
         )
     except (SessionPaused, SessionAbandoned) as exc:
         print(f"stopped: {exc}")

@@ -7,12 +7,13 @@ round), ``answers:N`` (after the N-th answer committed), ``debriefing``, ``never
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import sys
 
 from study.definition.protocol import load_protocol, search_roots
-from study.session.manager import PLAIN_ROUND, SessionRunner
+from study.session.manager import SessionRunner
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
 from study.store.db import open_db
@@ -51,29 +52,19 @@ class Doomed(SimulatedParticipant):
         ):
             die()
 
-    def play_round(self, haru, *, config, listeners, caption, condition, round_index, options=PLAIN_ROUND):
+    def play_round(self, request):
         if self.kill_at == "round":
-            listeners = (*listeners, KillAt(60))
-        return super().play_round(
-            haru,
-            config=config,
-            listeners=listeners,
-            caption=caption,
-            condition=condition,
-            round_index=round_index,
-            options=options,
-        )
+            request = dataclasses.replace(request, listeners=(*request.listeners, KillAt(60)))
+        return super().play_round(request)
 
-    def answer_section(self, instrument, section, *, label, condition, answers, commit):
+    def answer_section(self, request):
         def counted(item: str, value: int) -> None:
-            commit(item, value)
+            request.commit(item, value)
             self.answers_given += 1
             if self.kill_at == f"answers:{self.answers_given}":
                 die()
 
-        super().answer_section(
-            instrument, section, label=label, condition=condition, answers=answers, commit=counted
-        )
+        super().answer_section(dataclasses.replace(request, commit=counted))
 
 
 def main() -> None:

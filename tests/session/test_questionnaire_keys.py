@@ -17,6 +17,7 @@ from session_helpers import INSTRUMENT, ROOT
 
 from study.definition.instrument import load_instrument, parse_answer
 from study.session.console import Console
+from study.session.contract import SectionRequest
 
 DRIVER = Path(__file__).resolve().with_name("questionnaire_driver.py")
 QUESTION_1 = "Question 1 of 3"
@@ -172,12 +173,14 @@ def test_without_a_terminal_the_review_cuts_a_long_answer_and_reads_any_digits()
     console = Console(io.StringIO("3\n٤\n²\n5\n" + "z" * 300 + "\n①\n\n"), out)
     stored: dict[str, int] = {}
     console.answer_section(
-        instrument,
-        instrument.sections[0],
-        label="Haru A",
-        condition="imitated",
-        answers={},
-        commit=stored.__setitem__,
+        SectionRequest(
+            instrument,
+            instrument.sections[0],
+            label="Haru A",
+            condition="imitated",
+            answers={},
+            commit=stored.__setitem__,
+        )
     )
     screen = out.getvalue()
     assert stored == {"q1_humanlike": 3, "q2_overall": 4, "q3_continue": 5}

@@ -13,7 +13,7 @@ from session_helpers import write_protocol
 from study.definition.protocol import load_protocol
 from study.game.match import Serve, Trajectory, play_match
 from study.session.console import Console
-from study.session.manager import PLAIN_ROUND, SessionPaused, SessionRunner, stall_description
+from study.session.manager import SessionPaused, SessionRunner, stall_description
 from study.session.registration import load_agents, register
 from study.session.simulate import STALL_REPLAYS, SimulatedParticipant
 from study.session.status import stalled_total, study_status
@@ -45,20 +45,14 @@ class Staller(SimulatedParticipant):
         super().__init__(protocol, seed)
         self.asked: list[str] = []
 
-    def play_round(self, haru, *, config, listeners, caption, condition, round_index, options=PLAIN_ROUND):
-        if caption != STALLED_AT:
-            return super().play_round(
-                haru,
-                config=config,
-                listeners=listeners,
-                caption=caption,
-                condition=condition,
-                round_index=round_index,
-                options=options,
-            )
+    def play_round(self, request):
+        if request.caption != STALLED_AT:
+            return super().play_round(request)
         # No point within 120 frames (2 s): the match runner ends the round stalled.
-        short = dataclasses.replace(config, paced=False, serve_stall_frames=120, point_stall_frames=120)
-        return play_match(haru, Never(), config=short, listeners=listeners)
+        short = dataclasses.replace(
+            request.config, paced=False, serve_stall_frames=120, point_stall_frames=120
+        )
+        return play_match(request.haru, Never(), config=short, listeners=request.listeners)
 
     def replay_interrupted(self, description: str) -> bool:
         self.asked.append(description)

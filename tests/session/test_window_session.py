@@ -23,6 +23,7 @@ from study.definition.protocol import load_protocol
 from study.game.match import _Columns
 from study.game.window import GameWindow
 from study.session.console import Console
+from study.session.contract import RoundRequest
 from study.session.manager import SessionPaused, SessionRunner
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
@@ -42,7 +43,8 @@ def test_the_console_opens_the_window_with_the_start_prompt_and_the_feedback_swi
 
     monkeypatch.setattr(window_module, "play_in_window", fake)
     console = Console(io.StringIO(), io.StringIO(), feedback=feedback)
-    console.play_round(None, config=None, listeners=(), caption="c", condition=None, round_index=1)
+    request = RoundRequest(None, config=None, listeners=(), caption="c", condition=None, round_index=1)
+    console.play_round(request)
     assert calls[0]["start_prompt"] is True and calls[0]["feedback"] is feedback
     assert Console(io.StringIO(), io.StringIO()).feedback is False  # as a protocol's default
 

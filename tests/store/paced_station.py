@@ -45,29 +45,25 @@ class Progress:
 class PacedParticipant(SimulatedParticipant):
     """A simulated participant who plays the second condition's rounds in real time."""
 
-    def play_round(self, haru, *, config, listeners, caption, condition, round_index, **extra):
+    def play_round(self, request):
+        condition, config = request.condition, request.config
         if condition.id != self.paced:
-            return super().play_round(
-                haru, config=config, listeners=listeners, caption=caption, condition=condition,
-                round_index=round_index, **extra,
-            )  # fmt: skip
+            return super().play_round(request)
         from study.game.match import play_match
         from study.game.players import make_player
 
         say(f"P {condition.id}")
-        seed = self.round_seed(condition.id, round_index, config.seed or 0)
+        seed = self.round_seed(condition.id, request.round_index, config.seed or 0)
         skill = dataclasses.replace(self.skill, seed=seed)
         human = make_player(condition.strategy or self.strategy, config=skill)
-        return play_match(haru, human, config=config, listeners=(*listeners, Progress()))
+        return play_match(request.haru, human, config=config, listeners=(*request.listeners, Progress()))
 
-    def answer_section(self, instrument, section, *, label, condition, answers, commit):
+    def answer_section(self, request):
         def acknowledged(item: str, value: int) -> None:
-            commit(item, value)
-            say(f"A {condition} {item} {value}")
+            request.commit(item, value)
+            say(f"A {request.condition} {item} {value}")
 
-        super().answer_section(
-            instrument, section, label=label, condition=condition, answers=answers, commit=acknowledged
-        )
+        super().answer_section(dataclasses.replace(request, commit=acknowledged))
 
 
 def main() -> None:

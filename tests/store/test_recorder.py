@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from study.game.match import MatchConfig, play_match
+from study.game.match import Listener, MatchConfig, play_match
 from study.game.players import make_player
 from study.store import read
 from study.store.db import StoreError, open_db
@@ -121,19 +121,10 @@ def test_a_round_stopped_at_max_frames_is_capped_with_its_frames(conn, session_i
 
 
 def test_an_exception_in_play_marks_the_round_interrupted(conn, session_id):
-    class Crash:
+    class Crash(Listener):
         def on_frame(self, frame):
             if frame.index == 100:
                 raise RuntimeError("window crashed")
-
-        def on_point(self, *a):
-            pass
-
-        def on_feedback(self, e):
-            pass
-
-        def on_end(self, t):
-            pass
 
     round_id = _round(conn, session_id)
     with pytest.raises(RuntimeError, match="window crashed"):
