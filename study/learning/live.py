@@ -25,6 +25,8 @@ from the newest version and all that was stored.
 
 from __future__ import annotations
 
+# The session's process imports this module (``LearnerSpec``, ``export_taught``): torch and the
+# training room are imported in the functions the learner's own process runs.
 import dataclasses
 import os
 import time
@@ -33,6 +35,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from study.game.model_file import read_sidecar, sidecar_path, verify_file, write_sidecar
+from study.learning.data import Demonstrations, decision_observations, feedback_samples, serve_timing
+from study.learning.live_files import report_failure, save_once
+from study.state import STATE_FIELDS
+from study.store.db import open_db, open_existing
+from study.store.files import private_dir, refuse_existing, refuse_model_folder, write_once
+from study.store.lookups import taught_versions
+from study.store.read import demonstrations, feedback_events, frames, rounds
+from study.store.records import add_model_file, add_training_run, set_run_model
 
 __all__ = ["LearnerSpec", "run_learner", "export_taught", "budget"]
 
@@ -124,9 +136,6 @@ def _data(spec: LearnerSpec):
 
     Labels are read from every round of the label conditions, those still being played too.
     """
-    from study.learning.data import Demonstrations
-    from study.store.db import open_db
-    from study.store.read import demonstrations, feedback_events, rounds
 
     conn = open_db(spec.db, create=False)
     try:
@@ -159,8 +168,6 @@ def _data(spec: LearnerSpec):
 
 
 def _newest(spec: LearnerSpec) -> dict | None:
-    from study.store.db import open_db
-    from study.store.lookups import taught_versions
 
     conn = open_db(spec.db, create=False)
     try:
@@ -182,8 +189,6 @@ def run_learner(spec: LearnerSpec, stop=None, parent_pid: int | None = None, pol
     try:
         return _teach(spec, stop, parent_pid, poll_s)
     except Exception as exc:
-        from study.learning.live_files import report_failure
-
         report_failure(spec, exc)
         return 0
 
@@ -245,7 +250,6 @@ class _Learner:
     """The policy, D and H of one teaching session, trained in chunks."""
 
     def __init__(self, spec: LearnerSpec, demos, init: str | None) -> None:
-        from study.learning.data import decision_observations, serve_timing
         from study.learning.env import make_vec_env
         from study.learning.train import build_trainer
 
@@ -258,8 +262,6 @@ class _Learner:
         self.config = config
         self.base_steps = 0
         if init is not None:
-            from study.game.model_file import read_sidecar
-
             meta = read_sidecar(init)
             self.base_steps = int(meta.get("data", {}).get("teaching", {}).get("steps", 0))
         self.round_ids: list[int] = []
@@ -285,7 +287,6 @@ class _Learner:
 
     def update(self, demos, ids: list[int], presses: list[tuple[int, int, float]], labelled=()) -> None:
         """Take in the rounds and labels stored since the last call."""
-        from study.learning.data import decision_observations
 
         if demos is not None and ids != self.round_ids:
             pairs = decision_observations(demos, self.spec.frame_skip)
@@ -309,10 +310,6 @@ class _Learner:
 
     def save(self, version: int) -> None:
         """The policy as version ``version``: files first (renamed into place), then the store's row."""
-        from study.learning.data import serve_timing
-        from study.learning.live_files import save_once
-        from study.store.db import open_db
-        from study.store.records import add_model_file, set_run_model
 
         result = self.trainer.result
         config = result.config
@@ -353,10 +350,6 @@ class _Learner:
 
 def _label_samples(spec: LearnerSpec, presses: list[tuple[int, int, float]], human, window) -> list:
     """H's samples of ``presses`` from the stored frames of their rounds (``data.feedback_samples``)."""
-    from study.learning.data import feedback_samples
-    from study.state import STATE_FIELDS
-    from study.store.db import open_db
-    from study.store.read import frames
 
     round_ids = sorted({r for r, _, _ in presses})
     conn = open_db(spec.db, create=False)
@@ -376,8 +369,6 @@ def _label_samples(spec: LearnerSpec, presses: list[tuple[int, int, float]], hum
 def _start_run(spec: LearnerSpec, config) -> int:
     """This learner process's row of ``training_runs``: the session, its budgets, the config."""
     from study.learning.config import to_dict
-    from study.store.db import open_db
-    from study.store.records import add_training_run
 
     live = {"session": spec.session_id, "participant": spec.participant, "live": True, "cap": spec.steps}
     live.update(round_steps=spec.round_steps, label_steps=spec.label_steps, chunk=spec.chunk)
@@ -405,10 +396,6 @@ def export_taught(db: str, participant: str, out: str | Path, *, force: bool = F
     model folder, which only the learner writes. The files are ``0600``, never written
     through a link.
     """
-    from study.game.model_file import read_sidecar, sidecar_path, verify_file, write_sidecar
-    from study.store.db import open_existing
-    from study.store.files import private_dir, refuse_existing, refuse_model_folder, write_once
-    from study.store.lookups import taught_versions
 
     out = Path(out)
     if out.suffix != ".zip":
