@@ -109,6 +109,12 @@ def preliminary_cmd(
     ),
     retries: int = typer.Option(2, "--retries", help="tries again a run that fails or whose worker dies"),
     resume: bool = typer.Option(False, "--resume", help="keep the finished runs in OUT; do the rest"),
+    gail_from: Path | None = typer.Option(
+        None,
+        "--gail-from",
+        help="take the GAIL runs of the study in this folder, run with the same options but --teacher "
+        "(GAIL learns no feedback: the same models), instead of training them again",
+    ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
 ) -> None:
     """The preliminary study with simulated players (S1, S2, P1..P5): GAIL vs GAILHF vs demonstrations.
@@ -129,7 +135,9 @@ def preliminary_cmd(
     overrides = {k: v for k, v in given.items() if v is not None}
     config = ExperimentConfig(**{**base.as_kwargs(), **overrides})
     engine = Engine(workers=workers, address=address, retries=retries)
-    summary = run_preliminary(config, out, engine=engine, resume=resume, progress=progress, log=typer.echo)
+    summary = run_preliminary(
+        config, out, engine=engine, resume=resume, gail_from=gail_from, progress=progress, log=typer.echo
+    )
     test = summary["gailhf_vs_gail"]
     mean_diff = "-" if test["mean_diff"] is None else f"{test['mean_diff']:+.2f}"
     typer.echo(

@@ -38,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -45,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
+from study.game.model_file import sidecar_path
 from study.game.players import PolicyActor, ScriptedConfig, scripted_class
 from study.learning.config import TrainConfig, defaults_for
 from study.learning.data import from_trajectories
@@ -317,12 +319,44 @@ def _kept_runs(config: ExperimentConfig, out: Path) -> dict[str, dict]:
     return kept
 
 
+def _reuse_gail(config: ExperimentConfig, out: Path, source: Path, have: dict) -> dict[str, dict]:
+    """The GAIL runs of the study in ``source`` that this budget would run again, copied into ``out``.
+
+    GAIL learns no feedback, so a study that differs only in its ``teacher`` trained the same GAIL
+    models: their records and models are copied (the record notes ``reused_from``) instead of
+    trained again; the runs in ``have`` are left as they are. A record of another budget is refused
+    in one line.
+    """
+    wanted = json.loads(json.dumps(config.as_kwargs()))
+    kept: dict[str, dict] = {}
+    for name, method, seed in _plan(config):
+        key = run_key(name, method, seed)
+        record, model = source / "runs" / f"{key}.json", source / "models" / f"{key}.zip"
+        if method != "gail" or key in have or not record.exists() or not model.exists():
+            continue
+        run = json.loads(record.read_text())
+        theirs = {k: v for k, v in (run.get("config") or {}).items() if k != "teacher"}
+        if theirs != {k: v for k, v in wanted.items() if k != "teacher"}:
+            raise ValueError(
+                f"--gail-from: {record} was run with another budget ({run.get('config')}); "
+                "name a study of the same options but the teacher"
+            )
+        for src in (model, sidecar_path(model)):
+            if src.exists():
+                shutil.copyfile(src, out / "models" / src.name)
+        run.update(config=wanted, reused_from=str(source))
+        (out / "runs" / f"{key}.json").write_text(json.dumps(run) + "\n")
+        kept[key] = run
+    return kept
+
+
 def run_preliminary(
     config: ExperimentConfig,
     out: str | Path,
     *,
     engine: Engine | None = None,
     resume: bool = False,
+    gail_from: str | Path | None = None,
     progress: bool = False,
     log: Callable[[str], None] = print,
 ) -> dict:
@@ -332,7 +366,8 @@ def run_preliminary(
     driver alone writes ``out``: each finished run's record (``runs/KEY.json``) and model as
     it comes back, and the tables, always in the order of ``_plan``, so they are the same
     whatever the number of workers. A run that failed after its retries is listed with its
-    error in ``summary["runs"]``; ``resume`` keeps the finished runs of ``out`` and does the rest.
+    error in ``summary["runs"]``; ``resume`` keeps the finished runs of ``out`` and does the rest;
+    ``gail_from`` takes the GAIL runs of another teacher's study of this budget (``_reuse_gail``).
     """
     engine = engine or Engine()
     out = Path(out)
@@ -342,6 +377,12 @@ def run_preliminary(
     status = {key: {"status": "kept", "node": run.get("node")} for key, run in runs.items()}
     if resume:
         log(f"resume: {len(runs)} of {len(_plan(config))} runs kept from {out}")
+    if gail_from is not None:
+        reused = _reuse_gail(config, out, Path(gail_from), runs)
+        runs.update(reused)
+        status.update({k: {"status": "reused", "from": str(gail_from)} for k in reused})
+        gail = sum(1 for _, m, _ in _plan(config) if m == "gail")
+        log(f"gail-from: {len(reused)} of {gail} GAIL runs reused from {gail_from}")
     stored = json.loads(json.dumps(config.as_kwargs()))
     t_start = time.perf_counter()
 
