@@ -113,7 +113,7 @@ def preliminary_cmd(
         None,
         "--gail-from",
         help="take the GAIL runs of the study in this folder, run with the same options but --teacher "
-        "(GAIL learns no feedback: the same models), instead of training them again",
+        "and --seeds (GAIL learns no feedback: the same models), instead of training them again",
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
 ) -> None:

@@ -322,10 +322,10 @@ def _kept_runs(config: ExperimentConfig, out: Path) -> dict[str, dict]:
 def _reuse_gail(config: ExperimentConfig, out: Path, source: Path, have: dict) -> dict[str, dict]:
     """The GAIL runs of the study in ``source`` that this budget would run again, copied into ``out``.
 
-    GAIL learns no feedback, so a study that differs only in its ``teacher`` trained the same GAIL
-    models: their records and models are copied (the record notes ``reused_from``) instead of
-    trained again; the runs in ``have`` are left as they are. A record of another budget is refused
-    in one line.
+    GAIL learns no feedback, so a study that differs only in its ``teacher`` (or in how many
+    ``seeds`` it ran: a run is its seed's whatever the count) trained the same GAIL models: their
+    records and models are copied (the record notes ``reused_from``) instead of trained again; the
+    runs in ``have`` are left as they are. A record of another budget is refused in one line.
     """
     wanted = json.loads(json.dumps(config.as_kwargs()))
     kept: dict[str, dict] = {}
@@ -335,11 +335,12 @@ def _reuse_gail(config: ExperimentConfig, out: Path, source: Path, have: dict) -
         if method != "gail" or key in have or not record.exists() or not model.exists():
             continue
         run = json.loads(record.read_text())
-        theirs = {k: v for k, v in (run.get("config") or {}).items() if k != "teacher"}
-        if theirs != {k: v for k, v in wanted.items() if k != "teacher"}:
+        free = ("teacher", "seeds")
+        theirs = {k: v for k, v in (run.get("config") or {}).items() if k not in free}
+        if theirs != {k: v for k, v in wanted.items() if k not in free}:
             raise ValueError(
                 f"--gail-from: {record} was run with another budget ({run.get('config')}); "
-                "name a study of the same options but the teacher"
+                "name a study of the same options but the teacher and the seeds"
             )
         for src in (model, sidecar_path(model)):
             if src.exists():
