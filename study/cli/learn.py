@@ -113,17 +113,15 @@ def preliminary_cmd(
         None,
         "--gail-from",
         help="take the GAIL runs of the study in this folder, run with the same options but --teacher "
-        "and --seeds (GAIL learns no feedback: the same models), instead of training them again",
+        "and --seeds (GAIL learns no feedback: the same models) instead of training them again",
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
 ) -> None:
     """The preliminary study with simulated players (S1, S2, P1..P5): GAIL vs GAILHF vs demonstrations.
 
-    Writes OUT/summary.json (teacher, frame_skip, steps, seeds, the budget, per-player scores,
-    diagnostics and measures, gailhf_vs_gail: the paired t-test over players, measures: the same
-    test per --measure, and each run's node and status), scores.csv (a column per --measure),
-    curves.csv, runs/ (one record per finished run) and the models.
-    """
+    Writes OUT/summary.json (the budget, per-player scores, diagnostics and measures, the paired
+    t-tests over players, each run's node and status), scores.csv (a column per --measure),
+    curves.csv, runs/ (one record per finished run) and the models."""
     from study.learning.distributed import Engine
     from study.learning.experiment import ExperimentConfig, run_preliminary
 
