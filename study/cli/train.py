@@ -335,7 +335,8 @@ def _train_and_save(
     """Train with a progress bar, save the model, sidecar and curve, record the run in ``db``; print."""
     from tqdm import tqdm
 
-    from study.learning.train import record_run, save_model, train, write_curve_csv
+    from study.learning.saved import record_run, save_model, write_curve_csv
+    from study.learning.train import train
 
     method, steps, seed = config.method, config.steps, config.seed
     bar = tqdm(total=steps, desc=f"haru train {method}", unit="step", disable=not progress, file=sys.stderr)

@@ -5,7 +5,7 @@ participant's recorded rounds and labels from the store (``data.from_store``), h
 them to one job each (``train_one``, run by ``distributed.run_jobs``: in this process or
 as Ray tasks), and, as each model comes back, writes ``OUT/<participant>_<method>_seed<seed>.zip``
 with its sidecar and curve CSV and records the model, its training run and curve in the
-store (``train.record_run``, with the participant in the run's config). Only this
+store (``saved.record_run``, with the participant in the run's config). Only this
 driver touches the store, reading and writing; the workers get data and give bytes back.
 """
 
@@ -19,7 +19,8 @@ from pathlib import Path
 from study.learning.config import TrainConfig
 from study.learning.data import Demonstrations, Feedback, from_store
 from study.learning.distributed import Engine, Job, Outcome, pack_model, run_jobs, unpack_model
-from study.learning.train import record_run, train, write_curve_csv
+from study.learning.saved import record_run, write_curve_csv
+from study.learning.train import train
 from study.store.db import open_db
 from study.store.read import rounds
 

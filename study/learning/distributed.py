@@ -35,7 +35,7 @@ import torch
 from tqdm import tqdm
 
 from study.game.model_file import write_sidecar
-from study.learning.train import save_model
+from study.learning.saved import save_model
 from study.store.files import private_dir, write_once
 
 __all__ = [
@@ -248,7 +248,7 @@ def _on_ray(jobs: Sequence[Job], engine: Engine, bar: Any, finish: Callable, out
 
 
 def pack_model(result: Any, *, name: str, data: dict, command: str = "") -> tuple[bytes, dict]:
-    """A trained model as bytes and its sidecar, made in a worker (``train.save_model`` in a temp dir)."""
+    """A trained model as bytes and its sidecar, made in a worker (``saved.save_model`` in a temp dir)."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"{name}.zip"
         meta = save_model(result, path, name=name, data=data, command=command)

@@ -72,7 +72,7 @@ def save_once(result: Any, final: Path, **kwargs: Any) -> dict:
                 f"taught version {path} already exists; a stored version is never replaced "
                 "(another study or session wrote into this folder: move it away, then resume)"
             )
-    from study.learning.train import save_model  # torch: only once the name is known to be free
+    from study.learning.saved import save_model  # torch: only once the name is known to be free
 
     tmp = private_temp_dir(folder)
     try:

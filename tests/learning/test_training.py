@@ -20,7 +20,8 @@ from study.learning.data import save_npz
 from study.learning.env import EnvConfig
 from study.learning.evaluate import EvalConfig, evaluate
 from study.learning.fidelity import default_classifier, round_features
-from study.learning.train import save_model, train
+from study.learning.saved import save_model
+from study.learning.train import train
 
 HARU = [sys.executable, "-c", "from study.cli import main; main()"]
 
