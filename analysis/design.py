@@ -123,7 +123,7 @@ def design_from_file(path: str | Path) -> StudyDesign:
 def design_from_stored(protocols: pd.DataFrame, used: Iterable[object], where: str) -> StudyDesign:
     """The one design of the stored protocols ``used`` (``protocol_id`` values of the sessions analysed).
 
-    ``protocols`` has the columns ``protocol_id, name, yaml_text`` (``study.store.read.protocols``
+    ``protocols`` has the columns ``protocol_id, name, yaml_text`` (``study.store.protocol_rows.protocols``
     or the exported ``protocols.csv``). Sessions without a stored protocol, or protocols that
     define different studies, are refused in one line.
     """

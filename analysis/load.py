@@ -20,7 +20,7 @@ import pandas as pd
 
 from analysis.design import StudyDesign
 from study.definition.ids import is_simulated_id
-from study.store import read
+from study.store import protocol_rows, round_rows, session_rows
 from study.store.db import is_url, open_db
 from study.tables import METHODS, read_csv, require_columns, truthy
 from study.tables import read_curves as read_curves_csv
@@ -162,10 +162,10 @@ def read_db(path: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame,
         raise ValueError(f"no database at {path}; give --db the study's .db file")
     conn = open_db(path, create=False, readonly=True)
     try:
-        responses = check_responses(read.responses(conn), f"{path} (responses)")
-        sessions = check_sessions(read.sessions(conn), f"{path} (sessions)")
-        rounds = read.rounds(conn)
-        protocols = read.protocols(conn)
+        responses = check_responses(session_rows.responses(conn), f"{path} (responses)")
+        sessions = check_sessions(session_rows.sessions(conn), f"{path} (sessions)")
+        rounds = round_rows.rounds(conn)
+        protocols = protocol_rows.protocols(conn)
     finally:
         conn.close()
     return responses, sessions, rounds, protocols

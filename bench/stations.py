@@ -14,7 +14,7 @@ frames contiguous (nothing lost), and no station failed or waited out a lock; th
 is copied to SQLite (``haru db copy``) and ``haru analyze`` must give the same ``table2.csv``
 from both. Printed:
 frames/s per station (frames stored / the station's wall time) and the p50/p99 of an
-answer's commit (``records.record_answer``, timed in each station).
+answer's commit (``session_rows.record_answer``, timed in each station).
 """
 
 from __future__ import annotations
@@ -60,30 +60,29 @@ def station(db: str, protocol_path: str, participants: int, seed: int, go: str) 
     from study.definition.protocol import load_protocol, search_roots
     from study.session.registration import load_agents
     from study.session.simulate import simulate_study
-    from study.store import records
+    from study.store import round_rows, session_rows
     from study.store.db import open_db
 
     protocol = load_protocol(protocol_path)
     agents = load_agents(protocol, search_roots(protocol_path), protocol_path)
     conn = open_db(db)
     commits: list[float] = []
-    record_answer = records.record_answer
+    record_answer = session_rows.record_answer
 
     def timed(*args, **kwargs):
         start = time.perf_counter()
         record_answer(*args, **kwargs)
         commits.append(time.perf_counter() - start)
 
-    records.record_answer = timed
+    session_rows.record_answer = timed
     print("ready", flush=True)
     while not os.path.exists(go):
         time.sleep(0.005)
     start = time.perf_counter()
     ids = simulate_study(conn, protocol, agents, participants=participants, seed=seed, progress=False)
     wall = time.perf_counter() - start
-    from study.store import read
 
-    rounds = read.rounds(conn)
+    rounds = round_rows.rounds(conn)
     frames = int(rounds.loc[rounds["participant"].isin(ids), "frames"].sum())
     print(json.dumps({"ids": ids, "wall": wall, "frames": frames, "commits": commits}), flush=True)
 
@@ -128,7 +127,7 @@ def main() -> None:
 
 
 def _run(db: str, folder: Path, args: argparse.Namespace) -> None:
-    from study.store import read
+    from study.store import round_rows, session_rows
     from study.store.db import open_db
 
     open_db(db).close()
@@ -155,12 +154,12 @@ def _run(db: str, folder: Path, args: argparse.Namespace) -> None:
         results.append(json.loads(out.strip().splitlines()[-1]))
     total = time.perf_counter() - start
     conn = open_db(db)
-    sessions = read.sessions(conn)
-    rounds = read.rounds(conn)
-    answers = read.answers(conn)
+    sessions = session_rows.sessions(conn)
+    rounds = round_rows.rounds(conn)
+    answers = session_rows.answers(conn)
     orders = Counter(sessions["order"])
     ids = [i for r in results for i in r["ids"]]
-    frames = read.frames(conn)
+    frames = round_rows.frames(conn)
     contiguous = frames.groupby("round_id")["frame"].agg(["count", "max"])
     problems = []
     if len(set(ids)) != args.participants or len(sessions) != args.participants:

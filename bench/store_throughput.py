@@ -28,7 +28,9 @@ import numpy as np
 from study.game.match import Frame, MatchConfig, play_match
 from study.game.players import make_player
 from study.store.db import open_db
-from study.store.records import RoundRecorder, add_participant, record_answer, start_round, start_session
+from study.store.recorder import RoundRecorder
+from study.store.round_rows import start_round
+from study.store.session_rows import add_participant, record_answer, start_session
 
 PLAY_FPS = 60.0
 

@@ -80,8 +80,8 @@ def _gaps(db: Path, who: str) -> tuple[list[float], int, int, list[float]]:
     import pandas as pd
 
     from study.store.db import open_db
-    from study.store.lookups import taught_versions
-    from study.store.read import feedback_events, rounds
+    from study.store.model_rows import taught_versions
+    from study.store.round_rows import feedback_events, rounds
 
     conn = open_db(db, create=False)
     table = rounds(conn)
@@ -99,8 +99,8 @@ def _gaps(db: Path, who: str) -> tuple[list[float], int, int, list[float]]:
 def _learning(db: Path, who: str) -> dict:
     """Rounds, versions and labels of ``who``'s session, read back from the store."""
     from study.store.db import open_db
-    from study.store.lookups import taught_versions
-    from study.store.read import rounds
+    from study.store.model_rows import taught_versions
+    from study.store.round_rows import rounds
 
     conn = open_db(db, create=False)
     table = rounds(conn)
@@ -230,13 +230,13 @@ def _paced_round(db: Path, seconds: float, model: str, index: int) -> tuple[np.n
     """A paced 60 Hz round (taught Haru vs a human-like s1) recorded into the store; work ms, late."""
     from study.game.match import MatchConfig, play_match
     from study.game.players import PolicyPlayer, make_player
-    from study.store import records
+    from study.store import recorder, round_rows
     from study.store.db import open_db
-    from study.store.read import sessions
+    from study.store.session_rows import sessions
 
     conn = open_db(db, create=False)
     sid = int(sessions(conn)["session_id"].iloc[0])
-    rid = records.start_round(
+    rid = round_rows.start_round(
         conn,
         session_id=sid,
         condition="demonstration",
@@ -245,7 +245,7 @@ def _paced_round(db: Path, seconds: float, model: str, index: int) -> tuple[np.n
         model_sha256=None,
         agent="bench",
     )
-    recorder = records.RoundRecorder(conn, rid, flush_frames=30)
+    recorder = recorder.RoundRecorder(conn, rid, flush_frames=30)
     timing = _Timing()
     cfg = MatchConfig(points=21, paced=True, seed=5, max_frames=int(seconds * 60))
     traj = play_match(
@@ -271,7 +271,7 @@ def realtime_bench(args) -> None:
         db = tmp / "rt.db"
         who, _ = teach_session(str(proto), "s1", db, seed=1)  # a session with a round to learn from
         from study.store.db import open_db
-        from study.store.lookups import taught_versions
+        from study.store.model_rows import taught_versions
 
         conn = open_db(db, create=False)
         model = taught_versions(conn, participant=who)[-1]["path"]

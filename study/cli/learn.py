@@ -112,8 +112,7 @@ def preliminary_cmd(
     gail_from: Path | None = typer.Option(
         None,
         "--gail-from",
-        help="take the GAIL runs of the study in this folder, run with the same options but --teacher "
-        "and --seeds (GAIL learns no feedback: the same models) instead of training them again",
+        help="take the GAIL runs of this earlier study (the same options but --teacher and --seeds)",
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
 ) -> None:

@@ -85,7 +85,7 @@ def run(
     from study.session.console import Console
     from study.session.manager import SessionAbandoned, SessionPaused, SessionRunner
     from study.session.registration import ParticipantExists, load_agents
-    from study.store import read
+    from study.store import session_rows
     from study.store.db import open_db
 
     spec = load_protocol(protocol)
@@ -97,7 +97,7 @@ def run(
     _check_display(spec)
     agents = load_agents(spec, search_roots(protocol), protocol)
     conn = open_db(db)
-    existing = read.session_for(conn, participant)
+    existing = session_rows.session_for(conn, participant)
     if existing is not None:
         raise ValueError(_existing(participant, existing["status"], db))
     console = Console(fullscreen=fullscreen, feedback=spec.feedback)
@@ -108,7 +108,7 @@ def run(
         try:
             session = register_session(conn, spec, console, participant, agents=agents)
         except ParticipantExists:  # registered from another station meanwhile
-            status = read.session_for(conn, participant)["status"]
+            status = session_rows.session_for(conn, participant)["status"]
             raise ValueError(_existing(participant, status, db)) from None
         except SessionPaused as exc:  # consent and demographics are stored only once all are given
             print(
@@ -175,12 +175,12 @@ def abandon(
 ) -> None:
     """Mark an unfinished session abandoned; its condition order goes back to the counterbalancing."""
     from study.session.registration import open_session
-    from study.store import records
+    from study.store import session_rows
     from study.store.db import open_db
 
     conn = open_db(db, create=False)
     session, _ = open_session(conn, participant)
-    records.set_session_status(conn, session.id, "abandoned")
+    session_rows.set_session_status(conn, session.id, "abandoned")
     print(f"{participant}'s session is abandoned (its data is kept, marked abandoned).")
 
 

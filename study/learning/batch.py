@@ -22,7 +22,7 @@ from study.learning.distributed import Engine, Job, Outcome, pack_model, run_job
 from study.learning.saved import record_run, write_curve_csv
 from study.learning.train import train
 from study.store.db import open_db
-from study.store.read import rounds
+from study.store.round_rows import rounds
 
 __all__ = ["BatchRun", "stored_participants", "train_one", "train_participants"]
 

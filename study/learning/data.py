@@ -310,7 +310,8 @@ def from_store(
     Only rounds of ``conditions`` are used when given; rounds still ``running`` are left out.
     """
     from study.store.db import open_db
-    from study.store.read import demonstrations, feedback, rounds, sessions
+    from study.store.round_rows import demonstrations, feedback, rounds
+    from study.store.session_rows import sessions
 
     conn = open_db(db, create=False)
     try:

@@ -42,9 +42,8 @@ from study.learning.live_files import report_failure, save_once
 from study.state import STATE_FIELDS
 from study.store.db import open_db, open_existing
 from study.store.files import private_dir, refuse_existing, refuse_model_folder, write_once
-from study.store.lookups import taught_versions
-from study.store.read import demonstrations, feedback_events, frames, rounds
-from study.store.records import add_model_file, add_training_run, set_run_model
+from study.store.model_rows import add_model_file, add_training_run, set_run_model, taught_versions
+from study.store.round_rows import demonstrations, feedback_events, frames, rounds
 
 __all__ = ["LearnerSpec", "run_learner", "export_taught", "budget"]
 

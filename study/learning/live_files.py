@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 from study.game.model_file import sidecar_path
 from study.store.db import open_db
 from study.store.files import append_private, private_dir, private_temp_dir, publish
-from study.store.records import add_learner_error
+from study.store.session_rows import add_learner_error
 
 if TYPE_CHECKING:
     from study.learning.live import LearnerSpec

@@ -17,7 +17,7 @@ from study.game.model_file import file_sha256, sidecar_path, write_sidecar
 from study.learning.config import to_dict
 from study.store.db import open_db
 from study.store.files import private_dir, private_temp_dir, publish, write_once
-from study.store.records import add_curve_points, add_model_file, add_training_run
+from study.store.model_rows import add_curve_points, add_model_file, add_training_run
 
 if TYPE_CHECKING:
     from study.learning.train import TrainResult

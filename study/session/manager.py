@@ -41,9 +41,9 @@ from study.session.contract import (
 from study.session.pages import Briefing, Context, Debriefing, Intro, PageSequence, QuestionnairePart, Step
 from study.session.rounds import LabelCounter, Round, label_status, stall_description, watch_opponent
 from study.session.teaching import LiveTeaching
-from study.store import read, records
+from study.store import session_rows
 from study.store.db import StoreError, busy_timeout, db_path
-from study.store.lookups import round_models
+from study.store.round_rows import round_models
 
 __all__ = [
     "Step",
@@ -75,7 +75,7 @@ def agent_records(agents: dict[str, Agent]) -> dict[str, dict[str, str | None]]:
 
 def registered_agents(conn: sqlite3.Connection, session_id: int) -> dict[str, dict[str, Any]] | None:
     """``{condition: {"path", "sha256"}}`` stored when the session was registered; None if not stored."""
-    return read.agents_for(conn, session_id)
+    return session_rows.agents_for(conn, session_id)
 
 
 PAGE_SEQUENCE = PageSequence(
@@ -136,7 +136,7 @@ class SessionRunner:
 
     def remaining(self) -> list[Step]:
         """The steps not yet done, in order."""
-        done = set(read.session_steps(self.conn, self.session.id))
+        done = set(session_rows.session_steps(self.conn, self.session.id))
         return [s for s in self.steps if s.key not in done]
 
     def run(self) -> None:
@@ -145,17 +145,17 @@ class SessionRunner:
         who = self.session.participant
         resume = f"haru session resume {who} --db {shlex.quote(db_path(self.conn))}"
         try:
-            records.set_session_status(self.conn, self.session.id, "running")
+            session_rows.set_session_status(self.conn, self.session.id, "running")
             if self.teaching is not None:  # its imports are done by the time the first round ends
                 self.teaching.prepare(self.remaining())
             for step in self.remaining():
                 self._do(step)
-            records.set_session_status(self.conn, self.session.id, "complete")
+            session_rows.set_session_status(self.conn, self.session.id, "complete")
         except SessionAbandoned:
-            records.set_session_status(self.conn, self.session.id, "abandoned")
+            session_rows.set_session_status(self.conn, self.session.id, "abandoned")
             raise
         except (SessionPaused, KeyboardInterrupt, EOFError) as exc:
-            records.set_session_status(self.conn, self.session.id, "paused")
+            session_rows.set_session_status(self.conn, self.session.id, "paused")
             where = step.describe(self.protocol) if step is not None else "the start"
             why = str(exc) if isinstance(exc, SessionPaused) and str(exc) else "paused"
             raise SessionPaused(
@@ -165,7 +165,7 @@ class SessionRunner:
         except StoreError as exc:  # the store refused a write (locked, disk full, read-only)
             # A lock was waited for once already; that write may be refused too (resume needs no mark).
             with busy_timeout(self.conn, 1.0), contextlib.suppress(StoreError):
-                records.set_session_status(self.conn, self.session.id, "paused")
+                session_rows.set_session_status(self.conn, self.session.id, "paused")
             where = step.describe(self.protocol) if step is not None else "the start"
             raise SessionPaused(
                 f"{exc}; {who}'s session is paused at {where}; nothing acknowledged was lost; "
@@ -173,7 +173,7 @@ class SessionRunner:
             ) from exc
         except BaseException:
             try:
-                records.set_session_status(self.conn, self.session.id, "paused")
+                session_rows.set_session_status(self.conn, self.session.id, "paused")
             finally:
                 raise
         finally:
@@ -183,4 +183,4 @@ class SessionRunner:
     def _do(self, step: Step) -> None:
         """Run the step's page, then store the step as done."""
         step.page.run(self.context, step)
-        records.log_step(self.conn, self.session.id, step.key)
+        session_rows.log_step(self.conn, self.session.id, step.key)

@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 from study.definition.protocol import Protocol
 from study.session.contract import Agent, Frontend, SectionRequest, Session, SessionPaused
 from study.session.teaching import LiveTeaching
-from study.store import read, records
+from study.store import session_rows
 
 __all__ = [
     "Step",
@@ -224,7 +224,7 @@ class QuestionnairePart(Page):
         def stored() -> dict[str, int]:
             return {
                 item: value
-                for (cond, item), value in read.answers_for(conn, session.id).items()
+                for (cond, item), value in session_rows.answers_for(conn, session.id).items()
                 if cond == step.condition and item in ids
             }
 
@@ -233,7 +233,7 @@ class QuestionnairePart(Page):
                 raise ValueError(f"item {item!r} is not in section {section.id}")
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= instrument.points:
                 raise ValueError(f"answer {value!r} to {item} is not a whole number 1..{instrument.points}")
-            records.record_answer(
+            session_rows.record_answer(
                 conn,
                 session_id=session.id,
                 condition=step.condition,

@@ -34,9 +34,10 @@ from study.session.manager import (
     agent_records,
     registered_agents,
 )
-from study.store import lookups, read, records
+from study.store import protocol_rows, round_rows, session_rows
 from study.store.db import db_path, now, write
-from study.store.recovery import process_alive, recover_interrupted
+from study.store.recovery import process_alive
+from study.store.round_rows import recover_interrupted
 
 __all__ = [
     "ParticipantExists",
@@ -55,7 +56,7 @@ class ParticipantExists(ValueError):
 
 def taken_orders(conn: sqlite3.Connection, protocol_name: str) -> list[tuple[str, ...]]:
     """Orders held by this protocol's sessions that are complete or in progress (abandoned ones are free)."""
-    return lookups.taken_orders(conn, protocol_name, TAKING_STATUSES)
+    return session_rows.taken_orders(conn, protocol_name, TAKING_STATUSES)
 
 
 def register(
@@ -80,7 +81,7 @@ def register(
     """
     simulated = bool(frontend.simulated)
     check_participant_id(participant, simulated=simulated, pattern=protocol.participant_id_pattern)
-    existing = read.session_for(conn, participant)
+    existing = session_rows.session_for(conn, participant)
     if existing is not None:
         raise ParticipantExists(existing_message(participant, existing["status"]))
     if not frontend.consent(protocol.fill(protocol.consent)):
@@ -91,24 +92,24 @@ def register(
     # One write transaction from reading the orders taken to storing the new session, so two
     # stations registering at the same moment never both take the same slot of the sequence.
     with write(conn, "cannot register the participant in"):
-        existing = read.session_for(conn, participant)
+        existing = session_rows.session_for(conn, participant)
         if existing is not None:
             raise ParticipantExists(existing_message(participant, existing["status"]))
-        protocol_id = records.add_protocol(conn, name=protocol.name, yaml_text=protocol.to_yaml())
+        protocol_id = protocol_rows.add_protocol(conn, name=protocol.name, yaml_text=protocol.to_yaml())
         assignment = assign(
             protocol.condition_ids,
             seed=protocol.counterbalance.seed,
             scheme=protocol.counterbalance.scheme,
             taken=taken_orders(conn, protocol.name),
         )
-        records.add_participant(
+        session_rows.add_participant(
             conn,
             participant=participant,
             demographics=demographics,
             consent_time=consent_time,
             simulated=simulated,
         )
-        session_id = records.start_session(
+        session_id = session_rows.start_session(
             conn,
             participant=participant,
             protocol_id=protocol_id,
@@ -116,9 +117,9 @@ def register(
             seed=session_seed,
             simulated=simulated,
         )
-        records.log_step(conn, session_id, f"registered:slot={assignment.slot}")
+        session_rows.log_step(conn, session_id, f"registered:slot={assignment.slot}")
         if agents is not None:
-            records.add_agents(conn, session_id, agent_records(agents))
+            session_rows.add_agents(conn, session_id, agent_records(agents))
     return Session(session_id, participant, assignment.order, session_seed, simulated, protocol_id)
 
 
@@ -134,9 +135,9 @@ def existing_message(participant: str, status: str) -> str:
 
 def open_session(conn: sqlite3.Connection, participant: str) -> tuple[Session, Protocol]:
     """The participant's unfinished session and its stored protocol, for resuming."""
-    row = read.session_for(conn, participant)
+    row = session_rows.session_for(conn, participant)
     if row is None:
-        known = lookups.recent_participants(conn, 5)
+        known = session_rows.recent_participants(conn, 5)
         hint = f" (latest: {', '.join(known)})" if known else " (it has no sessions yet)"
         raise ValueError(
             f"no participant {participant!r} in {db_path(conn)}{hint}; check the id and --db, "
@@ -145,13 +146,13 @@ def open_session(conn: sqlite3.Connection, participant: str) -> tuple[Session, P
     if row["status"] in ("complete", "abandoned"):
         raise ValueError(f"{participant}'s session is {row['status']}; there is nothing to resume")
 
-    live = lookups.running_writers(conn, row["id"])
+    live = round_rows.running_writers(conn, row["id"])
     if any(pid and process_alive(int(pid), start) for pid, start in live):
         raise ValueError(
             f"{participant}'s session is being played right now by another haru process; end that first"
         )
     recover_interrupted(conn)
-    stored = lookups.stored_protocol(conn, row["protocol_id"])
+    stored = protocol_rows.stored_protocol(conn, row["protocol_id"])
     if stored is None:
         raise ValueError(f"{participant}'s session has no stored protocol; it cannot be resumed")
     name, yaml_text = stored

@@ -21,8 +21,10 @@ from study.game.match import MatchConfig
 from study.game.players import ScriptedConfig, make_player
 from study.session.contract import PLAIN_ROUND, STALLED, Agent, RoundOptions, RoundRequest, SessionPaused
 from study.session.pages import Context, Page, Step, stem
-from study.store import records
-from study.store.lookups import model_id_for, round_state
+from study.store import model_rows, round_rows
+from study.store.model_rows import model_id_for
+from study.store.recorder import RoundRecorder
+from study.store.round_rows import round_state
 from study.store.schema import MODEL_KINDS, PARTICIPANT
 
 __all__ = [
@@ -213,7 +215,7 @@ def play(
     Returns the trajectory (None if the round was cut) and the round's stored status.
     """
     conn, frontend, agent = context.conn, context.frontend, setup.agent
-    round_id = records.start_round(
+    round_id = round_rows.start_round(
         conn,
         session_id=context.session.id,
         condition=step.condition,
@@ -225,7 +227,7 @@ def play(
     )
     # Headless simulated rounds run far faster than real time: commit in larger batches.
     batch = 600 if frontend.simulated else 30
-    recorder = records.RoundRecorder(conn, round_id, flush_frames=batch)
+    recorder = RoundRecorder(conn, round_id, flush_frames=batch)
     trajectory = None
     try:
         trajectory = frontend.play_round(
@@ -252,7 +254,7 @@ def close_round(conn: Any, round_id: int, recorder: Any) -> str:
         close = getattr(recorder, "close", None)  # a recorder whose match never ran: stop its writer
         if close is not None:
             close()
-        records.finish_round(
+        round_rows.finish_round(
             conn,
             round_id,
             score_left=row["score_left"] or 0,
@@ -272,7 +274,7 @@ def model_id(conn: Any, agent: Agent) -> int | None:
         return known
     meta = dict(getattr(agent.player, "meta", {}) or {})
     kind = next((str(meta[k]) for k in ("kind", "method") if str(meta.get(k, "")) in MODEL_KINDS), "ppo")
-    return records.add_model(
+    return model_rows.add_model(
         conn,
         kind=kind,
         path=agent.path or agent.spec,  # relative, as stored with the session

@@ -30,7 +30,7 @@ from study.game.players import ScriptedConfig, make_player
 from study.session.contract import STALLED, Agent, RoundRequest, SectionRequest
 from study.session.manager import SessionRunner
 from study.session.registration import ParticipantExists, register
-from study.store.lookups import participant_ids
+from study.store.session_rows import participant_ids
 
 __all__ = ["SimulatedParticipant", "simulate_study", "next_sim_ids", "session_seed", "STALL_REPLAYS"]
 

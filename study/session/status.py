@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import yaml
 
 from study.session.counterbalance import all_orders
-from study.store.lookups import protocol_texts, session_outcomes
+from study.store.protocol_rows import protocol_texts
+from study.store.session_rows import session_outcomes
 
 __all__ = ["OrderStatus", "study_status", "stalled_total"]
 

@@ -37,10 +37,12 @@ from study.definition.protocol import Protocol
 from study.definition.roles import Role
 from study.game.model_file import check_sha256
 from study.game.players import PolicyPlayer, make_player
-from study.store import read
+from study.store import round_rows
 from study.store.db import is_url
 from study.store.files import MODELS_BASE, inside
-from study.store.lookups import learner_errors, study_id, taught_versions
+from study.store.model_rows import taught_versions
+from study.store.protocol_rows import study_id
+from study.store.session_rows import learner_errors
 
 __all__ = ["LiveTeaching", "models_dir", "MODELS_BASE"]
 
@@ -154,7 +156,7 @@ class LiveTeaching:
 
     def labels(self) -> int:
         """Labels stored so far in the session's labelled (watch) rounds."""
-        table = read.rounds(self.conn)
+        table = round_rows.rounds(self.conn)
         labelled = [c.id for c in self.protocol.conditions if c.rules.labels]
         table = table[(table["session_id"] == self.session.id) & table["condition"].isin(labelled)]
         return int(table["feedback"].sum())

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from study.game.model_file import file_sha256
+from study.store import model_rows, round_rows, session_rows
 from study.store.db import (
     Connection,
     backend_name,
@@ -28,10 +29,9 @@ from study.store.db import (
     schema_version,
 )
 from study.store.db import integrity as integrity_of
-from study.store.lookups import learner_errors
-from study.store.read import table_counts
-from study.store.recovery import recover_interrupted, stale_rounds
-from study.store.schema import PARTICIPANT
+from study.store.round_rows import recover_interrupted, stale_rounds
+from study.store.session_rows import learner_errors
+from study.store.shared import table_counts
 
 __all__ = ["CheckReport", "check_db"]
 
@@ -129,38 +129,15 @@ def _check(conn: Connection, *, recover: bool, strict: bool, other_hosts: bool) 
     if other_hosts:
         dead, elsewhere = sorted(dead + [rid for rid, _ in elsewhere]), []
     recovered = recover_interrupted(conn, other_hosts=other_hosts) if recover and dead else []
-    by_status = {r[0]: int(r[1]) for r in conn.execute("SELECT status, COUNT(*) FROM rounds GROUP BY status")}
-    ended = {  # a watch round (no participant playing) that reached its set time ended as it should
-        status: [
-            int(r[0])
-            for r in conn.execute(
-                "SELECT id FROM rounds WHERE status = ? "
-                "AND NOT (status = 'capped' AND opponent <> ?) ORDER BY id",
-                (status, PARTICIPANT),
-            )
-        ]
-        for status in ("interrupted", "stalled", "capped")
-    }
-    watched = [
-        int(r[0])
-        for r in conn.execute("SELECT id FROM rounds WHERE opponent <> ? ORDER BY id", (PARTICIPANT,))
-    ]
+    by_status = round_rows.status_counts(conn)
+    ended = {status: round_rows.ended_ids(conn, status) for status in ("interrupted", "stalled", "capped")}
+    watched = round_rows.watch_round_ids(conn)
     interrupted = ended["interrupted"]
-    running = [int(r[0]) for r in conn.execute("SELECT id FROM rounds WHERE status = 'running' ORDER BY id")]
     away = {rid for rid, _ in elsewhere}
-    alive = [rid for rid in running if rid not in away and rid not in dead]
-    unfinished = [
-        (int(r[0]), str(r[1]), str(r[2]))
-        for r in conn.execute(
-            "SELECT id, participant, status FROM sessions "
-            "WHERE status IN ('registered', 'running', 'paused') ORDER BY id"
-        )
-    ]
+    alive = [rid for rid in round_rows.running_ids(conn) if rid not in away and rid not in dead]
+    unfinished = session_rows.unfinished_sessions(conn)
     problems = _model_problems(conn)
-    stand_ins = [
-        int(r[0])
-        for r in conn.execute("SELECT id FROM rounds WHERE agent = 'taught' AND model_id IS NULL ORDER BY id")
-    ]
+    stand_ins = round_rows.stand_in_ids(conn)
     if stand_ins:
         problems.append(
             f"rounds {_ids(stand_ins)} were watch or test rounds played by a random stand-in, no taught "
@@ -212,7 +189,7 @@ def _model_problems(conn: Connection) -> list[str]:
     if backend_name(conn) == "sqlite" and here != ":memory:":
         roots.insert(1, Path(here).resolve().parent)
     problems = []
-    for model_id, kind, path, sha256 in conn.execute("SELECT id, kind, path, sha256 FROM models ORDER BY id"):
+    for model_id, kind, path, sha256 in model_rows.model_files(conn):
         if kind == "scripted" or not sha256:
             continue
         candidates = [Path(path)] if os.path.isabs(path) else [root / path for root in roots]

@@ -13,6 +13,7 @@ import hashlib
 from dataclasses import dataclass
 from typing import Any
 
+from study.store import protocol_rows
 from study.store.db import Connection, StoreError, after_copy, db_path, snapshot, table_names, write
 
 __all__ = ["TABLES", "CopyReport", "copy_study", "table_digest"]
@@ -120,7 +121,7 @@ def copy_study(source: Connection, target: Connection) -> CopyReport:
             while batch := cur.fetchmany(BATCH):
                 target.executemany(insert, [tuple(r) for r in batch])
         # the copy is the same study: its taught models' folder goes with it
-        target.execute("UPDATE study SET id = ?, created_at = ?", tuple(_study_row(source)))
+        protocol_rows.set_study_identity(target, *protocol_rows.study_identity(source))
         after_copy(target, [t for t, key in TABLES.items() if key == ("id",)])
         for table in TABLES:
             want, got = table_digest(source, table), table_digest(target, table)
@@ -135,7 +136,3 @@ def copy_study(source: Connection, target: Connection) -> CopyReport:
 
 def _count(conn: Connection, table: str) -> int:
     return int(conn.execute(f'SELECT COUNT(*) FROM "{table}"').fetchone()[0])
-
-
-def _study_row(conn: Connection) -> Any:
-    return conn.execute("SELECT id, created_at FROM study").fetchone()

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from study.state import STATE_FIELDS
-from study.store import read
+from study.store import model_rows, protocol_rows, round_rows, session_rows
 from study.store.db import Connection, StoreError, database_errors, db_path, explain, snapshot
 from study.store.files import TargetExists, private_dir, private_open, refuse_model_folder
 
@@ -207,30 +207,22 @@ CODEBOOK: dict[str, dict[str, str]] = {
 }
 
 
-def _session_steps(conn: Connection):
-    return read._frame(
-        conn,
-        "SELECT s.participant, t.session_id, t.step, t.seq, t.done_at FROM session_steps t "
-        "JOIN sessions s ON s.id = t.session_id ORDER BY t.session_id, t.seq",
-    )
-
-
 EXPORTS: dict[str, Callable] = {
-    "responses": read.responses,
-    "answers": read.answers,
-    "participants": read.participants,
-    "sessions": read.sessions,
-    "session_steps": _session_steps,
-    "agents": read.agents,
-    "rounds": read.rounds,
-    "frames": read.frames,
-    "feedback": read.feedback_events,
-    "serves": read.serves,
-    "models": read.models,
-    "training_runs": read.training_runs,
-    "curves": read.curves,
-    "learner_failures": read.learner_failures,
-    "protocols": read.protocols,
+    "responses": session_rows.responses,
+    "answers": session_rows.answers,
+    "participants": session_rows.participants,
+    "sessions": session_rows.sessions,
+    "session_steps": session_rows.steps_table,
+    "agents": session_rows.agents,
+    "rounds": round_rows.rounds,
+    "frames": round_rows.frames,
+    "feedback": round_rows.feedback_events,
+    "serves": round_rows.serves,
+    "models": model_rows.models,
+    "training_runs": model_rows.training_runs,
+    "curves": model_rows.curves,
+    "learner_failures": session_rows.learner_failures,
+    "protocols": protocol_rows.protocols,
 }
 
 

@@ -1,4 +1,4 @@
-"""Rounds: starting and finishing one, and ``RoundRecorder``, the match listener that writes it.
+"""``RoundRecorder``, the match listener that writes a round; its statements are ``round_rows``'.
 
 Frames are committed in batches (at least every half second of play, and at each
 point) by a writer thread, so the game loop never waits on the disk; each feedback
@@ -12,108 +12,13 @@ from __future__ import annotations
 
 import queue
 import threading
-from collections.abc import Iterable
 
-import numpy as np
-
-from study.store.db import Connection, StoreError, check_choice, db_path, found, reopen, write
+from study.store.db import Connection, StoreError, db_path, reopen
 from study.store.db import now as _now
-from study.store.recovery import process_identity
-from study.store.schema import PARTICIPANT, ROUND_STATUSES
+from study.store.round_rows import claim_round, finish_round, insert_recorded
+from study.store.shared import state_blob
 
-ROUND_ENDS = tuple(s for s in ROUND_STATUSES if s != "running")
-
-__all__ = ["start_round", "finish_round", "RoundRecorder", "state_blob", "ROUND_ENDS"]
-
-
-def state_blob(state: np.ndarray) -> bytes:
-    """An ego state as 7 little-endian float32 values."""
-    return np.asarray(state, dtype="<f4").tobytes()
-
-
-def start_round(
-    conn: Connection,
-    *,
-    session_id: int,
-    condition: str,
-    round_index: int,
-    model_id: int | None,
-    model_sha256: str | None,
-    agent: str,
-    opponent: str = PARTICIPANT,
-) -> int:
-    """A new round, status ``running``, owned by this process; its id.
-
-    ``opponent`` is who plays the right paddle against Haru: ``participant``, or the name of the
-    scripted player of a watch round (``s1``).
-    """
-    pid, host, start = process_identity()
-    with write(conn):
-        if conn.execute("SELECT 1 FROM sessions WHERE id = ?", (int(session_id),)).fetchone() is None:
-            raise StoreError(f"no session {session_id} in the database; start_session first")
-        cur = conn.execute(
-            "INSERT INTO rounds (session_id, condition, round_index, agent, model_id, model_sha256, "
-            "status, started_at, writer_pid, writer_host, writer_start, opponent) "
-            "VALUES (?, ?, ?, ?, ?, ?, 'running', ?, ?, ?, ?, ?) RETURNING id",
-            (
-                int(session_id),
-                condition,
-                int(round_index),
-                agent,
-                model_id,
-                model_sha256,
-                _now(),
-                pid,
-                host,
-                start,
-                str(opponent),
-            ),
-        )
-        return int(cur.fetchall()[0][0])  # to the end: the statement is done
-
-
-def _winner(score_left: int, score_right: int, opponent: str) -> str:
-    """haru, participant (who played the right paddle), opponent (a scripted one) or tie."""
-    if score_left == score_right:
-        return "tie"
-    if score_left > score_right:
-        return "haru"
-    return PARTICIPANT if opponent == PARTICIPANT else "opponent"
-
-
-def finish_round(
-    conn: Connection,
-    round_id: int,
-    *,
-    score_left: int,
-    score_right: int,
-    status: str,
-    serves: Iterable = (),
-) -> None:
-    """Close a round with its final scores (left = Haru, right = its opponent), how it ended, its serves.
-
-    ``status`` is one of ``ROUND_ENDS``; ``serves`` are ``match.Serve`` records (``frame,
-    side, delay_frames, source``), written in the same transaction.
-    """
-    check_choice(status, ROUND_ENDS, "round status")
-    rows = [(int(round_id), int(v.frame), str(v.side), int(v.delay_frames), str(v.source)) for v in serves]
-    with write(conn):
-        row = conn.execute("SELECT opponent FROM rounds WHERE id = ?", (int(round_id),)).fetchone()
-        opponent = PARTICIPANT if row is None else str(row[0])
-        cur = conn.execute(
-            "UPDATE rounds SET score_left = ?, score_right = ?, winner = ?, status = ?, finished_at = ? "
-            "WHERE id = ?",
-            (
-                int(score_left),
-                int(score_right),
-                _winner(score_left, score_right, opponent),
-                status,
-                _now(),
-                int(round_id),
-            ),
-        )
-        found(cur, "round", round_id)
-        conn.executemany("INSERT INTO serves VALUES (?, ?, ?, ?, ?)", rows)
+__all__ = ["RoundRecorder"]
 
 
 class _Inline:
@@ -128,7 +33,7 @@ class _Inline:
         if self.error is not None or (not batch and feedback is None):  # nothing to write: a sync point
             return
         try:
-            _insert(self.conn, self.round_id, batch, feedback, score)
+            insert_recorded(self.conn, self.round_id, batch, feedback, score)
         except StoreError as exc:
             self.error = exc
             return
@@ -174,25 +79,6 @@ class _Background(_Inline):
             self.conn.close()
 
 
-def _insert(
-    conn: Connection,
-    round_id: int,
-    batch: list[tuple],
-    feedback: tuple | None,
-    score: tuple[int, int],
-) -> None:
-    with write(conn, f"cannot save round {round_id} to", exclusive=False):
-        if batch:
-            conn.executemany("INSERT INTO frames VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", batch)
-        if feedback is not None:
-            conn.execute(
-                "INSERT INTO feedback (round_id, frame, value, state, simulated, given_at, credited_frame) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?)",
-                feedback,
-            )
-        conn.execute("UPDATE rounds SET score_left = ?, score_right = ? WHERE id = ?", (*score, round_id))
-
-
 class RoundRecorder:
     """A match listener that writes one round's frames and feedback to the store.
 
@@ -226,17 +112,7 @@ class RoundRecorder:
         self._last_flush_time = 0.0
         self._time = 0.0
         self._score = (0, 0)
-        pid, host, start = process_identity()
-        with write(conn):
-            row = conn.execute("SELECT status FROM rounds WHERE id = ?", (self.round_id,)).fetchone()
-            if row is None:
-                raise StoreError(f"no round {round_id} in the database; start_round first")
-            if row["status"] != "running":
-                raise StoreError(f"round {round_id} is already {row['status']}; start_round a new one")
-            conn.execute(
-                "UPDATE rounds SET writer_pid = ?, writer_host = ?, writer_start = ? WHERE id = ?",
-                (pid, host, start, self.round_id),
-            )
+        claim_round(conn, self.round_id)
         if background and db_path(conn) != ":memory:":
             self._writer: _Inline = _Background(reopen(conn), self.round_id)
         else:

@@ -1,4 +1,7 @@
-"""Rounds left ``running`` by a process that died: who wrote them, and marking them interrupted.
+"""Who writes a round: a process's identity, and whether it is still alive.
+
+``round_rows.stale_rounds`` and ``round_rows.recover_interrupted`` find and mark the rounds
+left ``running`` by a process that died.
 
 A round records its writer's pid, hostname and process start (boot id and start
 tick from ``/proc`` on Linux), so a pid reused by another program after a crash or
@@ -10,11 +13,7 @@ from __future__ import annotations
 import os
 import socket
 
-from study.store.db import Connection, write
-from study.store.db import now as _now
-from study.store.schema import winner_case
-
-__all__ = ["process_identity", "process_alive", "recover_interrupted", "stale_rounds"]
+__all__ = ["process_identity", "process_alive"]
 
 
 def _boot_id() -> str:
@@ -62,45 +61,3 @@ def process_alive(pid: int, start: str | None) -> bool:
     except PermissionError:
         return True
     return True
-
-
-def stale_rounds(conn: Connection) -> tuple[list[int], list[tuple[int, str]]]:
-    """Running rounds whose writer is gone (ids) and those written on other hosts (id, host)."""
-    host = socket.gethostname()
-    dead: list[int] = []
-    elsewhere: list[tuple[int, str]] = []
-    rows = conn.execute(
-        "SELECT id, writer_pid, writer_host, writer_start FROM rounds WHERE status = 'running' ORDER BY id"
-    ).fetchall()
-    for row in rows:
-        if row["writer_host"] not in (None, host):
-            elsewhere.append((int(row["id"]), str(row["writer_host"])))
-        elif row["writer_pid"] is None or not process_alive(int(row["writer_pid"]), row["writer_start"]):
-            dead.append(int(row["id"]))
-    return dead, elsewhere
-
-
-def recover_interrupted(conn: Connection, *, other_hosts: bool = False) -> list[int]:
-    """Mark ``interrupted`` the running rounds whose writing process on this host is gone; their ids.
-
-    The score kept is the last one committed with the round's frames. Rounds written
-    on another host are left alone (run this there) unless ``other_hosts``: use that
-    only when no other station is playing. A live writer's round here is untouched.
-    """
-    dead, elsewhere = stale_rounds(conn)
-    if other_hosts:
-        dead = sorted(dead + [rid for rid, _ in elsewhere])
-    if not dead:
-        return []
-    with write(conn, "cannot mark interrupted rounds in"):
-        stamp = _now()
-        marked = []
-        for round_id in dead:
-            cur = conn.execute(
-                f"UPDATE rounds SET status = 'interrupted', finished_at = ?, winner = {winner_case()} "
-                "WHERE id = ? AND status = 'running'",
-                (stamp, round_id),
-            )
-            if cur.rowcount:
-                marked.append(round_id)
-    return marked

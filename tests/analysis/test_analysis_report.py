@@ -212,7 +212,8 @@ def _fill_db(
     """A database of ``responses``, each session stored with the shipped protocol (or with none)."""
     from study.definition.protocol import load_protocol
     from study.store.db import open_db
-    from study.store.records import add_participant, add_protocol, record_answer, start_session
+    from study.store.protocol_rows import add_protocol
+    from study.store.session_rows import add_participant, record_answer, start_session
 
     conn = open_db(path)
     try:

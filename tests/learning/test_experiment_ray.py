@@ -260,9 +260,11 @@ def test_a_failing_run_is_retried_recorded_and_resumed(cluster, tmp_path, monkey
 def test_train_batch_a_model_per_participant_recorded_in_the_store(cluster, tmp_path):
     from study.game.match import MatchConfig, play_match
     from study.game.players import ScriptedConfig, Strategy1, make_player
-    from study.store import read
+    from study.store import model_rows
     from study.store.db import open_db
-    from study.store.records import RoundRecorder, add_participant, start_round, start_session
+    from study.store.recorder import RoundRecorder
+    from study.store.round_rows import start_round
+    from study.store.session_rows import add_participant, start_session
 
     db = tmp_path / "study.db"
     conn = open_db(db)
@@ -311,7 +313,7 @@ def test_train_batch_a_model_per_participant_recorded_in_the_store(cluster, tmp_
     assert run.exit_code == 0, (run.output, run.exception)
     assert "2 of 2 participants' models trained" in run.output
     conn = open_db(db, create=False)
-    runs, models = read.training_runs(conn), read.models(conn)
+    runs, models = model_rows.training_runs(conn), model_rows.models(conn)
     conn.close()
     assert len(runs) == len(models) == 2
     for who in ("SIM001", "SIM002"):

@@ -14,9 +14,11 @@ from study.game.model_file import file_sha256
 from study.game.players import ScriptedConfig, Strategy1, make_player
 from study.learning.data import decision_pairs, from_store
 from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
-from study.store import read
+from study.store import model_rows, round_rows
 from study.store.db import open_db
-from study.store.records import RoundRecorder, add_participant, start_round, start_session
+from study.store.recorder import RoundRecorder
+from study.store.round_rows import start_round
+from study.store.session_rows import add_participant, start_session
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +54,7 @@ def study_db(tmp_path_factory):
 def test_store_rounds_stay_separate_rounds(study_db):
     demos, fb = from_store(study_db, participant="SIM001")
     conn = open_db(study_db, create=False)
-    table = read.rounds(conn)
+    table = round_rows.rounds(conn)
     conn.close()
     lengths = list(table["frames"])
     assert len(lengths) == 2 and min(lengths) > 100
@@ -76,7 +78,7 @@ def test_train_from_the_store_records_model_run_and_curve(study_db, tmp_path):
     run = CliRunner().invoke(app, [*args, "--feedback", "s1"])
     assert run.exit_code == 0, (run.output, run.exception)
     conn = open_db(study_db, create=False)
-    models, runs, curves = read.models(conn), read.training_runs(conn), read.curves(conn)
+    models, runs, curves = model_rows.models(conn), model_rows.training_runs(conn), model_rows.curves(conn)
     conn.close()
     assert len(models) == 1 and len(runs) == 1
     model = models.iloc[0]

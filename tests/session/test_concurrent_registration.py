@@ -15,7 +15,7 @@ from session_helpers import ROOT
 
 from study.definition.protocol import load_protocol
 from study.session.counterbalance import slot_order
-from study.store import read
+from study.store import session_rows
 from study.store.db import open_db
 
 DRIVER = Path(__file__).resolve().with_name("register_driver.py")
@@ -54,12 +54,12 @@ def test_three_processes_registering_at_once_never_share_a_slot(
     for child, (_out, err) in zip(children, outputs, strict=True):
         assert child.returncode == 0, err
     conn = open_db(db)
-    sessions = read.sessions(conn)
+    sessions = session_rows.sessions(conn)
     assert len(sessions) == 3 * PER_PROCESS
     slots = sorted(
         int(step.split("=")[1])
         for sid in sessions["session_id"]
-        for step in read.session_steps(conn, int(sid))
+        for step in session_rows.session_steps(conn, int(sid))
         if step.startswith("registered:slot=")
     )
     assert slots == list(range(3 * PER_PROCESS)), f"slots handed out twice or skipped: {slots}"

@@ -16,7 +16,7 @@ import pexpect
 import pytest
 from session_helpers import ROOT
 
-from study.store import read
+from study.store import round_rows, session_rows
 from study.store.db import open_db
 
 DRIVER = Path(__file__).resolve().with_name("window_driver.py")
@@ -159,13 +159,13 @@ def test_a_session_by_keyboard_stores_exactly_what_was_answered(
     assert run.exitstatus == 3
 
     conn = open_db(db)
-    session = read.session_for(conn, "P01")
+    session = session_rows.session_for(conn, "P01")
     assert session["status"] == "paused" and not session["simulated"]
     first, second = session["order"]
     expected = dict(zip(ITEMS_1, (2, 5, 3), strict=True)) | dict(zip(ITEMS_2, (7, 1, 2, 3), strict=True))
     expected |= {"wonderfulness": 4, "pleasantness": 5}
-    assert read.answers_for(conn, session["id"]) == {(first, k): v for k, v in expected.items()}
-    demographics = read.participants(conn).iloc[0]
+    assert session_rows.answers_for(conn, session["id"]) == {(first, k): v for k, v in expected.items()}
+    demographics = session_rows.participants(conn).iloc[0]
     assert (demographics["demo_age"], demographics["demo_gender"], demographics["demo_gaming"]) == (
         23,
         "male",
@@ -195,13 +195,13 @@ def test_a_session_by_keyboard_stores_exactly_what_was_answered(
     assert resume.exitstatus == 0
 
     conn = open_db(db)
-    assert read.session_for(conn, "P01")["status"] == "complete"
+    assert session_rows.session_for(conn, "P01")["status"] == "complete"
     expected |= {"like": 6, "satisfaction": 7}
-    stored = read.answers_for(conn, session["id"])
+    stored = session_rows.answers_for(conn, session["id"])
     assert stored == {(first, k): v for k, v in expected.items()} | {
         (second, k): v for k, v in values.items()
     }
-    rounds = read.rounds(conn)
+    rounds = round_rows.rounds(conn)
     assert list(rounds["status"]) == ["complete", "complete"] and list(rounds["condition"]) == [first, second]
     # The participant saw only neutral labels.
     screen = log.getvalue().lower()

@@ -9,7 +9,7 @@ from study.definition.protocol import load_protocol
 from study.session.counterbalance import assign, slot_order
 from study.session.registration import register, taken_orders
 from study.session.simulate import SimulatedParticipant
-from study.store import read, records
+from study.store import session_rows
 from study.store.db import open_db
 
 CONDS = ("imitated", "self_learned")
@@ -46,18 +46,18 @@ def test_an_abandoned_session_gives_its_order_back(tmp_path: Path, protocol_file
         person = SimulatedParticipant(protocol, seed=n)
         sessions.append(register(conn, protocol, person, f"SIM{n:02d}", seed=n))
     for session in sessions:
-        records.set_session_status(conn, session.id, "complete")
-    df = read.sessions(conn)
+        session_rows.set_session_status(conn, session.id, "complete")
+    df = session_rows.sessions(conn)
     assert df["order"].value_counts().to_dict() == {"imitated>self_learned": 9, "self_learned>imitated": 9}
     assert [s.order for s in sessions] == sequence(protocol.counterbalance.seed, 18)
     # SIM19 takes the next slot; when SIM19 withdraws, SIM20 gets the same order (it was given back).
     s19 = register(conn, protocol, SimulatedParticipant(protocol, 19), "SIM19", seed=19)
-    records.set_session_status(conn, s19.id, "abandoned")
+    session_rows.set_session_status(conn, s19.id, "abandoned")
     s20 = register(conn, protocol, SimulatedParticipant(protocol, 20), "SIM20", seed=20)
     assert s20.order == s19.order
     # One still in progress holds its order: the next one gets the other order of the block.
     s21 = register(conn, protocol, SimulatedParticipant(protocol, 21), "SIM21", seed=21)
     assert s21.order != s20.order
     assert Counter(taken_orders(conn, protocol.name)) == {CONDS: 10, CONDS[::-1]: 10}
-    steps = read.session_steps(conn, s20.id)
+    steps = session_rows.session_steps(conn, s20.id)
     assert steps[0].startswith("registered:slot=")

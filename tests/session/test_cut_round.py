@@ -15,7 +15,7 @@ import pexpect
 import pytest
 from session_helpers import ROOT, write_protocol
 
-from study.store import read
+from study.store import round_rows, session_rows
 from study.store.db import open_db
 
 DRIVER = Path(__file__).resolve().with_name("esc_driver.py")
@@ -72,9 +72,9 @@ def test_a_round_cut_with_esc_is_stored_interrupted_and_played_again(tmp_path: P
     assert child.exitstatus == 3, log.getvalue()[-2000:]
 
     conn = open_db(db)
-    session = read.session_for(conn, "P09")
+    session = session_rows.session_for(conn, "P09")
     first = session["order"][0]
-    rounds = read.rounds(conn)
+    rounds = round_rows.rounds(conn)
     assert rounds["condition"].tolist() == [first] * 3
     assert rounds["round"].tolist() == [1, 1, 2]
     assert rounds["status"].tolist() == ["interrupted", "complete", "complete"]
@@ -84,4 +84,4 @@ def test_a_round_cut_with_esc_is_stored_interrupted_and_played_again(tmp_path: P
     assert count > 0 and last < 40  # cut soon after frame 20, its frames kept
     complete = rounds[(rounds["condition"] == first) & (rounds["status"] == "complete")]
     assert complete["round"].tolist() == [1, 2]
-    assert "1:" + first + ":round:1" in read.session_steps(conn, session["id"])
+    assert "1:" + first + ":round:1" in session_rows.session_steps(conn, session["id"])

@@ -18,9 +18,9 @@ from study.definition.protocol import load_protocol, protocol_from_text
 from study.definition.schema import SpecError
 from study.session.registration import register
 from study.session.simulate import SimulatedParticipant, next_sim_ids
-from study.store import read
+from study.store import session_rows
 from study.store.db import StoreError, open_db
-from study.store.records import add_participant
+from study.store.session_rows import add_participant
 
 ANSWERS = {"age": 30, "gender": "female", "background": "humanities or other", "gaming": "never"}
 
@@ -62,7 +62,7 @@ def test_ids_that_are_not_short_codes_are_refused_before_consent(tmp_path: Path,
         ValueError, match="is not a pseudonymous code; use 1 to 4 capital letters then 1 to 4 digits"
     ):
         register(conn, protocol, desk, participant, seed=1)
-    assert desk.asked == [] and read.participants(conn).empty
+    assert desk.asked == [] and session_rows.participants(conn).empty
 
 
 def test_a_short_code_registers(tmp_path: Path):
@@ -70,7 +70,7 @@ def test_a_short_code_registers(tmp_path: Path):
     conn = open_db(tmp_path / "study.db")
     session = register(conn, protocol, Desk(), "P07", seed=1)
     assert session.participant == "P07" and not session.simulated
-    assert list(read.participants(conn)["participant"]) == ["P07"]
+    assert list(session_rows.participants(conn)["participant"]) == ["P07"]
 
 
 def test_the_protocol_sets_the_id_pattern(tmp_path: Path):
@@ -119,7 +119,7 @@ def test_a_simulated_id_accepted_by_registration_is_accepted_by_the_store(tmp_pa
     protocol = load_protocol(write_protocol(tmp_path))
     conn = open_db(tmp_path / "study.db")
     session = register(conn, protocol, SimulatedParticipant(protocol, seed=1), "sim07", seed=1)
-    assert session.simulated and bool(read.participants(conn)["simulated"].iloc[0])
+    assert session.simulated and bool(session_rows.participants(conn)["simulated"].iloc[0])
     assert next_sim_ids(conn, 2) == ["SIM08", "SIM09"]  # sim07 is a simulated id to the numbering too
     with pytest.raises(ValueError, match="must not start with SIM"):
         register(conn, protocol, Desk(), "SIM08", seed=1)

@@ -17,7 +17,8 @@ from session_helpers import ROOT
 from test_teaching import tiny_teach
 
 from study.store.db import open_db
-from study.store.lookups import learner_errors, study_id
+from study.store.protocol_rows import study_id
+from study.store.session_rows import learner_errors
 
 
 @pytest.mark.slow

@@ -20,10 +20,10 @@ from study.game.model_file import file_sha256
 from study.session.manager import registered_agents
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
-from study.store import read
+from study.store import session_rows
 from study.store.db import open_db
 from study.store.export import export
-from study.store.records import add_agents
+from study.store.session_rows import add_agents
 
 
 def study_folder(tmp_path: Path) -> tuple[Path, Path]:
@@ -91,7 +91,7 @@ def test_a_session_stored_with_absolute_paths_by_an_older_haru_still_resumes(tmp
     session = register(conn, protocol, SimulatedParticipant(protocol, 1), "SIM01", seed=1, agents=agents)
     add_agents(conn, session.id, old)  # as the migration of an older haru's database leaves them
     assert registered_agents(conn, session.id) == old
-    assert read.session_for(conn, "SIM01")["status"] == "registered"
+    assert session_rows.session_for(conn, "SIM01")["status"] == "registered"
     conn.close()
     resumed = load_agents(protocol, [tmp_path / "elsewhere"], "resume", registered=old)
     assert {c: a.sha256 for c, a in resumed.items()} == {c: s["sha256"] for c, s in old.items()}

@@ -15,7 +15,7 @@ from study.session.manager import PAGE_SEQUENCE, SessionRunner, plan
 from study.session.pages import Context, Page, PageSequence, Step, stem
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
-from study.store import read
+from study.store import session_rows
 from study.store.db import open_db
 
 # The steps of protocols/teach.yaml with the questionnaire of haru_experience.yaml, as the
@@ -89,12 +89,12 @@ def test_a_new_step_kind_is_a_page_in_the_sequence(tmp_path: Path):
     person = Reads(protocol, 3)
     session = register(conn, protocol, person, "SIM01", seed=3, agents=agents)
     SessionRunner(conn, session, protocol, person, agents, pages=pages).run()
-    done = read.session_steps(conn, session.id)
+    done = session_rows.session_steps(conn, session.id)
     first, second = session.order
     assert [k for k in done if k.endswith(":pause")] == [f"1:{first}:pause", f"2:{second}:pause"]
     assert done.index(f"1:{first}:pause") == done.index(f"2:{second}:intro") - 1  # after the questionnaire
     assert ("Pause", "Take a break after Haru A.") in person.screens
-    assert list(read.sessions(conn)["status"]) == ["complete"]
+    assert list(session_rows.sessions(conn)["status"]) == ["complete"]
     conn.close()
 
 

@@ -12,7 +12,7 @@ from session_helpers import HARU, ROOT
 
 from study.game.model_file import file_sha256
 from study.session.manager import registered_agents
-from study.store import read
+from study.store import model_rows, round_rows, session_rows
 from study.store.db import open_db
 
 DRIVER = str(Path(__file__).with_name("sim_driver.py"))
@@ -32,12 +32,12 @@ def drive(db: Path, protocol: Path, kill_at: str, env: dict) -> subprocess.Compl
 
 def snapshot(db: Path) -> dict:
     conn = open_db(db)
-    session = read.session_for(conn, "SIM01")
-    rounds = read.rounds(conn)
+    session = session_rows.session_for(conn, "SIM01")
+    rounds = round_rows.rounds(conn)
     return {
         "status": session["status"],
-        "steps": read.session_steps(conn, session["id"]),
-        "answers": read.answers_for(conn, session["id"]),
+        "steps": session_rows.session_steps(conn, session["id"]),
+        "answers": session_rows.answers_for(conn, session["id"]),
         "rounds": sorted(zip(rounds["condition"], rounds["round"], rounds["status"], strict=True)),
     }
 
@@ -168,7 +168,7 @@ def test_resume_loads_the_models_registered_with_the_session_from_any_folder(tmp
     db = folder / "a.db"
     assert drive(db, protocol, "briefing", child_env).returncode == -signal.SIGKILL
     conn = open_db(db)
-    stored = registered_agents(conn, read.session_for(conn, "SIM01")["id"])
+    stored = registered_agents(conn, session_rows.session_for(conn, "SIM01")["id"])
     conn.close()
     assert stored["self_learned"] == {
         "path": "mine/own_b.zip",
@@ -177,10 +177,10 @@ def test_resume_loads_the_models_registered_with_the_session_from_any_folder(tmp
     done = resume(db)
     assert done.returncode == 0, done.stderr
     conn = open_db(db)
-    rounds = read.rounds(conn)
+    rounds = round_rows.rounds(conn)
     played = rounds[rounds["agent"] == "mine/own_b.zip"]
     assert len(played) == 1 and (played["status"] == "complete").all()
-    assert played["model_sha256"].iloc[0] == read.models(conn)["sha256"].iloc[0]
+    assert played["model_sha256"].iloc[0] == model_rows.models(conn)["sha256"].iloc[0]
     conn.close()
 
     # The model file is replaced (a consistent model and sidecar, but not the registered one): refused.
@@ -193,4 +193,4 @@ def test_resume_loads_the_models_registered_with_the_session_from_any_folder(tmp
     assert done.stderr.startswith("haru: error: ") and done.stderr.count("\n") == 1
     assert "changed since the session was registered" in done.stderr and "own_b.zip" in done.stderr
     conn = open_db(db)
-    assert read.rounds(conn).empty
+    assert round_rows.rounds(conn).empty

@@ -14,7 +14,7 @@ from study.session.console import Console
 from study.session.manager import SessionPaused, SessionRunner
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
-from study.store import read
+from study.store import model_rows, round_rows, session_rows
 from study.store.db import open_db
 
 MODEL = ROOT / "models" / "haru_gailhf_s1.zip"
@@ -30,14 +30,14 @@ def test_a_sessions_model_row_carries_the_sidecars_config_data_and_metrics(tmp_p
     session = register(conn, protocol, person, "SIM01", seed=3, agents=agents)
     SessionRunner(conn, session, protocol, person, agents).run()
     sidecar = json.loads(MODEL.with_suffix(".json").read_text())
-    models = read.models(conn)
+    models = model_rows.models(conn)
     assert len(models) == 1
     row = models.iloc[0]
     assert row["sha256"] == sidecar["sha256"] and row["kind"] == "gailhf"
     assert json.loads(row["data"]) == sidecar["data"] and json.loads(row["data"])["simulated"] is True
     assert json.loads(row["config"]) == sidecar["config"]
     assert json.loads(row["metrics"]) == sidecar["metrics"]
-    rounds = read.rounds(conn)
+    rounds = round_rows.rounds(conn)
     assert rounds.loc[rounds["agent"] == str(MODEL), "model_id"].notna().all()
 
 
@@ -68,5 +68,5 @@ def test_pausing_at_the_ready_prompt_stores_no_round(tmp_path: Path):
     with pytest.raises(SessionPaused, match="stopped at round 1 of 1 with Haru A"):
         SessionRunner(conn, session, protocol, console, agents).run()
     assert "press Enter when the participant is ready" in out.getvalue()
-    assert read.rounds(conn).empty
-    assert read.session_for(conn, "SIM01")["status"] == "paused"
+    assert round_rows.rounds(conn).empty
+    assert session_rows.session_for(conn, "SIM01")["status"] == "paused"

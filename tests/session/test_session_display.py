@@ -16,7 +16,8 @@ from session_helpers import HARU, ROOT, write_protocol
 
 from study.definition.protocol import load_protocol
 from study.store.db import open_db
-from study.store.records import add_participant, add_protocol, start_session
+from study.store.protocol_rows import add_protocol
+from study.store.session_rows import add_participant, start_session
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the DISPLAY rule is Linux's")
 

@@ -13,7 +13,7 @@ from study.definition.protocol import load_protocol
 from study.session.manager import plan
 from study.session.registration import load_agents
 from study.session.simulate import SimulatedParticipant, simulate_study
-from study.store import read
+from study.store import round_rows, session_rows
 from study.store.db import open_db
 
 
@@ -25,27 +25,27 @@ def test_two_simulated_participants_store_everything(tmp_path: Path, protocol_fi
     conn = open_db(tmp_path / "sim.db")
     ids = simulate_study(conn, protocol, load_agents(protocol), participants=2, seed=5, progress=False)
     assert ids == ["SIM01", "SIM02"]
-    sessions = read.sessions(conn)
+    sessions = session_rows.sessions(conn)
     assert list(sessions["status"]) == ["complete", "complete"]
     assert sessions["simulated"].all()
     assert set(sessions["order"]) == {"imitated>self_learned", "self_learned>imitated"}
-    participants = read.participants(conn)
+    participants = session_rows.participants(conn)
     assert participants["simulated"].all() and participants["consent_time"].notna().all()
-    rounds = read.rounds(conn)
+    rounds = round_rows.rounds(conn)
     per = rounds.groupby(["participant", "condition"]).size()
     assert (per == 2).all() and len(per) == 4
     assert (rounds["status"] == "complete").all() and (rounds["frames"] > 100).all()
     assert set(rounds["agent"]) == {"s1", "s2"}
     assert (rounds[["score_haru", "score_human"]].max(axis=1) == 1).all()
-    answers = read.responses(conn)
+    answers = session_rows.responses(conn)
     assert (answers.groupby(["participant", "condition"]).size() == 11).all()
     assert answers["score"].between(1, 7).all()
     for row in sessions.itertuples():
         order = row.order.split(">")
-        steps = read.session_steps(conn, row.session_id)
+        steps = session_rows.session_steps(conn, row.session_id)
         assert steps[0].startswith("registered:slot=")
         assert steps[1:] == [s.key for s in plan(protocol, order)]
-        assert set(read.agents_for(conn, row.session_id)) == set(order)
+        assert set(session_rows.agents_for(conn, row.session_id)) == set(order)
 
 
 def test_simulated_answers_follow_the_response_model(protocol_file: Path):

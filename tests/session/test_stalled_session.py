@@ -17,7 +17,7 @@ from study.session.manager import SessionPaused, SessionRunner, stall_descriptio
 from study.session.registration import load_agents, register
 from study.session.simulate import STALL_REPLAYS, SimulatedParticipant
 from study.session.status import stalled_total, study_status
-from study.store import read
+from study.store import round_rows, session_rows
 from study.store.check import check_db
 from study.store.db import open_db
 
@@ -70,10 +70,10 @@ def test_a_stalled_round_is_stored_stalled_replayed_a_bounded_number_of_times_an
     session = register(conn, protocol, person, "SIM01", seed=3, agents=agents)
     SessionRunner(conn, session, protocol, person, agents).run()  # returns: never loops on the stall
 
-    assert read.session_for(conn, "SIM01")["status"] == "complete"
+    assert session_rows.session_for(conn, "SIM01")["status"] == "complete"
     first, second = session.order
     assert person.asked == ["round 1 of 2 with Haru A stalled: no point for 2 s"] * (STALL_REPLAYS + 1)
-    rounds = read.rounds(conn)
+    rounds = round_rows.rounds(conn)
     assert rounds[["condition", "round", "status"]].values.tolist() == [
         *[[first, 1, "stalled"]] * (STALL_REPLAYS + 1),
         [first, 2, "complete"],
@@ -82,7 +82,9 @@ def test_a_stalled_round_is_stored_stalled_replayed_a_bounded_number_of_times_an
     ]
     stalled = rounds.loc[rounds["status"] == "stalled"]
     assert (stalled["frames"] == 120).all()
-    assert f"1:{first}:round:1" in read.session_steps(conn, session.id)  # the step is done, left stalled
+    assert f"1:{first}:round:1" in session_rows.session_steps(
+        conn, session.id
+    )  # the step is done, left stalled
 
     report = check_db(conn)
     assert report.stalled == stalled["round_id"].tolist() and not report.problems

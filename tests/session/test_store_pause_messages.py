@@ -15,7 +15,7 @@ from study.definition.protocol import load_protocol
 from study.session.manager import SessionPaused, SessionRunner
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
-from study.store import read, records
+from study.store import protocol_rows, session_rows
 from study.store.db import explain, now, open_db
 
 
@@ -66,26 +66,26 @@ def test_a_database_locked_by_another_process_pauses_the_session_and_says_how_to
     other.execute("ROLLBACK")
     other.close()
     SessionRunner(conn, session, protocol, SimulatedParticipant(protocol, 1), agents).run()
-    assert read.session_for(conn, "SIM01")["status"] == "complete"
+    assert session_rows.session_for(conn, "SIM01")["status"] == "complete"
 
 
 def test_a_full_disk_pauses_the_session_and_says_how_to_resume(tmp_path: Path, monkeypatch):
     conn, db, protocol, agents, person, session = _start(tmp_path)
-    log_step = records.log_step
+    log_step = session_rows.log_step
 
     def full_at_the_first_round(conn, session_id, step):
         if ":round:" in step:
             raise explain(sqlite3.OperationalError("database or disk is full"), str(db), "cannot write to")
         return log_step(conn, session_id, step)
 
-    monkeypatch.setattr(records, "log_step", full_at_the_first_round)
+    monkeypatch.setattr(session_rows, "log_step", full_at_the_first_round)
     with pytest.raises(SessionPaused) as caught:
         SessionRunner(conn, session, protocol, person, agents).run()
     _says_paused_and_how_to_resume(str(caught.value), db, "the disk (or the database's size limit) is full")
-    assert read.session_for(conn, "SIM01")["status"] == "paused"
-    monkeypatch.setattr(records, "log_step", log_step)
+    assert session_rows.session_for(conn, "SIM01")["status"] == "paused"
+    monkeypatch.setattr(session_rows, "log_step", log_step)
     SessionRunner(conn, session, protocol, SimulatedParticipant(protocol, 1), agents).run()
-    assert read.session_for(conn, "SIM01")["status"] == "complete"
+    assert session_rows.session_for(conn, "SIM01")["status"] == "complete"
 
 
 def test_pausing_at_consent_says_nothing_was_stored_and_how_to_register_again(
@@ -111,7 +111,7 @@ def test_pausing_at_consent_says_nothing_was_stored_and_how_to_register_again(
     assert "nothing was stored" in err and "resume" not in err, err
     assert err.rstrip().endswith(f"haru session run --protocol {protocol} --participant P07 --db {db}"), err
     conn = open_db(db)
-    assert read.session_for(conn, "P07") is None
+    assert session_rows.session_for(conn, "P07") is None
     assert conn.execute("SELECT COUNT(*) FROM participants").fetchone()[0] == 0
 
 
@@ -121,9 +121,11 @@ def test_the_hint_for_a_participant_who_already_has_a_session_names_the_database
     protocol = write_protocol(tmp_path)
     db = tmp_path / "other folder.db"
     conn = open_db(db)
-    pid = records.add_protocol(conn, name="user_study", yaml_text="x: 1\n")
-    records.add_participant(conn, participant="P07", demographics={}, consent_time=now(), simulated=False)
-    records.start_session(
+    pid = protocol_rows.add_protocol(conn, name="user_study", yaml_text="x: 1\n")
+    session_rows.add_participant(
+        conn, participant="P07", demographics={}, consent_time=now(), simulated=False
+    )
+    session_rows.start_session(
         conn, participant="P07", protocol_id=pid, order=["imitated", "self_learned"], seed=1, simulated=False
     )
     conn.close()

@@ -27,9 +27,9 @@ from study.definition.schema import SpecError
 from study.session.manager import plan
 from study.session.registration import load_agents
 from study.session.simulate import simulate_study
-from study.store import read
+from study.store import model_rows, round_rows, session_rows
 from study.store.db import open_db
-from study.store.lookups import taught_versions
+from study.store.model_rows import taught_versions
 
 
 def tiny_teach(
@@ -120,13 +120,13 @@ def test_a_simulated_teaching_session_end_to_end(tmp_path: Path):
     ids = simulate_study(conn, protocol, load_agents(protocol), participants=1, seed=3, progress=False)
     assert ids == ["SIM01"]
     assert multiprocessing.active_children() == []  # the learner ended with the session
-    assert list(read.sessions(conn)["status"]) == ["complete"]
+    assert list(session_rows.sessions(conn)["status"]) == ["complete"]
     versions = taught_versions(conn, participant="SIM01")
     assert versions, "the learner stored no version"
     numbers = [v["teaching"]["version"] for v in versions]
     assert numbers == list(range(1, len(numbers) + 1))
     assert all(Path(v["path"]).is_file() and v["teaching"]["simulated"] for v in versions)
-    rounds = read.rounds(conn)
+    rounds = round_rows.rounds(conn)
     assert list(rounds["condition"]) == ["demonstration", "watching"] * 2 + ["final_test"]
     assert (rounds["status"] == rounds["condition"].map({"watching": "capped"}).fillna("complete")).all()
     teach, watch = rounds[rounds["condition"] == "demonstration"], rounds[rounds["condition"] == "watching"]
@@ -135,7 +135,7 @@ def test_a_simulated_teaching_session_end_to_end(tmp_path: Path):
     for row in watch.itertuples():  # each watch round played a version stored before it began
         assert by_id[int(row.model_id)]["created_at"] <= row.started_at
     assert int(rounds["model_id"].iloc[-1]) == versions[-1]["model_id"]  # the test round: the last
-    labels = read.feedback_events(conn)
+    labels = round_rows.feedback_events(conn)
     assert len(labels) > 0 and labels["simulated"].all()
     assert set(labels["round_id"]) <= set(watch["round_id"])  # labels judge the taught versions only
     stored_with = dict(zip(rounds["round_id"], rounds["model_id"], strict=True))
@@ -152,7 +152,7 @@ def test_a_simulated_teaching_session_end_to_end(tmp_path: Path):
     assert rounds["model_version"].dropna().astype(int).tolist() == [
         by_id[int(m)]["teaching"]["version"] for m in rounds["model_id"].dropna()
     ]
-    runs = read.training_runs(conn)
+    runs = model_rows.training_runs(conn)
     assert len(runs) == 1 and int(runs["model_id"].iloc[0]) == versions[-1]["model_id"]
     # Watch rounds are Haru against the protocol's opponent, for their set time (items 2 and 4).
     assert watch["opponent"].tolist() == ["s1"] * len(watch)
@@ -210,7 +210,7 @@ def test_kill_9_mid_training_then_resume_goes_on_from_the_last_version(tmp_path:
     assert not any(_alive(p) for p in learners), "the learner outlived its killed session"
     conn = open_db(db, create=False)
     killed = taught_versions(conn, participant="SIM01")
-    labels_before = len(read.feedback_events(conn))
+    labels_before = len(round_rows.feedback_events(conn))
     conn.close()
     resume = subprocess.run(
         [sys.executable, "-m", "study.cli", "session", "resume", "SIM01", "--db", str(db)],
@@ -219,8 +219,8 @@ def test_kill_9_mid_training_then_resume_goes_on_from_the_last_version(tmp_path:
     assert resume.returncode == 0, resume.stderr
     conn = open_db(db, create=False)
     after = taught_versions(conn, participant="SIM01")
-    assert list(read.sessions(conn)["status"]) == ["complete"]
-    assert len(read.feedback_events(conn)) >= labels_before  # no acknowledged label lost
+    assert list(session_rows.sessions(conn)["status"]) == ["complete"]
+    assert len(round_rows.feedback_events(conn)) >= labels_before  # no acknowledged label lost
     conn.close()
     numbers = [v["teaching"]["version"] for v in after]
     assert numbers == list(range(1, len(numbers) + 1))  # numbering goes on, nothing overwritten
@@ -257,14 +257,14 @@ def test_the_learner_stops_when_the_session_is_paused(tmp_path: Path):
     with pytest.raises(SessionPaused, match="session resume SIM01"):
         runner.run()
     assert multiprocessing.active_children() == []
-    assert list(read.sessions(conn)["status"]) == ["paused"]
+    assert list(session_rows.sessions(conn)["status"]) == ["paused"]
     conn.close()
 
 
 def test_study_status_lists_only_the_orders_a_protocol_can_give(tmp_path: Path):
     """Issue 30: a fixed order (a teaching protocol's) is one row; permuted blocks list every order."""
     from study.session.status import study_status
-    from study.store.records import add_protocol
+    from study.store.protocol_rows import add_protocol
 
     conn = open_db(tmp_path / "s.db")
     teach = load_protocol(ROOT / "protocols" / "teach.yaml")

@@ -27,7 +27,7 @@ from study.session.contract import RoundRequest
 from study.session.manager import SessionPaused, SessionRunner
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
-from study.store import read
+from study.store import round_rows
 from study.store.db import open_db
 
 DRIVER = Path(__file__).resolve().with_name("window_driver.py")
@@ -78,7 +78,7 @@ def test_esc_at_the_start_prompt_is_an_interrupted_round_of_no_frames_offered_ag
     with pytest.raises(SessionPaused, match="the round was cut"):
         SessionRunner(conn, session, protocol, console, agents).run()
     assert "round 1 of 1 with Haru A was cut before the end" in out.getvalue()
-    rounds = read.rounds(conn)
+    rounds = round_rows.rounds(conn)
     assert rounds["status"].tolist() == ["interrupted"] and rounds["frames"].tolist() == [0]
     assert (rounds["score_haru"].tolist(), rounds["score_human"].tolist()) == ([0], [0])
 
@@ -127,7 +127,7 @@ def test_a_session_stores_feedback_only_when_its_protocol_takes_it(tmp_path: Pat
         child.close(force=True)
     assert child.exitstatus == 3, log.getvalue()[-2000:]
     conn = open_db(db)
-    rounds = read.rounds(conn)
+    rounds = round_rows.rounds(conn)
     assert rounds["status"].tolist() == ["complete"] and rounds["frames"].iloc[0] > 90
     values = [row[0] for row in conn.execute("SELECT value FROM feedback ORDER BY frame")]
     assert values == ([0.1, -0.1, 0.1] if feedback else []), log.getvalue()[-2000:]

@@ -15,15 +15,10 @@ import numpy as np
 
 from study.game.match import Frame, Trajectory
 from study.store.db import open_db
-from study.store.records import (
-    RoundRecorder,
-    add_curve_points,
-    add_participant,
-    add_training_run,
-    record_answer,
-    start_round,
-    start_session,
-)
+from study.store.model_rows import add_curve_points, add_training_run
+from study.store.recorder import RoundRecorder
+from study.store.round_rows import start_round
+from study.store.session_rows import add_participant, record_answer, start_session
 
 ANSWERS = 300
 FRAMES = 6000

@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from study.store.db import open_db
-from study.store.records import add_participant, add_protocol, start_session
+from study.store.protocol_rows import add_protocol
+from study.store.session_rows import add_participant, start_session
 
 
 @pytest.fixture

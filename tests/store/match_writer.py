@@ -13,7 +13,8 @@ import sys
 from study.game.match import MatchConfig, play_match
 from study.game.players import make_player
 from study.store.db import open_db
-from study.store.records import RoundRecorder, start_round
+from study.store.recorder import RoundRecorder
+from study.store.round_rows import start_round
 
 
 class Progress:

@@ -20,7 +20,7 @@ from study.definition.protocol import load_protocol
 from study.session.manager import SessionPaused, SessionRunner
 from study.session.registration import load_agents, open_session, register
 from study.session.simulate import SimulatedParticipant
-from study.store import read
+from study.store import session_rows
 from study.store.db import open_db
 
 
@@ -71,7 +71,7 @@ def main() -> None:
     protocol = load_protocol(protocol_path)
     conn = open_db(db)
     agents = load_agents(protocol)
-    if read.session_for(conn, "SIM01") is None:
+    if session_rows.session_for(conn, "SIM01") is None:
         person = PacedParticipant(protocol, seed)
         session = register(conn, protocol, person, "SIM01", seed=seed, agents=agents)
     else:

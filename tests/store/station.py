@@ -16,7 +16,7 @@ import time
 from study.definition.protocol import load_protocol
 from study.session.registration import ParticipantExists, register
 from study.session.simulate import SimulatedParticipant
-from study.store import read
+from study.store import session_rows
 from study.store.db import open_db
 
 
@@ -36,7 +36,9 @@ def main() -> None:
         except ParticipantExists:
             print(f"lost {participant}", flush=True)
             continue
-        slot = [s for s in read.session_steps(conn, session.id) if s.startswith("registered:slot=")][0]
+        slot = [s for s in session_rows.session_steps(conn, session.id) if s.startswith("registered:slot=")][
+            0
+        ]
         print(f"won {participant} {slot.split('=')[1]} {'>'.join(session.order)}", flush=True)
 
 

@@ -19,24 +19,16 @@ import numpy as np
 import pytest
 
 from study.game.match import Frame, Serve, Trajectory
-from study.store import read
+from study.store import model_rows, protocol_rows, round_rows, session_rows, shared
 from study.store.check import check_db
 from study.store.copy import copy_study
 from study.store.db import SCHEMA_VERSION, StoreError, open_db, write
 from study.store.export import export
-from study.store.records import (
-    RoundRecorder,
-    add_agents,
-    add_curve_points,
-    add_model,
-    add_participant,
-    add_protocol,
-    add_training_run,
-    log_step,
-    record_answer,
-    start_round,
-    start_session,
-)
+from study.store.model_rows import add_curve_points, add_model, add_training_run
+from study.store.protocol_rows import add_protocol
+from study.store.recorder import RoundRecorder
+from study.store.round_rows import start_round
+from study.store.session_rows import add_agents, add_participant, log_step, record_answer, start_session
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -85,8 +77,8 @@ def test_the_schema_and_its_migrations_are_the_same_on_both(target, tmp_path):
     assert [v for v, _ in rows] == list(range(1, SCHEMA_VERSION + 1))
     reference = open_db(tmp_path / "reference.db")
     assert rows == [tuple(r) for r in reference.execute("SELECT version, name FROM schema_migrations")]
-    assert read.table_counts(conn).keys() == read.table_counts(reference).keys()
-    for table in read.table_counts(reference):
+    assert shared.table_counts(conn).keys() == shared.table_counts(reference).keys()
+    for table in shared.table_counts(reference):
         assert _columns(conn, table) == _columns(reference, table), table
     conn.close()
     again = open_db(target)  # opening again applies nothing twice
@@ -139,27 +131,30 @@ def _study(conn) -> dict:
 def test_records_written_on_either_backend_read_back_the_same(target):
     conn = open_db(target)
     wrote = _study(conn)
-    assert read.session_steps(conn, wrote["sessions"]["P001"]) == ["consent", "demographics"]
-    assert read.agents_for(conn, wrote["sessions"]["SIM02"]) == {
+    assert session_rows.session_steps(conn, wrote["sessions"]["P001"]) == ["consent", "demographics"]
+    assert session_rows.agents_for(conn, wrote["sessions"]["SIM02"]) == {
         "imitated": {"path": "models/b.zip", "sha256": "cd" * 32},
         "self_learned": {"path": "s2", "sha256": None},
     }
-    assert read.answers_for(conn, wrote["sessions"]["P001"]) == {("imitated", "q1"): 4, ("imitated", "q2"): 5}
-    assert read.session_for(conn, "SIM02")["order"] == ["imitated", "self_learned"]
-    assert read.sessions(conn)["order"].tolist() == ["imitated>self_learned"] * 2
-    assert read.participants(conn).to_dict("records")[0]["demo_age"] == 27
-    states, actions = read.demonstrations(conn, participant="P001")
+    assert session_rows.answers_for(conn, wrote["sessions"]["P001"]) == {
+        ("imitated", "q1"): 4,
+        ("imitated", "q2"): 5,
+    }
+    assert session_rows.session_for(conn, "SIM02")["order"] == ["imitated", "self_learned"]
+    assert session_rows.sessions(conn)["order"].tolist() == ["imitated>self_learned"] * 2
+    assert session_rows.participants(conn).to_dict("records")[0]["demo_age"] == 27
+    states, actions = round_rows.demonstrations(conn, participant="P001")
     np.testing.assert_array_equal(states, -wrote["states"])
     np.testing.assert_array_equal(actions, (np.arange(50) + 1) % 4)
-    fb_states, values = read.feedback(conn, round_ids=[wrote["round"]])
+    fb_states, values = round_rows.feedback(conn, round_ids=[wrote["round"]])
     np.testing.assert_array_equal(fb_states, wrote["states"][30:31])
     assert values.tolist() == [np.float32(0.1)]
-    assert read.demonstrations(conn, round_ids=[])[0].shape == (0, 7)
-    rounds = read.rounds(conn)
+    assert round_rows.demonstrations(conn, round_ids=[])[0].shape == (0, 7)
+    rounds = round_rows.rounds(conn)
     assert rounds[["status", "frames", "feedback", "score_human"]].values.tolist() == [["complete", 50, 1, 1]]
-    assert read.serves(conn)[["frame", "side", "source"]].values.tolist() == [[3, "left", "rule"]]
-    assert read.curves(conn)["episode_reward"].tolist() == [-20.5, -3.0]
-    assert read.protocols(conn)["yaml_text"].tolist() == ["name: main\n% 100?\n"]
+    assert round_rows.serves(conn)[["frame", "side", "source"]].values.tolist() == [[3, "left", "rule"]]
+    assert model_rows.curves(conn)["episode_reward"].tolist() == [-20.5, -3.0]
+    assert protocol_rows.protocols(conn)["yaml_text"].tolist() == ["name: main\n% 100?\n"]
     with pytest.raises(StoreError, match="no session 999"):
         record_answer(conn, session_id=999, condition="imitated", instrument="exp", item="q", value=1)
     twice = "INSERT INTO participants (participant, simulated, created_at) VALUES ('P001', 0, 't')"
@@ -211,7 +206,7 @@ def test_stations_registering_at_once_share_no_slot_and_no_participant_id(target
     assert sorted(int(w[2]) for w in won) == list(range(8)), "a slot was taken twice or skipped"
     assert sorted(Counter(w[3] for w in won).values()) == [4, 4]
     conn = open_db(target)
-    assert len(read.sessions(conn)) == 8 and len(read.participants(conn)) == 8
+    assert len(session_rows.sessions(conn)) == 8 and len(session_rows.participants(conn)) == 8
     conn.close()
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from concurrent_writer import ANSWERS, FRAMES
 
-from study.store import read
+from study.store import model_rows, round_rows, session_rows
 from study.store.db import open_db
 
 HERE = Path(__file__).resolve().parent  # the child scripts live here
@@ -46,14 +46,14 @@ def test_two_writers_at_once_lose_nothing(db_path, tmp_path, journal):
     assert max(a0, b0) < min(a1, b1), f"the writers did not overlap: {spans}"
     assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     assert conn.execute("PRAGMA journal_mode").fetchone()[0] == journal  # the writers kept the file's mode
-    answers = read.responses(conn)
+    answers = session_rows.responses(conn)
     assert answers.groupby("participant").size().to_dict() == {p: ANSWERS for p in ids}
-    rounds = read.rounds(conn)
+    rounds = round_rows.rounds(conn)
     assert rounds["frames"].tolist() == [FRAMES, FRAMES] and set(rounds["participant"]) == set(ids)
     assert set(rounds["status"]) == {"complete"}
     for p in ids:
-        states, actions = read.demonstrations(conn, participant=p)
+        states, actions = round_rows.demonstrations(conn, participant=p)
         np.testing.assert_array_equal(states[:, 0], np.arange(FRAMES, dtype=np.float32) * -1)
         np.testing.assert_array_equal(actions, (np.arange(FRAMES) + 1) % 4)
-    curves = read.curves(conn)
+    curves = model_rows.curves(conn)
     assert curves.groupby("strategy").size().to_dict() == {p: ANSWERS for p in ids}

@@ -12,20 +12,13 @@ import pytest
 
 from study.game.match import MatchConfig, play_match
 from study.game.players import make_player
-from study.store import read
+from study.store import round_rows
 from study.store.export import EXPORTS, export
-from study.store.records import (
-    RoundRecorder,
-    add_curve_points,
-    add_model,
-    add_participant,
-    add_protocol,
-    add_training_run,
-    log_step,
-    record_answer,
-    start_round,
-    start_session,
-)
+from study.store.model_rows import add_curve_points, add_model, add_training_run
+from study.store.protocol_rows import add_protocol
+from study.store.recorder import RoundRecorder
+from study.store.round_rows import start_round
+from study.store.session_rows import add_participant, log_step, record_answer, start_session
 
 PYTHON = sys.executable
 YAML = "name: main\nconditions:\n  - imitated\n  - self_learned\n"
@@ -135,7 +128,7 @@ def test_export_loads_back_the_same_values(study_db, tmp_path):
     assert {"participant", "condition", "round", "score_haru", "score_human"} <= set(rounds.columns)
     assert (rounds[["score_haru", "score_human"]].max(axis=1) == 1).all() and (rounds["frames"] > 0).all()
     frames = pd.read_csv(tmp_path / "out" / "frames.csv")
-    states, actions = read.demonstrations(conn)
+    states, actions = round_rows.demonstrations(conn)
     np.testing.assert_array_equal(frames["action_human"], actions)
     np.testing.assert_array_equal(frames["human_ball_x"].astype(np.float32), states[:, 0])
     assert pd.read_csv(tmp_path / "out" / "protocols.csv").loc[0, "yaml_text"] == YAML
@@ -217,7 +210,7 @@ def test_db_check_recovers_a_round_whose_writer_died(study_db, tmp_path):
     first = _haru("db", "check", "--db", str(path))
     assert first.returncode == 1
     assert f"rounds {round_id} were left running by a process that died" in first.stdout
-    assert read.rounds(conn).set_index("round_id").loc[round_id, "status"] == "interrupted"
+    assert round_rows.rounds(conn).set_index("round_id").loc[round_id, "status"] == "interrupted"
     second = _haru("db", "check", "--db", str(path))
     assert f"interrupted rounds: 1 (round {round_id})" in second.stdout
     # what is left is the fixture's fake model file, which db check hashes and finds missing

@@ -14,9 +14,11 @@ import pytest
 
 from study.game.match import MatchConfig, play_match
 from study.game.players import make_player
-from study.store import read
+from study.store import round_rows, session_rows
 from study.store.db import StoreError, open_db, open_existing
-from study.store.records import RoundRecorder, record_answer, start_round
+from study.store.recorder import RoundRecorder
+from study.store.round_rows import start_round
+from study.store.session_rows import record_answer
 
 PYTHON = sys.executable
 
@@ -62,7 +64,7 @@ def test_locked_database_says_so_and_keeps_both_writers_data(conn, db_path, sess
         _answer(waiter, session_id, "mine")
     holder.execute("COMMIT")
     _answer(waiter, session_id, "mine")
-    assert set(read.answers_for(conn, session_id)) == {("imitated", "held"), ("imitated", "mine")}
+    assert set(session_rows.answers_for(conn, session_id)) == {("imitated", "held"), ("imitated", "mine")}
 
 
 def test_full_database_keeps_what_was_saved(conn, db_path, session_id):
@@ -75,7 +77,7 @@ def test_full_database_keeps_what_was_saved(conn, db_path, session_id):
             _answer(conn, session_id, f"more{i:05d}" * 20)
     fresh = open_db(db_path)
     assert fresh.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-    kept = read.answers_for(fresh, session_id)
+    kept = session_rows.answers_for(fresh, session_id)
     assert {("imitated", f"kept{i}") for i in range(5)} <= set(kept)
 
 
@@ -101,7 +103,7 @@ def test_disk_full_during_a_match_stops_it_and_marks_the_round_interrupted(conn,
         )
     fresh = open_db(db_path)
     assert fresh.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-    row = read.rounds(fresh).iloc[0]
+    row = round_rows.rounds(fresh).iloc[0]
     assert row["status"] == "interrupted"  # never left looking complete
     assert 0 < row["frames"] == recorder.frames_written
     stored = [r[0] for r in fresh.execute("SELECT idx FROM frames ORDER BY idx")]
@@ -122,7 +124,7 @@ def test_write_error_from_the_operating_system(conn, db_path, session_id):
         """
         import resource, signal, sys
         from study.store.db import StoreError, open_db
-        from study.store.records import record_answer
+        from study.store.session_rows import record_answer
         conn = open_db(sys.argv[1])
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[2]), resource.RLIM_INFINITY))
@@ -139,7 +141,7 @@ def test_write_error_from_the_operating_system(conn, db_path, session_id):
     assert done.returncode == 0, done.stderr
     assert "disk I/O error" in done.stdout and "data already saved is kept" in done.stdout
     assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-    assert read.answers_for(conn, session_id)[("imitated", "before")] == 3
+    assert session_rows.answers_for(conn, session_id)[("imitated", "before")] == 3
 
 
 def test_read_only_file_is_reported_and_still_readable(conn, db_path, session_id):
@@ -154,9 +156,10 @@ def test_read_only_file_is_reported_and_still_readable(conn, db_path, session_id
         done = _child(
             """
             import os, sys
-            from study.store import read
+
             from study.store.db import StoreError, open_db, open_existing
-            from study.store.records import record_answer
+            from study.store import session_rows
+            from study.store.session_rows import record_answer
             import pandas  # noqa: F401  (imported now: after setuid the venv may be unreadable)
             if os.geteuid() == 0:  # root ignores file modes: become an ordinary user
                 os.setgid(65534)
@@ -167,7 +170,7 @@ def test_read_only_file_is_reported_and_still_readable(conn, db_path, session_id
             except StoreError as exc:
                 print("error:", exc)
             ro, writable = open_existing(sys.argv[1])
-            print("writable:", writable, "answers:", read.answers_for(ro, 1))
+            print("writable:", writable, "answers:", session_rows.answers_for(ro, 1))
             """,
             str(target),
         )
@@ -178,4 +181,4 @@ def test_read_only_file_is_reported_and_still_readable(conn, db_path, session_id
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     again, writable = open_existing(db_path)
-    assert writable and read.answers_for(again, session_id) == {("imitated", "saved"): 3}
+    assert writable and session_rows.answers_for(again, session_id) == {("imitated", "saved"): 3}

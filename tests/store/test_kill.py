@@ -11,8 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from study.store.read import feedback_events, rounds
-from study.store.records import recover_interrupted
+from study.store.round_rows import feedback_events, recover_interrupted, rounds
 
 HERE = Path(__file__).resolve().parent  # the child scripts live here
 PYTHON = sys.executable

@@ -14,7 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from study.store import read, records
+from study.store import round_rows
 from study.store.db import open_db
 
 READ_AND_CLOSE = (
@@ -26,7 +26,7 @@ READ_AND_CLOSE = (
 
 
 def test_opening_again_keeps_the_wal_of_the_first_connection(conn, db_path: Path, session_id: int):
-    round_id = records.start_round(
+    round_id = round_rows.start_round(
         conn,
         session_id=session_id,
         condition="imitated",
@@ -48,6 +48,6 @@ def test_opening_again_keeps_the_wal_of_the_first_connection(conn, db_path: Path
     # It was not the last connection: the WAL is ours still, and both connections read and write.
     assert wal.exists() and wal.stat().st_ino == before
     second.execute("PRAGMA page_count").fetchone()
-    records.finish_round(second, round_id, score_left=1, score_right=0, status="complete")
-    assert read.rounds(conn)["status"].tolist() == ["complete"]
+    round_rows.finish_round(second, round_id, score_left=1, score_right=0, status="complete")
+    assert round_rows.rounds(conn)["status"].tolist() == ["complete"]
     second.close()

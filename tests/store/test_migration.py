@@ -7,11 +7,12 @@ import sqlite3
 
 import pytest
 
-from study.store import read
+from study.store import round_rows, session_rows
 from study.store.check import check_db
 from study.store.db import SCHEMA_VERSION, StoreError, migrate, open_db
 from study.store.export import export
-from study.store.records import add_agents, log_step, recover_interrupted
+from study.store.round_rows import recover_interrupted
+from study.store.session_rows import add_agents, log_step
 
 
 def _version_1(path) -> None:
@@ -53,12 +54,12 @@ def test_version_1_database_migrates_and_keeps_its_data(db_path):
     ]
     columns = {r[1] for r in conn.execute("PRAGMA table_info(rounds)")}
     assert {"writer_pid", "writer_host", "writer_start"} <= columns
-    assert read.responses(conn).values.tolist() == [["P001", "self_learned", "gs1", 4]]
-    assert read.sessions(conn).loc[0, "order"] == "self_learned>imitated"
-    assert read.demonstrations(conn)[1].tolist() == [1]
+    assert session_rows.responses(conn).values.tolist() == [["P001", "self_learned", "gs1", 4]]
+    assert session_rows.sessions(conn).loc[0, "order"] == "self_learned>imitated"
+    assert round_rows.demonstrations(conn)[1].tolist() == [1]
     # The round version 1 left running has no writer on record: it cannot be alive.
     assert recover_interrupted(conn) == [2]
-    table = read.rounds(conn)
+    table = round_rows.rounds(conn)
     assert table[["status", "winner", "score_human"]].values.tolist() == [
         ["complete", "haru", 9],
         ["interrupted", "participant", 5],
@@ -111,16 +112,16 @@ def test_version_3_agents_steps_move_into_the_agents_table(db_path, tmp_path):
     conn = open_db(db_path)
     assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 6
     for sid, agents in OLD_AGENTS.items():
-        assert read.agents_for(conn, sid) == agents
-        assert read.session_steps(conn, sid) == ["registered:slot=0", "briefing"]
-    assert read.agents_for(conn, 3) is None
-    assert read.session_steps(conn, 3) == ["registered:slot=0", "agents={not json", "briefing"]
+        assert session_rows.agents_for(conn, sid) == agents
+        assert session_rows.session_steps(conn, sid) == ["registered:slot=0", "briefing"]
+    assert session_rows.agents_for(conn, 3) is None
+    assert session_rows.session_steps(conn, 3) == ["registered:slot=0", "agents={not json", "briefing"]
     moved = [tuple(r) for r in conn.execute("SELECT * FROM session_steps ORDER BY 1, 3")]
     assert moved == [tuple(r) for r in before if not (r[1].startswith("agents=") and r[0] in OLD_AGENTS)]
     times = {tuple(r) for r in conn.execute("SELECT session_id, registered_at FROM agents")}
     assert times == {(1, "t2-1"), (2, "t2-2")}  # the step's time is kept
     log_step(conn, 1, "1:imitated:intro")  # numbered after the last step, never beside one
-    assert read.session_steps(conn, 1)[-1] == "1:imitated:intro"
+    assert session_rows.session_steps(conn, 1)[-1] == "1:imitated:intro"
     report = check_db(conn)
     assert report.problems == [] and report.counts["agents"] == 4
     export(conn, tmp_path / "out", parquet=False)
@@ -130,7 +131,7 @@ def test_version_3_agents_steps_move_into_the_agents_table(db_path, tmp_path):
 
 
 def test_agents_are_stored_per_condition_and_replaced_again(conn, session_id):
-    assert read.agents_for(conn, session_id) is None
+    assert session_rows.agents_for(conn, session_id) is None
     add_agents(
         conn,
         session_id,
@@ -140,11 +141,11 @@ def test_agents_are_stored_per_condition_and_replaced_again(conn, session_id):
         },
     )
     add_agents(conn, session_id, {"imitated": {"path": "models/c.zip", "sha256": "cd"}})
-    assert read.agents_for(conn, session_id) == {
+    assert session_rows.agents_for(conn, session_id) == {
         "imitated": {"path": "models/c.zip", "sha256": "cd"},
         "self_learned": {"path": "s1", "sha256": None},
     }
-    assert read.agents(conn)[["participant", "condition", "path"]].values.tolist() == [
+    assert session_rows.agents(conn)[["participant", "condition", "path"]].values.tolist() == [
         ["SIM001", "imitated", "models/c.zip"],
         ["SIM001", "self_learned", "s1"],
     ]

@@ -15,7 +15,7 @@ from study.definition.protocol import load_protocol
 from study.session.manager import SessionPaused, SessionRunner
 from study.session.registration import load_agents, register
 from study.session.simulate import SimulatedParticipant
-from study.store import read
+from study.store import round_rows, session_rows
 from study.store.db import StoreError, open_db
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "session"))
@@ -84,8 +84,8 @@ def test_a_lost_server_pauses_the_session_in_one_line_and_it_goes_on_once_the_se
     assert text.endswith(f"continue it with: haru session resume SIM01 --db {pg_url}"), text
     # The same connection object opens itself again: the session goes on where it stopped.
     SessionRunner(conn, session, protocol, SimulatedParticipant(protocol, 1), agents).run()
-    assert read.session_for(conn, "SIM01")["status"] == "complete"
-    assert read.session_steps(conn, session.id).count("briefing") == 1
+    assert session_rows.session_for(conn, "SIM01")["status"] == "complete"
+    assert session_rows.session_steps(conn, session.id).count("briefing") == 1
     conn.close()
 
 
@@ -100,7 +100,8 @@ STATION_GRANTS = [
 
 
 def test_a_station_role_writes_a_session_but_cannot_delete_or_change_the_schema(postgres_server, pg_url):
-    from study.store.records import add_participant, add_protocol, record_answer, start_session
+    from study.store.protocol_rows import add_protocol
+    from study.store.session_rows import add_participant, record_answer, start_session
 
     open_db(pg_url).close()  # the owner creates the schema
     dbname = pg_url.rsplit("/", 1)[1]
@@ -116,7 +117,7 @@ def test_a_station_role_writes_a_session_but_cannot_delete_or_change_the_schema(
                         simulated=True)  # fmt: skip
     record_answer(station, session_id=sid, condition="a", instrument="q", item="i", value=2)
     record_answer(station, session_id=sid, condition="a", instrument="q", item="i", value=3)
-    assert read.answers_for(station, sid) == {("a", "i"): 3}
+    assert session_rows.answers_for(station, sid) == {("a", "i"): 3}
     for statement in ("DELETE FROM answers", "DROP TABLE answers"):
         with pytest.raises(StoreError, match="the server's user may not do this"):
             station.execute(statement)
@@ -179,7 +180,7 @@ def _stamps(conn, sid: int) -> dict:
 def read_sid(url: str) -> int:
     conn = open_db(url)
     try:
-        return int(read.session_for(conn, "SIM01")["id"])
+        return int(session_rows.session_for(conn, "SIM01")["id"])
     finally:
         conn.close()
 
@@ -196,9 +197,9 @@ def _resume_completes(url: str, protocol_path: Path, sid: int, kept: dict, cut: 
 
     protocol = load_protocol(protocol_path)
     conn = open_db(url)
-    session = read.session_for(conn, "SIM01")
+    session = session_rows.session_for(conn, "SIM01")
     assert session["status"] == "complete"
-    steps = read.session_steps(conn, sid)
+    steps = session_rows.session_steps(conn, sid)
     expected = [s.key for s in plan(protocol, session["order"])]
     assert steps[0].startswith("registered:slot=") and steps[1:] == expected  # each once, in order
     person = SimulatedParticipant(protocol, session["seed"])
@@ -208,10 +209,10 @@ def _resume_completes(url: str, protocol_path: Path, sid: int, kept: dict, cut: 
         for section in protocol.instrument.sections
         for item in section.items
     }
-    assert read.answers_for(conn, sid) == want
+    assert session_rows.answers_for(conn, sid) == want
     after = _stamps(conn, sid)
     assert {k: after[k] for k in kept} == kept  # no answer asked again, no step done again
-    table = read.rounds(conn)
+    table = round_rows.rounds(conn)
     assert sorted(table[table["status"] == "complete"]["condition"]) == sorted(session["order"])
     interrupted = table[table["status"] == "interrupted"]
     assert sorted(interrupted["round_id"]) == sorted(cut)
@@ -245,7 +246,7 @@ def test_a_station_killed_mid_round_loses_under_a_second_and_its_session_resumes
         assert child.returncode == -signal.SIGKILL, err
         lines += rest.splitlines()
         assert not any(x.startswith("E ") for x in lines), "the round ended before the kill"
-        sid = read.session_for(conn, "SIM01")["id"]
+        sid = session_rows.session_for(conn, "SIM01")["id"]
         running = [int(r[0]) for r in conn.execute("SELECT id FROM rounds WHERE status = 'running'")]
         assert len(running) == 1, running  # the dead station's round (the earlier ones are recovered)
         stored = _frames(conn, running[0])
@@ -254,7 +255,7 @@ def test_a_station_killed_mid_round_loses_under_a_second_and_its_session_resumes
         assert 0 <= lost <= MAX_LOST, f"kill {kill} lost {lost} frames"
         lost_per_kill.append(lost)
         cut[running[0]] = len(stored)
-        answers = read.answers_for(conn, sid)
+        answers = session_rows.answers_for(conn, sid)
         assert all(answers.get(k) == v for k, v in _acknowledged(lines).items()), "an acknowledged answer"
         if kill == 0:
             kept = _stamps(conn, sid)
@@ -298,10 +299,10 @@ def test_a_server_lost_mid_round_pauses_in_one_line_and_the_session_completes_on
     assert 0 <= handed - saved <= MAX_LOST, f"{handed - saved} frames were not yet committed"
     conn.close()  # dropped by the restart while idle; a new one to be plain about it
     conn = open_db(pg_url)
-    sid = read.session_for(conn, "SIM01")["id"]
+    sid = session_rows.session_for(conn, "SIM01")["id"]
     stored = _frames(conn, round_id)
     assert stored == list(range(len(stored))) and len(stored) >= saved, (saved, len(stored))
-    answers = read.answers_for(conn, sid)
+    answers = session_rows.answers_for(conn, sid)
     acknowledged = _acknowledged(lines)
     assert acknowledged and all(answers.get(k) == v for k, v in acknowledged.items())
     kept = _stamps(conn, sid)
@@ -337,18 +338,18 @@ def test_connections_cut_mid_round_are_opened_again_and_the_round_goes_on(postgr
         assert err.count("\n") == 1 and err.startswith("haru: paused: "), err
         stored = _frames(conn, round_id)
         assert stored == list(range(len(stored))) and _handed(lines) - len(stored) <= MAX_LOST
-        kept = _stamps(conn, read.session_for(conn, "SIM01")["id"])
+        kept = _stamps(conn, session_rows.session_for(conn, "SIM01")["id"])
         conn.close()
         _resume_completes(pg_url, protocol, read_sid(pg_url), kept, {round_id: len(stored)})
         return
     assert child.returncode == 0, err
     assert [x.split()[2] for x in lines if x.startswith("E ")] == ["complete"], lines[-5:]
-    sid = read.session_for(conn, "SIM01")["id"]
-    assert read.session_for(conn, "SIM01")["status"] == "complete"
+    sid = session_rows.session_for(conn, "SIM01")["id"]
+    assert session_rows.session_for(conn, "SIM01")["status"] == "complete"
     assert _frames(conn, round_id) == list(range(_handed(lines)))  # every handed frame, once
-    answers = read.answers_for(conn, sid)
+    answers = session_rows.answers_for(conn, sid)
     acknowledged = _acknowledged(lines)
     assert acknowledged and all(answers.get(k) == v for k, v in acknowledged.items())
-    steps = read.session_steps(conn, sid)
+    steps = session_rows.session_steps(conn, sid)
     assert len(steps) == len(set(steps))  # no step twice
     conn.close()

@@ -13,7 +13,7 @@ from simulated_study import haru, simulated_db
 
 from study.store.db import open_db
 from study.store.export import export
-from study.store.records import add_participant
+from study.store.session_rows import add_participant
 
 
 def _mode(path: Path) -> int:

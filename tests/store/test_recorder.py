@@ -7,9 +7,10 @@ import pytest
 
 from study.game.match import Listener, MatchConfig, play_match
 from study.game.players import make_player
-from study.store import read
+from study.store import round_rows
 from study.store.db import StoreError, open_db
-from study.store.records import RoundRecorder, start_round
+from study.store.recorder import RoundRecorder
+from study.store.round_rows import start_round
 
 
 class Feedback:
@@ -69,24 +70,24 @@ def test_stored_round_equals_the_trajectory(conn, db_path, session_id):
         listeners=(recorder, watcher),
         feedback_sources=(Feedback(),),
     )
-    states, actions = read.demonstrations(conn, participant="SIM001")
+    states, actions = round_rows.demonstrations(conn, participant="SIM001")
     np.testing.assert_array_equal(states, trajectory.state_right)
     np.testing.assert_array_equal(actions, trajectory.action_right)
-    fb_states, values = read.feedback(conn, round_ids=[round_id])
+    fb_states, values = round_rows.feedback(conn, round_ids=[round_id])
     assert len(values) == len(trajectory.feedback) > 0
     np.testing.assert_array_equal(fb_states, np.stack([e.state for e in trajectory.feedback]))
     np.testing.assert_array_equal(values, np.array([e.value for e in trajectory.feedback], dtype=np.float32))
-    frames = read.frames(conn)
+    frames = round_rows.frames(conn)
     np.testing.assert_array_equal(frames["time"], trajectory.time)
     np.testing.assert_array_equal(frames["haru_ball_y"], trajectory.state_left[:, 1])
     np.testing.assert_array_equal(frames["score_human"], trajectory.score_right)
-    row = read.rounds(conn).iloc[0]
+    row = round_rows.rounds(conn).iloc[0]
     assert (row["score_haru"], row["score_human"]) == trajectory.final_score
     assert row["status"] == "complete" and row["frames"] == len(trajectory)
     assert row["winner"] == (
         "haru" if trajectory.final_score[0] > trajectory.final_score[1] else "participant"
     )
-    assert read.demonstrations(conn, participant="SIM002")[0].shape == (0, 7)
+    assert round_rows.demonstrations(conn, participant="SIM002")[0].shape == (0, 7)
     with pytest.raises(StoreError, match="already complete"):
         RoundRecorder(conn, round_id)
 
@@ -103,7 +104,7 @@ def test_inline_recorder_never_leaves_more_than_one_batch_uncommitted(conn, db_p
         feedback_sources=(Feedback(),),
     )
     assert 0 < watcher.worst <= 20
-    assert recorder.frames_written == len(trajectory) == read.rounds(conn).loc[0, "frames"]
+    assert recorder.frames_written == len(trajectory) == round_rows.rounds(conn).loc[0, "frames"]
 
 
 def test_a_round_stopped_at_max_frames_is_capped_with_its_frames(conn, session_id):
@@ -115,7 +116,7 @@ def test_a_round_stopped_at_max_frames_is_capped_with_its_frames(conn, session_i
         listeners=(RoundRecorder(conn, round_id),),
     )
     assert trajectory.interrupted and trajectory.status == "capped"
-    row = read.rounds(conn).iloc[0]
+    row = round_rows.rounds(conn).iloc[0]
     assert row["status"] == "capped" and row["frames"] == 500
     assert (row["score_haru"], row["score_human"]) == trajectory.final_score
 
@@ -134,7 +135,7 @@ def test_an_exception_in_play_marks_the_round_interrupted(conn, session_id):
             config=MatchConfig(points=21, seed=4),
             listeners=(RoundRecorder(conn, round_id), Crash()),
         )
-    row = read.rounds(conn).iloc[0]
+    row = round_rows.rounds(conn).iloc[0]
     assert row["status"] == "interrupted" and row["frames"] == 101
 
 
@@ -146,4 +147,4 @@ def test_a_recorder_whose_match_never_ran_can_be_closed(conn, session_id):
     recorder.close()
     recorder.close()  # twice is fine
     assert not any(t.name.startswith("haru-store-round-") for t in threading.enumerate())
-    assert read.rounds(conn).loc[0, "status"] == "running"  # the caller decides how it ends
+    assert round_rows.rounds(conn).loc[0, "status"] == "running"  # the caller decides how it ends

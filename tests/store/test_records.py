@@ -5,19 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from study.store import read
+from study.store import model_rows, protocol_rows, round_rows, session_rows
 from study.store.db import SCHEMA_VERSION, StoreError, open_db
-from study.store.records import (
-    add_curve_points,
-    add_model,
+from study.store.model_rows import add_curve_points, add_model, add_training_run
+from study.store.protocol_rows import add_protocol
+from study.store.round_rows import finish_round, start_round
+from study.store.session_rows import (
     add_participant,
-    add_protocol,
-    add_training_run,
-    finish_round,
     log_step,
     record_answer,
     set_session_status,
-    start_round,
     start_session,
 )
 
@@ -38,7 +35,7 @@ def test_protocol_is_stored_once_per_text(conn):
     a = add_protocol(conn, name="main", yaml_text="x: 1\n")
     assert add_protocol(conn, name="main again", yaml_text="x: 1\n") == a
     assert add_protocol(conn, name="main", yaml_text="x: 2\n") != a
-    assert len(read.protocols(conn)) == 2
+    assert len(protocol_rows.protocols(conn)) == 2
 
 
 def test_participants_are_pseudonymous_and_flagged(conn):
@@ -54,15 +51,15 @@ def test_participants_are_pseudonymous_and_flagged(conn):
     add_participant(
         conn, participant="P001", demographics={"hand": "left"}, consent_time=None, simulated=False
     )
-    table = read.participants(conn)
+    table = session_rows.participants(conn)
     assert table.to_dict("records") == [
         {"participant": "P001", "simulated": False, "consent_time": "t0", "demo_age": 30, "demo_hand": "left"}
     ]
 
 
 def test_session_status_steps_and_lookup(conn, session_id):
-    assert read.session_for(conn, "nobody") is None
-    info = read.session_for(conn, "SIM001")
+    assert session_rows.session_for(conn, "nobody") is None
+    info = session_rows.session_for(conn, "SIM001")
     assert info["id"] == session_id and info["order"] == ["imitated", "self_learned"]
     assert info["status"] == "registered" and info["simulated"] is True and info["seed"] == 7
     set_session_status(conn, session_id, "running")
@@ -72,9 +69,9 @@ def test_session_status_steps_and_lookup(conn, session_id):
         set_session_status(conn, 999, "paused")
     for step in ("consent", "demographics", "round:imitated:0", "consent"):
         log_step(conn, session_id, step)
-    assert read.session_steps(conn, session_id) == ["consent", "demographics", "round:imitated:0"]
+    assert session_rows.session_steps(conn, session_id) == ["consent", "demographics", "round:imitated:0"]
     set_session_status(conn, session_id, "complete")
-    table = read.sessions(conn)
+    table = session_rows.sessions(conn)
     assert table.loc[0, "order"] == "imitated>self_learned"
     assert table.loc[0, "status"] == "complete" and isinstance(table.loc[0, "finished_at"], str)
     with pytest.raises(StoreError, match="add_participant first"):
@@ -86,15 +83,15 @@ def test_answers_commit_at_once_and_replace(conn, db_path, session_id):
         conn, session_id=session_id, condition="imitated", instrument="godspeed", item="gs1", value=2
     )
     other = open_db(db_path)  # a second connection sees it: it is committed
-    assert read.answers_for(other, session_id) == {("imitated", "gs1"): 2}
+    assert session_rows.answers_for(other, session_id) == {("imitated", "gs1"): 2}
     record_answer(
         conn, session_id=session_id, condition="imitated", instrument="godspeed", item="gs1", value=5
     )
     record_answer(
         conn, session_id=session_id, condition="self_learned", instrument="godspeed", item="gs1", value=1
     )
-    assert read.answers_for(other, session_id) == {("imitated", "gs1"): 5, ("self_learned", "gs1"): 1}
-    assert read.responses(other).values.tolist() == [
+    assert session_rows.answers_for(other, session_id) == {("imitated", "gs1"): 5, ("self_learned", "gs1"): 1}
+    assert session_rows.responses(other).values.tolist() == [
         ["SIM001", "imitated", "gs1", 5],
         ["SIM001", "self_learned", "gs1", 1],
     ]
@@ -121,7 +118,7 @@ def test_rounds_scores_and_winner(conn, session_id):
     finish_round(conn, ids[0], score_left=21, score_right=3, status="complete")
     finish_round(conn, ids[1], score_left=4, score_right=21, status="complete")
     finish_round(conn, ids[2], score_left=2, score_right=2, status="interrupted")
-    table = read.rounds(conn)
+    table = round_rows.rounds(conn)
     assert table[["round", "score_haru", "score_human", "winner", "status"]].values.tolist() == [
         [0, 21, 3, "haru", "complete"],
         [1, 4, 21, "participant", "complete"],
@@ -145,13 +142,13 @@ def test_models_training_runs_and_curves(conn):
     )
     add_curve_points(conn, run, [(0, -21.0), (50, -10.5), (100, 3.0)])
     add_curve_points(conn, run, [(100, 4.0)])  # a step again replaces its value
-    curve = read.curves(conn)
+    curve = model_rows.curves(conn)
     assert curve[["method", "strategy", "seed", "step", "episode_reward"]].values.tolist() == [
         ["gailhf", "s1", 3, 0, -21.0],
         ["gailhf", "s1", 3, 50, -10.5],
         ["gailhf", "s1", 3, 100, 4.0],
     ]
-    assert read.models(conn).loc[0, "metrics"] == '{"win_rate": 0.5}'
+    assert model_rows.models(conn).loc[0, "metrics"] == '{"win_rate": 0.5}'
     with pytest.raises(StoreError, match="no training run 9"):
         add_curve_points(conn, 9, [(1, 1.0)])
 
@@ -162,11 +159,11 @@ def test_nested_writes_commit_together_or_not_at_all(conn, session_id):
     with pytest.raises(StoreError, match="no session"), write(conn):
         record_answer(conn, session_id=session_id, condition="imitated", instrument="g", item="a", value=1)
         record_answer(conn, session_id=404, condition="imitated", instrument="g", item="b", value=1)
-    assert read.answers_for(conn, session_id) == {}
+    assert session_rows.answers_for(conn, session_id) == {}
     with write(conn):
         record_answer(conn, session_id=session_id, condition="imitated", instrument="g", item="a", value=1)
         record_answer(conn, session_id=session_id, condition="imitated", instrument="g", item="b", value=2)
-    assert read.answers_for(conn, session_id) == {("imitated", "a"): 1, ("imitated", "b"): 2}
+    assert session_rows.answers_for(conn, session_id) == {("imitated", "a"): 1, ("imitated", "b"): 2}
 
 
 def test_journal_mode_is_kept_in_the_file(tmp_path):
@@ -181,7 +178,7 @@ def test_journal_mode_is_kept_in_the_file(tmp_path):
 
 def test_rounds_of_other_hosts_are_recovered_only_when_asked(conn, session_id):
     from study.store.check import check_db
-    from study.store.recovery import recover_interrupted
+    from study.store.round_rows import recover_interrupted
 
     round_id = start_round(
         conn,
@@ -199,4 +196,4 @@ def test_rounds_of_other_hosts_are_recovered_only_when_asked(conn, session_id):
     assert any("running on host station-2" in line for line in report.lines())
     report = check_db(conn, other_hosts=True)
     assert report.recovered == [round_id] and report.problems
-    assert read.rounds(conn).loc[0, "status"] == "interrupted"
+    assert round_rows.rounds(conn).loc[0, "status"] == "interrupted"

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from study.store import read
+from study.store import round_rows
 from study.store.db import migrate, open_db
-from study.store.records import finish_round, start_round
+from study.store.round_rows import finish_round, start_round
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -75,7 +75,7 @@ def test_an_old_teaching_sessions_watch_rounds_migrate_to_haru_against_their_opp
         (bytes(28),),
     )
     assert migrate(conn) == [5, 6]
-    table = read.rounds(conn).set_index("round_id")
+    table = round_rows.rounds(conn).set_index("round_id")
     got = table[["opponent", "score_haru", "score_opponent", "winner"]].astype(object).values.tolist()
     assert got == [
         ["participant", 1, 2, "participant"],
@@ -85,13 +85,14 @@ def test_an_old_teaching_sessions_watch_rounds_migrate_to_haru_against_their_opp
         ["participant", 0, 2, "participant"],  # a play condition that happens to be called watching
     ]
     assert table["score_human"].isna().tolist() == [False, True, True, False, False]
-    labels = read.feedback_events(conn)
+    labels = round_rows.feedback_events(conn)
     assert labels["press_frame"].tolist() == [50] and labels["credited_frame"].isna().all()  # not recorded
     conn.close()
 
 
 def test_a_new_watch_round_records_its_opponent_and_winner(target):
-    from study.store.records import add_participant, add_protocol, start_session
+    from study.store.protocol_rows import add_protocol
+    from study.store.session_rows import add_participant, start_session
 
     conn = open_db(target)
     pid = add_protocol(conn, name="teach", yaml_text="name: teach\n")
@@ -102,7 +103,7 @@ def test_a_new_watch_round_records_its_opponent_and_winner(target):
     watched = start_round(conn, round_index=2, opponent="s1", **common)
     finish_round(conn, own, score_left=1, score_right=3, status="complete")
     finish_round(conn, watched, score_left=1, score_right=3, status="complete")
-    table = read.rounds(conn)
+    table = round_rows.rounds(conn)
     assert table["winner"].tolist() == ["participant", "opponent"]
     assert table["opponent"].tolist() == ["participant", "s1"]
     assert table["score_human"].astype(object).tolist()[0] == 3 and table["score_human"].isna().tolist()[1]
@@ -126,7 +127,8 @@ def test_the_codebook_states_the_credit_rule_the_game_applies():
 def test_db_check_counts_a_timed_watch_round_as_ended_not_capped(tmp_path: Path):
     """A watch round ends capped at its set time: ``db check --strict`` lists it as a watch round."""
     from study.store.check import check_db
-    from study.store.records import add_participant, add_protocol, start_session
+    from study.store.protocol_rows import add_protocol
+    from study.store.session_rows import add_participant, start_session
 
     conn = open_db(tmp_path / "s.db")
     pid = add_protocol(conn, name="teach", yaml_text="name: teach\n")

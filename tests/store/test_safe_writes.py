@@ -22,20 +22,16 @@ from study.definition.ids import check_participant_id
 from study.game.model_file import file_sha256
 from study.store.check import check_db
 from study.store.db import StoreError, open_db
-from study.store.records import (
-    add_model,
-    add_participant,
-    add_protocol,
-    finish_round,
-    start_round,
-    start_session,
-)
+from study.store.model_rows import add_model
+from study.store.protocol_rows import add_protocol
+from study.store.round_rows import finish_round, start_round
+from study.store.session_rows import add_participant, start_session
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def study_id(conn) -> str:
-    from study.store.lookups import study_id as stored
+    from study.store.protocol_rows import study_id as stored
 
     return stored(conn)
 
@@ -224,7 +220,7 @@ def test_export_refuses_a_folder_with_an_earlier_export_and_force_replaces_it_wh
 def test_a_failing_learner_leaves_one_line_in_the_store_and_the_log(tmp_path: Path, capsys, victim: Path):
     from study.learning.live import LearnerSpec
     from study.learning.live_files import report_failure
-    from study.store.lookups import learner_errors
+    from study.store.session_rows import learner_errors
 
     db = tmp_path / "study.db"
     conn = open_db(db)
@@ -251,7 +247,7 @@ def test_a_failing_learner_leaves_one_line_in_the_store_and_the_log(tmp_path: Pa
                                 out_dir=str(linked)), ValueError("again"))  # fmt: skip
     assert _untouched(victim) and "no learner.log:" in capsys.readouterr().err
     assert len(learner_errors(conn)) == 3
-    from study.store.read import learner_failures  # what haru export writes as learner_failures.csv
+    from study.store.session_rows import learner_failures  # what haru export writes as learner_failures.csv
 
     assert list(learner_failures(conn)["participant"]) == ["SIM01"] * 3
     conn.close()

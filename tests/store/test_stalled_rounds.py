@@ -9,11 +9,12 @@ import pytest
 
 from study.game.match import MatchConfig, Serve, play_match
 from study.game.players import ScriptedConfig, Strategy1
-from study.store import read
+from study.store import round_rows
 from study.store.check import check_db
 from study.store.db import SCHEMA_VERSION, StoreError, migrate, open_db
 from study.store.export import export
-from study.store.records import RoundRecorder, finish_round, start_round
+from study.store.recorder import RoundRecorder
+from study.store.round_rows import finish_round, start_round
 
 
 class Never:
@@ -73,16 +74,16 @@ def test_a_stalled_match_is_stored_stalled_with_its_serves(conn, session_id):
     haru = NoServe(ScriptedConfig(seed=0))
     trajectory = play_match(haru, Never(), config=STALL, listeners=(RoundRecorder(conn, round_id),))
     assert trajectory.status == "stalled" and len(trajectory.serves) == 1 and trajectory.final_score == (2, 0)
-    row = read.rounds(conn).iloc[0]
+    row = round_rows.rounds(conn).iloc[0]
     assert row["status"] == "stalled" and row["frames"] == len(trajectory)
     assert (row["score_haru"], row["score_human"]) == trajectory.final_score
-    serves = read.serves(conn)
+    serves = round_rows.serves(conn)
     assert serves.columns.tolist() == ["participant", "round_id", "frame", "side", "delay_frames", "source"]
     assert [Serve(int(r.frame), r.side, int(r.delay_frames), r.source) for r in serves.itertuples()] == (
         trajectory.serves
     )
     assert set(serves["round_id"]) == {round_id} and set(serves["participant"]) == {"SIM001"}
-    assert read.serves(conn, round_ids=[round_id + 1]).empty
+    assert round_rows.serves(conn, round_ids=[round_id + 1]).empty
 
 
 def test_a_recorder_that_failed_marks_a_stalled_round_interrupted(conn, session_id, stalled):
@@ -90,22 +91,22 @@ def test_a_recorder_that_failed_marks_a_stalled_round_interrupted(conn, session_
     recorder = RoundRecorder(conn, round_id, background=False)
     recorder.failed = True  # as after a failed frame write (disk full)
     recorder.on_end(stalled)
-    assert read.rounds(conn).loc[0, "status"] == "interrupted"
-    assert read.serves(conn).empty
+    assert round_rows.rounds(conn).loc[0, "status"] == "interrupted"
+    assert round_rows.serves(conn).empty
 
 
 def test_finish_round_takes_every_end_and_its_serves_in_one_transaction(conn, session_id):
     ids = [_round(conn, session_id, i) for i in range(4)]
     for rid, status in zip(ids, ("complete", "interrupted", "stalled", "capped"), strict=True):
         finish_round(conn, rid, score_left=1, score_right=0, status=status)
-    assert read.rounds(conn)["status"].tolist() == ["complete", "interrupted", "stalled", "capped"]
+    assert round_rows.rounds(conn)["status"].tolist() == ["complete", "interrupted", "stalled", "capped"]
     extra = _round(conn, session_id, 5)
     with pytest.raises(StoreError, match="round status 'running' is not one of"):
         finish_round(conn, extra, score_left=0, score_right=0, status="running")
     twice = [Serve(10, "left", 30, "rule"), Serve(10, "right", 3, "human")]  # same frame: refused
     with pytest.raises(StoreError):
         finish_round(conn, extra, score_left=0, score_right=0, status="stalled", serves=twice)
-    assert read.rounds(conn).iloc[-1]["status"] == "running" and read.serves(conn).empty
+    assert round_rows.rounds(conn).iloc[-1]["status"] == "running" and round_rows.serves(conn).empty
 
 
 def test_db_check_lists_stalled_and_capped_rounds(conn, session_id):
@@ -195,5 +196,5 @@ def test_version_2_database_migrates_keeping_every_row(db_path):
         conn.execute("INSERT INTO serves VALUES (42, 10, 'left', 30, 'rule')")
     with pytest.raises(sqlite3.IntegrityError, match="FOREIGN KEY"):
         conn.execute("DELETE FROM rounds WHERE id = 1")  # frames still refer to the rebuilt table
-    assert read.rounds(conn)["status"].tolist() == ["complete", "interrupted", "capped"]
+    assert round_rows.rounds(conn)["status"].tolist() == ["complete", "interrupted", "capped"]
     conn.close()
