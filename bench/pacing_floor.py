@@ -6,14 +6,16 @@ If this loop also misses frames, the game loop's late frames come from the machi
 
 from __future__ import annotations
 
-import sys
+import argparse
 import time
 
 import numpy as np
 
 
 def main() -> None:
-    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("seconds", nargs="?", type=float, default=60.0, help="how long to run the loop (60)")
+    seconds = parser.parse_args().seconds
     period, frames = 1 / 60, int(seconds * 60)
     stamps = np.zeros(frames)
     deadline = time.perf_counter()

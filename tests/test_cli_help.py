@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from typer.core import TyperArgument, TyperOption
@@ -42,3 +45,15 @@ def test_help_shows_no_bool_and_explains_every_option(path):
             first = " ".join(param.help.split()[:2])
             assert re.search(re.escape(first), text), (param.opts, first)
     assert "Show this message and exit." in text
+
+
+BENCH_DIR = Path(__file__).resolve().parents[1] / "bench"
+BENCH = sorted(p for p in BENCH_DIR.glob("*.py") if p.name != "machine.py")  # machine.py is a helper
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", BENCH, ids=lambda p: p.name)
+def test_every_benchmark_answers_help_without_running(script):
+    argv = [sys.executable, str(script), "--help"]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "usage" in done.stdout.lower(), (done.stdout[-500:], done.stderr[-500:])

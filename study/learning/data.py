@@ -13,6 +13,7 @@ of the demonstrator's FIREs that put the ball in play (see ``players.ServeTiming
 
 from __future__ import annotations
 
+import io
 import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -24,6 +25,10 @@ from study.game.feedback import CreditWindow
 from study.game.match import Trajectory
 from study.game.pong import STATE_DIM, Action, observation
 from study.game.serve import SERVE_LIMIT_FRAMES, ServeTiming
+from study.store.db import open_db
+from study.store.files import write_once
+from study.store.round_rows import demonstrations, feedback, rounds
+from study.store.session_rows import sessions
 
 __all__ = [
     "LabelSamples",
@@ -231,9 +236,6 @@ def feedback_samples(
 
 def save_npz(path: str | Path, demos: Demonstrations, feedback: Feedback | None = None) -> None:
     """Write demonstrations (and feedback) to one ``.npz`` file, ``0600``, never through a link."""
-    import io
-
-    from study.store.files import write_once
 
     fb = feedback or Feedback(np.zeros((0, STATE_DIM), np.float32), np.zeros(0, np.float32))
     buf = io.BytesIO()
@@ -309,9 +311,6 @@ def from_store(
 
     Only rounds of ``conditions`` are used when given; rounds still ``running`` are left out.
     """
-    from study.store.db import open_db
-    from study.store.round_rows import demonstrations, feedback, rounds
-    from study.store.session_rows import sessions
 
     conn = open_db(db, create=False)
     try:

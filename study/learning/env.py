@@ -24,6 +24,7 @@ edit them (``tests/learning/test_env_conformance.py`` runs Gymnasium's and SB3's
 from __future__ import annotations
 
 import copy
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -176,7 +177,6 @@ def make_vec_env(
 
     The envs, their seeds and so what is learned are the same in-process or in any layout of workers.
     """
-    import os
 
     from study.learning.rollout import LeanDummyVecEnv
     from study.learning.vec import WorkerVecEnv

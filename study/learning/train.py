@@ -23,7 +23,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from study.game.match import MatchConfig, play_match
-from study.game.players import PolicyActor
+from study.game.players import PolicyActor, PolicyPlayer
 from study.learning.adversarial import LearnedRewardVecEnv, ReturnNormalizer, bc_step
 from study.learning.config import TrainConfig
 from study.learning.data import (
@@ -411,7 +411,6 @@ def start_from(model: PPO, config: TrainConfig) -> None:
     Its network and frame skip must be this run's; the value head comes along, the optimizer
     starts fresh. The behaviour-cloning warm start is skipped: the weights are the start.
     """
-    from study.game.players import PolicyPlayer
 
     source = PolicyPlayer(config.init)
     arch = list(source.meta.get("config", {}).get("ppo", {}).get("net_arch", []))
