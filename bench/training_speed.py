@@ -60,7 +60,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from study.game.pong import rom_folder
-from study.learning.config import TrainConfig
+from study.learning.config import ROLLOUTS, TrainConfig
 from study.learning.data import from_trajectories, serve_timing
 from study.learning.env import EnvConfig, PongEnv
 from study.learning.rollout import LeanDummyVecEnv, LeanPolicy, LeanPPO
@@ -217,10 +217,16 @@ class _Cycles(BaseCallback):
 
 
 def train_config(
-    method: str, n_envs: int, subproc: bool, workers: int | None = None, local: bool = True
+    method: str,
+    n_envs: int,
+    subproc: bool,
+    workers: int | None = None,
+    local: bool = True,
+    rollout: str = "sync",
 ) -> TrainConfig:
     """The config ``haru train METHOD --simulate s1`` builds (30,000 steps, seed 0), evaluation off;
-    ``workers`` and ``local`` lay out the env processes (``env.make_vec_env``)."""
+    ``workers`` and ``local`` lay out the env processes (``env.make_vec_env``); ``rollout``:
+    ``TrainConfig.rollout``."""
     return TrainConfig.for_method(  # haru train's per-method defaults
         method,
         steps=30_000,
@@ -229,6 +235,7 @@ def train_config(
         subproc=subproc,
         workers=workers,
         local_envs=local,
+        rollout=rollout,
         feedback_strategy=None if method == "ppo" else "s1",
         eval_every=0,
     )
@@ -248,7 +255,8 @@ PARTS = (
     (ENV, "study.learning.rollout:LeanDummyVecEnv", "step_wait"),
     (WORKERS, "study.learning.vec:WorkerVecEnv", "step_wait"),
     ("policy forward in the rollout", "study.learning.rollout:LeanPolicy", "forward"),
-    (WRAPPER, "study.learning.adversarial:LearnedRewardVecEnv", "step_wait"),
+    (WRAPPER, "study.learning.adversarial:LearnedRewardVecEnv", "record_step"),
+    ("waiting for the rollout workers", "study.learning.pipeline:RolloutWorkers", "collected"),
     (
         "rewards per rollout (D's and H's forward, scaling)",
         "study.learning.adversarial:LearnedRewardVecEnv",
@@ -268,7 +276,7 @@ def part_labels(config: TrainConfig) -> dict[str, str]:
     return {
         ENV: "env step in this process (emulator, scripted opponents)",
         WORKERS: "waiting for the env workers' share",
-        WRAPPER: "reward wrapper per step (feedback polls, record)",
+        WRAPPER: "reward wrapper per step (feedback polls, record; replayed if pipelined)",
         "anchor": f"BC anchor, {anchor} steps/rollout (BCConfig.anchor_steps)",
         "disc": f"D's update, {config.disc.steps_per_round} steps/rollout (DiscConfig.steps_per_round)",
         "human": f"H's fit, {config.human.steps_per_fit} steps/rollout (HumanRewardConfig.steps_per_fit)",
@@ -330,11 +338,8 @@ def breakdown(config: TrainConfig, demos, seconds: float) -> list[tuple[str, flo
     (t1, _, s1), (t2, _, s2) = cycles.marks[1], cycles.marks[-1]
     wall, steps = t2 - t1, max(s2 - s1, 1)
     part = {k: cycles.copies[-1][k] - cycles.copies[1][k] for k in spent}
-    stepped = part[WORKERS] or part[ENV]  # what the wrapper's step waits for, inclusive
     if part[WORKERS]:  # the learner's own share steps inside the workers' step_wait
         part[WORKERS] -= part[ENV]
-    if part[WRAPPER]:
-        part[WRAPPER] -= stepped
     names = part_labels(config)
     rows = [(names.get(label, label), 1e3 * t / steps, t / wall) for label, t in part.items() if t > 0]
     rest = wall - sum(part.values())
@@ -439,6 +444,12 @@ def main() -> None:
     parser.add_argument(
         "--methods", default="ppo,gailhf", help="methods to time, comma-separated (default ppo,gailhf)"
     )
+    parser.add_argument(
+        "--rollouts",
+        default="sync,pipelined",
+        help="TrainConfig.rollout values to time each method with, comma-separated "
+        "(default sync,pipelined; also workers)",
+    )
     parser.add_argument("--no-train", action="store_true", help="time the emulator and PongEnv only")
     parser.add_argument(
         "--lean-parts",
@@ -457,28 +468,36 @@ def main() -> None:
     for m in methods:
         if m not in ("ppo", "gail", "gailhf"):
             parser.error(f"--methods: {m!r} is not ppo, gail or gailhf")
+    rollouts = [r.strip() for r in args.rollouts.split(",") if r.strip()]
+    for r in rollouts:
+        if r not in ROLLOUTS:
+            parser.error(f"--rollouts: {r!r} is not one of {', '.join(ROLLOUTS)}")
 
     print(f"machine: {machine()}")
     print(f"commit {commit()}; {load()} at start")
     demos = from_trajectories(record_demonstrations("s1", rounds=4, seed=0)) if methods else None
     subproc, local = args.vec == "subproc", not args.no_local
-    configs = {m: train_config(m, args.n_envs, subproc, args.workers, local) for m in methods}
+    configs = {  # (method, rollout): its config
+        (m, r): train_config(m, args.n_envs, subproc, args.workers, local, r)
+        for m in methods
+        for r in rollouts
+    }
     if args.numpy_rollouts:
-        configs = {m: dataclasses.replace(c, numpy_rollouts=True) for m, c in configs.items()}
+        configs = {k: dataclasses.replace(c, numpy_rollouts=True) for k, c in configs.items()}
     envs = {f"s1/s2, frame skip {k}": EnvConfig(opponents=("s1", "s2"), frame_skip=k) for k in (4, 1)}
-    for m, cfg in configs.items():
+    for (m, _), cfg in configs.items():
         env = cfg.env if m == "ppo" else dataclasses.replace(cfg.env, serve=serve_timing(demos))
         envs.setdefault(f"as {m} trains ({','.join(env.opponents)}, frame skip {env.frame_skip})", env)
 
     raw, alone, env_rates = [], [], {name: [] for name in envs}
-    train_rates: dict[str, list] = {m: [] for m in configs}
+    train_rates: dict[tuple[str, str], list] = {k: [] for k in configs}
     for r in range(args.rounds):  # each round times everything once, so a neighbour's load hits all alike
         raw.append(raw_frames_per_s(args.seconds))
         alone.append(ale_frames_per_s(args.seconds))
         for name, cfg in envs.items():
             env_rates[name].append(env_decisions_per_s(cfg, args.seconds))
         for m, cfg in configs.items():
-            train_rates[m].append(train_steps_per_s(cfg, demos, args.seconds))
+            train_rates[m].append(train_steps_per_s(cfg, demos, args.seconds))  # m: (method, rollout)
         print(f"round {r + 1} of {args.rounds} timed; {load()}", flush=True)
     frames, frames_cpu = np.mean(raw, axis=0)
     print(
@@ -501,13 +520,15 @@ def main() -> None:
             f"per CPU second {ratio_cpu:.2f}x; {rate * cfg.frame_skip / np.mean(alone):.2f}x ALE alone"
         )
 
+    shares = min(args.n_envs, args.workers or os.cpu_count() or 1)
+    layouts = {"workers": f"{shares} rollout workers, lag 0", "pipelined": f"{shares} rollout workers, lag 1"}
     layout = args.vec
     if args.vec == "subproc":
-        shares = min(args.n_envs, args.workers or os.cpu_count() or 1)
         layout = f"{shares} shares{'' if args.no_local else ', 1 local'}"
     layout += ", numpy rollouts" if args.numpy_rollouts else ""
-    for m in configs:
-        rates = train_rates[m]
+    layouts["sync"] = layout
+    for m, ro in configs:
+        rates, layout = train_rates[m, ro], layouts[ro]
         rate = float(np.mean([r for r, _ in rates]))
         per_cpu = [c for _, c in rates if c is not None]
         name = next(k for k in env_rate if k.startswith(f"as {m} "))
@@ -519,13 +540,13 @@ def main() -> None:
         )
         target = TARGETS.get(m, "-")
         print(
-            f"train {m:6s} ({args.n_envs} envs, {layout}){' ' * max(0, 22 - len(layout))}: {rate:8.0f} "
+            f"train {m:6s} ({args.n_envs} envs, {layout}){' ' * max(0, 26 - len(layout))}: {rate:8.0f} "
             f"steps/s = {rate / env_rate[name]:.2f}x PongEnv single-process (target >= {target}){cpu}; "
             f"by round {', '.join(f'{x:.2f}x' for x in rounds)}"
         )
     if args.breakdown:
-        for m, cfg in configs.items():
-            print(f"where a {m} step's time goes ({args.n_envs} envs, {layout}):")
+        for (m, ro), cfg in configs.items():
+            print(f"where a {m} step's time goes ({args.n_envs} envs, {layouts[ro]}):")
             for label, ms, share in breakdown(cfg, demos, args.seconds):
                 print(f"  {label:66s}: {ms:6.3f} ms per step, {100 * share:5.1f}%")
     if args.lean_parts:

@@ -162,6 +162,15 @@ EvalEvery = Annotated[
     ),
 ]
 Progress = Annotated[bool, typer.Option("--progress/--no-progress", help="show a progress bar on stderr")]
+Rollout = Annotated[
+    str,
+    typer.Option(
+        "--rollout",
+        help="sync: the envs step in turn with the learner (SB3's draws, bit for bit); pipelined: "
+        "worker processes collect each rollout while the learner learns from the last (faster, "
+        "one update behind, their own seeded draws); workers: collected in workers, no overlap",
+    ),
+]
 Batch = Annotated[
     bool,
     typer.Option(
@@ -203,6 +212,7 @@ def train_cmd(
     batch_size: BatchSize = None,
     init: Init = None,
     eval_every: EvalEvery = None,
+    rollout: Rollout = "sync",
     progress: Progress = True,
     batch: Batch = False,
     workers: Workers = None,
@@ -239,6 +249,7 @@ def train_cmd(
             preset=preset,
             **({} if human_weight is None else {"human": HumanRewardConfig(weight=human_weight)}),
             eval_every=eval_every,
+            rollout=rollout,
             **fields,
         )
 
@@ -255,12 +266,17 @@ def train_cmd(
         teacher=teacher or "style",
         init=str(init) if init is not None else None,
     )
+    _refuse_no_feedback(method, strategy, fb)
+    _train_and_save(trained, demo, fb, note, out, db, participant, simulate, strategy, init, progress)
+
+
+def _refuse_no_feedback(method: str, strategy: str | None, fb) -> None:
+    """gailhf with no evaluator and no stored labels is refused, never a silent GAIL."""
     if method == "gailhf" and strategy is None and (fb is None or len(fb.values) == 0):
         raise ValueError(
             "gailhf needs feedback: a --demos/--db with feedback, or --feedback s1|s2 or --simulate "
             "(a simulated evaluator; --teacher skill or random needs neither)"
         )
-    _train_and_save(trained, demo, fb, note, out, db, participant, simulate, strategy, init, progress)
 
 
 def _command() -> str:

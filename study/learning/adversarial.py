@@ -194,8 +194,14 @@ class LearnedRewardVecEnv(VecEnvWrapper):
             recent.new_rollout()
 
     def step_wait(self):
-        obs, game_reward, dones, infos = self.venv.step_wait()
-        assert self.last_obs is not None and self.actions is not None
+        return self.record_step(self.actions, *self.venv.step_wait())
+
+    def record_step(self, actions: np.ndarray, obs, game_reward, dones, infos):
+        """One step of the wrapped env, taken with ``actions`` from ``last_obs``: recorded, its
+        presses polled and credited; the step as this wrapper returns it. ``step_wait`` calls it,
+        and a rollout collected in workers replays its steps through it (``pipeline``)."""
+        self.actions = np.asarray(actions)
+        assert self.last_obs is not None
         steps = self.steps
         steps.obs.append(self.last_obs)
         steps.actions.append(self.actions)

@@ -25,6 +25,8 @@ __all__ = [
     "TrainConfig",
     "Preset",
     "PRESETS",
+    "ROLLOUTS",
+    "lag_of",
     "to_dict",
 ]
 
@@ -92,6 +94,19 @@ def defaults_for(method: str) -> MethodDefaults:
     return _DEFAULTS[method]
 
 
+# TrainConfig.rollout: "sync" (the learner steps the envs: ``rollout.LeanPPO``), "workers" (whole
+# rollouts collected in worker processes, lag 0) and "pipelined" (collected while the learner
+# learns, lag 1): ``study.learning.pipeline``
+ROLLOUTS: tuple[str, ...] = ("sync", "workers", "pipelined")
+
+
+def lag_of(rollout: str) -> int | None:
+    """Updates a collecting policy is behind the learner for ``rollout`` (None: synchronous)."""
+    if rollout not in ROLLOUTS:
+        raise ValueError(f"rollout {rollout!r} unknown; use one of {', '.join(ROLLOUTS)}")
+    return {"sync": None, "workers": 0, "pipelined": 1}[rollout]
+
+
 ANCHOR_ON: tuple[str, ...] = ("all", "returns")  # BCConfig.anchor_on (gailhf.Anchor)
 
 
@@ -150,6 +165,8 @@ class TrainConfig:
     subproc: bool = True  # envs in processes (``env.make_vec_env``); what is learned is the same
     workers: int | None = None  # env shares with subproc (None: one per CPU core, at most n_envs)
     local_envs: bool = True  # the first share steps in the learner's process (``vec.WorkerVecEnv``)
+    rollout: str = "sync"  # opt-in "workers" or "pipelined": rollouts collected in worker processes,
+    # beside the learning (``ROLLOUTS``, ``study.learning.pipeline``: other draws, reproducible by seed)
     numpy_rollouts: bool = False  # opt-in: the rollout's policy forward and draws in numpy (faster;
     # learns the same way, not bit for bit: ``rollout.LeanPolicy``)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -231,6 +248,7 @@ class TrainConfig:
         if self.n_envs < 1:
             raise ValueError(f"n_envs={self.n_envs} must be at least 1")
         check_teacher(self.teacher)
+        lag_of(self.rollout)
 
 
 def _preset(name: str | None, method: str) -> Preset | None:

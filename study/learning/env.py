@@ -170,18 +170,25 @@ def make_vec_env(
     subproc: bool = True,
     workers: int | None = None,
     local: bool = True,
+    rollout: str = "sync",
 ):
     """``n_envs`` monitored ``PongEnv`` copies; with ``subproc``, in ``workers`` shares (default:
     one per CPU core, at most ``n_envs``), several envs per share (``vec.WorkerVecEnv``); with
     ``local`` the first share steps in this process, the others in forked processes.
 
     The envs, their seeds and so what is learned are the same in-process or in any layout of workers.
+    With ``rollout`` "workers" or "pipelined" every share is a worker that collects whole
+    rollouts (``pipeline.RolloutWorkers``; ``subproc`` and ``local`` do not apply).
     """
 
     from study.learning.rollout import LeanDummyVecEnv
     from study.learning.vec import WorkerVecEnv
 
     fns: Sequence[Callable[[], gym.Env]] = [_env_fn(config, seed + 7919 * i) for i in range(n_envs)]
+    if rollout != "sync":
+        from study.learning.pipeline import RolloutWorkers
+
+        return RolloutWorkers(fns, workers=min(n_envs, workers or os.cpu_count() or 1), seed=seed)
     if subproc and n_envs > 1:
         return WorkerVecEnv(fns, workers=min(n_envs, workers or os.cpu_count() or 1), local=local)
     return LeanDummyVecEnv(list(fns))

@@ -70,6 +70,8 @@ __all__ = [
     "SB3_VERSION",
     "check_sb3",
     "lean_forward",
+    "numpy_act",
+    "numpy_values",
 ]
 
 SB3_VERSION = "2.9.2"  # the stable-baselines3 whose internals this module follows (module docstring)
@@ -122,6 +124,34 @@ def _draw(probs: torch.Tensor) -> torch.Tensor:
     return torch.argmax(torch.div(probs, q), dim=-1, keepdim=True)
 
 
+def numpy_act(layers: mlp.Layers, obs: np.ndarray, rng: np.random.Generator):
+    """One rollout step of an actor-critic in numpy (``LeanPolicy.numpy_layers``) on a batch of
+    observations: the actions drawn from the softmax by one uniform of ``rng`` per row, the values
+    ``(n, 1)`` and the actions' log-probabilities, as int64, float32 and float32 arrays."""
+    out = mlp.forward(layers, np.asarray(obs).reshape(len(obs), -1)).tolist()  # logits, then the value
+    draws = rng.random(len(out)).tolist()
+    actions, log_probs = [], []
+    for row, u in zip(out, draws, strict=True):
+        logits = row[:-1]
+        top = max(logits)
+        weights = [math.exp(x - top) for x in logits]
+        total, cum, a = sum(weights), 0.0, len(weights) - 1
+        for i, x in enumerate(weights):
+            cum += x
+            if u * total < cum:
+                a = i
+                break
+        actions.append(a)
+        log_probs.append(logits[a] - top - math.log(total))
+    values = np.array([row[-1:] for row in out], np.float32)
+    return np.array(actions, np.int64), values, np.array(log_probs, np.float32)
+
+
+def numpy_values(layers: mlp.Layers, obs: np.ndarray) -> np.ndarray:
+    """The critic's values of a batch of observations, float32 ``(n,)`` (``numpy_act``'s layers)."""
+    return mlp.forward(layers, np.asarray(obs).reshape(len(obs), -1))[:, -1].astype(np.float32)
+
+
 class LeanPolicy(ActorCriticPolicy):
     """SB3's ``MlpPolicy`` (``ActorCriticPolicy``) with a lean forward for discrete actions.
 
@@ -154,6 +184,10 @@ class LeanPolicy(ActorCriticPolicy):
 
     def numpy_rollouts(self, seed: int) -> None:
         """Run the rollout forward in numpy from now on, its draws from a stream seeded by ``seed``."""
+        self._check_numpy()
+        self._rng = np.random.default_rng([int(seed), 0x4E50])
+
+    def _check_numpy(self) -> None:
         pi, vf = list(self.mlp_extractor.policy_net), list(self.mlp_extractor.value_net)
         if (
             not isinstance(self.action_dist, CategoricalDistribution)
@@ -164,7 +198,6 @@ class LeanPolicy(ActorCriticPolicy):
                 "numpy rollouts need discrete actions and SB3's MlpPolicy (Linear/Tanh, the same depth "
                 "for actor and critic); leave TrainConfig.numpy_rollouts off for this policy"
             )
-        self._rng = np.random.default_rng([int(seed), 0x4E50])
 
     def _linear(self, split: bool = False):
         pi = [m for m in self.mlp_extractor.policy_net if type(m) is nn.Linear] + [self.action_net]
@@ -194,28 +227,18 @@ class LeanPolicy(ActorCriticPolicy):
 
     def _numpy_forward(self, obs: torch.Tensor):
         """The rollout forward in numpy (see the class docstring): actions, values, log-probabilities."""
-        h = obs.detach().numpy().reshape(len(obs), -1)
-        out = mlp.forward(self._numpy_layers(), h).tolist()  # per row: the action logits, then the value
-        draws = self._rng.random(len(out)).tolist()
-        actions, log_probs = [], []
-        for row, u in zip(out, draws, strict=True):
-            logits = row[:-1]
-            top = max(logits)
-            weights = [math.exp(x - top) for x in logits]
-            total, cum, a = sum(weights), 0.0, len(weights) - 1
-            for i, x in enumerate(weights):
-                cum += x
-                if u * total < cum:
-                    a = i
-                    break
-            actions.append(a)
-            log_probs.append(logits[a] - top - math.log(total))
-        values = np.array([row[-1:] for row in out], np.float32)
+        actions, values, log_probs = numpy_act(self._numpy_layers(), obs.detach().numpy(), self._rng)
         return (
-            torch.from_numpy(np.array(actions, np.int64)).reshape((-1, *self.action_space.shape)),
+            torch.from_numpy(actions).reshape((-1, *self.action_space.shape)),
             torch.from_numpy(values),
-            torch.from_numpy(np.array(log_probs, np.float32)),
+            torch.from_numpy(log_probs),
         )
+
+    def numpy_layers(self) -> mlp.Layers:
+        """Actor and critic as one numpy MLP (``numpy_act``'s layers), copied: what a worker that
+        collects rollouts with this policy holds (``study.learning.pipeline``)."""
+        self._check_numpy()
+        return [(w.copy(), b.copy()) for w, b in self._numpy_layers()]
 
     def _get_action_dist_from_latent(self, latent_pi: torch.Tensor):
         if isinstance(self.action_dist, CategoricalDistribution):

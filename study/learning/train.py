@@ -25,7 +25,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from study.game.match import MatchConfig, play_match
 from study.game.players import PolicyActor, PolicyPlayer
 from study.learning.adversarial import LearnedRewardVecEnv, ReturnNormalizer, bc_step
-from study.learning.config import TrainConfig
+from study.learning.config import TrainConfig, lag_of
 from study.learning.data import (
     Demonstrations,
     Feedback,
@@ -38,6 +38,7 @@ from study.learning.env import make_vec_env, opponent_factory
 from study.learning.evaluate import EvalConfig
 from study.learning.gailhf import GAILHF, Anchor
 from study.learning.human_reward import HumanReward
+from study.learning.pipeline import PipelinedPPO
 from study.learning.rollout import LeanPolicy, LeanPPO, NumpyActor
 from study.learning.simulated import EvaluatorConfig, SimulatedEvaluator
 
@@ -197,6 +198,7 @@ def train(
         subproc=config.subproc,
         workers=config.workers,
         local=config.local_envs,
+        rollout=config.rollout,
     )
     try:  # the env's worker processes end however training ends
         result = _train_on(venv, config, demo_pairs, feedback, progress, list(callbacks or []))
@@ -274,7 +276,10 @@ def build_trainer(
         reward_env = _reward_env(venv, config, demo_pairs, feedback)
         venv = reward_env
     p = config.ppo
-    model = LeanPPO(  # SB3's PPO with a lean rollout loop, the same numbers (rollout.LeanPPO)
+    lag = lag_of(config.rollout)
+    # SB3's PPO with a lean rollout loop, the same numbers (rollout.LeanPPO), or with its rollouts
+    # collected in worker processes (pipeline.PipelinedPPO, TrainConfig.rollout)
+    model = (LeanPPO if lag is None else PipelinedPPO)(
         LeanPolicy,  # SB3's MlpPolicy with a lean rollout forward: the same numbers (rollout.LeanPolicy)
         venv,
         **p.sb3_kwargs(),
@@ -285,6 +290,8 @@ def build_trainer(
         verbose=0,
     )
     model.rollout_rewards = reward_env
+    if lag is not None:
+        model.lag = lag
     learner = None
     if reward_env is not None:
         bc = config.bc
