@@ -114,6 +114,12 @@ def preliminary_cmd(
         "--gail-from",
         help="take the GAIL runs of this earlier study (the same options but --teacher and --seeds)",
     ),
+    rollout: str = typer.Option(
+        "sync",
+        "--rollout",
+        help="sync, or pipelined: each run's rollouts collected in a worker process while it learns "
+        "(faster; haru train --help)",
+    ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
 ) -> None:
     """The preliminary study with simulated players (S1, S2, P1..P5): GAIL vs GAILHF vs demonstrations.
@@ -128,13 +134,18 @@ def preliminary_cmd(
     chosen = tuple(p.strip() for p in players.split(",")) if players else None
     given = {"steps": steps, "seeds": seeds, "test_rounds": rounds, "players": chosen, "teacher": teacher}
     given["measures"] = tuple(measure) if measure else None
-    given["preset"] = preset
+    given["preset"], given["rollout"] = preset, rollout
     overrides = {k: v for k, v in given.items() if v is not None}
     config = ExperimentConfig(**{**base.as_kwargs(), **overrides})
     engine = Engine(workers=workers, address=address, retries=retries)
     summary = run_preliminary(
         config, out, engine=engine, resume=resume, gail_from=gail_from, progress=progress, log=typer.echo
     )
+    _echo_summary(summary, out)
+
+
+def _echo_summary(summary: dict, out: Path) -> None:
+    """The study's test and measures in a few lines; exit 1 where runs failed."""
     test = summary["gailhf_vs_gail"]
     mean_diff = "-" if test["mean_diff"] is None else f"{test['mean_diff']:+.2f}"
     typer.echo(

@@ -107,6 +107,8 @@ def train_config(
         seed=seed,
         n_envs=config.n_envs,
         subproc=config.subproc and not one_core,
+        workers=1 if one_core else None,  # a one-core task: its rollouts in one worker process
+        rollout=config.rollout,
         preset=config.preset,
         feedback_strategy=player.strategy if method == "gailhf" else None,
         teacher=config.teacher,

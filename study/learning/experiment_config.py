@@ -70,10 +70,11 @@ class ExperimentConfig:
     teacher: str = "style"  # the simulated evaluator's rule (teachers)
     measures: tuple[str, ...] = ()  # behaviour measures, package.module:function (measures.Measure)
     preset: str | None = None  # gail/gailhf settings that go together (config.PRESETS); None: the defaults
+    rollout: str = "sync"  # TrainConfig.rollout of every run ("pipelined": collected while it learns)
 
     def __post_init__(self) -> None:
         teacher_class(self.teacher)  # a plug-in is imported and checked before any run
-        TrainConfig.for_method("gailhf", preset=self.preset)  # an unknown preset is refused here
+        TrainConfig.for_method("gailhf", preset=self.preset, rollout=self.rollout)  # refuses unknown ones
         resolve_players(self.players)
         for spec in self.measures:
             load_measure(spec)

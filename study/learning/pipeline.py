@@ -231,6 +231,7 @@ class RolloutWorkers(VecEnv):
             status, value = remote.recv()
         except (EOFError, OSError, ConnectionError):
             self.in_flight, self._broken = False, True
+            proc.join(timeout=2)  # its pipe closed as it died: reap it for the exit code
             raise RuntimeError(
                 f"env worker {proc.pid} ended (exit code {proc.exitcode}) in the middle of a rollout; "
                 "its envs are lost: start training again"
