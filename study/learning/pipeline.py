@@ -40,6 +40,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper
+from threadpoolctl import threadpool_limits
 
 from study.game import mlp
 from study.learning.rollout import LeanDummyVecEnv, LeanPPO, check_sb3, numpy_act, numpy_values
@@ -147,6 +148,7 @@ def _work(remote, parent_remote, fns: CloudpickleWrapper, seed: int) -> None:
     """A worker: its envs as one ``LeanDummyVecEnv``, whole rollouts on request (``RolloutWorkers``)."""
     parent_remote.close()
     torch.set_num_threads(1)
+    threadpool_limits(1)  # numpy's BLAS too: a second thread per worker only contends for the cores
     venv = LeanDummyVecEnv(fns.var)
     rng = np.random.default_rng([int(seed), 0x5049])
     obs: np.ndarray | None = None
