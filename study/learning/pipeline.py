@@ -151,42 +151,49 @@ def _work(remote, parent_remote, fns: CloudpickleWrapper, seed: int) -> None:
     threadpool_limits(1)  # numpy's BLAS too: a second thread per worker only contends for the cores
     venv = LeanDummyVecEnv(fns.var)
     rng = np.random.default_rng([int(seed), 0x5049])
-    obs: np.ndarray | None = None
-    starts = np.ones(venv.num_envs, np.float32)
     try:
-        while True:
-            try:
-                cmd, data = remote.recv()
-            except (EOFError, KeyboardInterrupt):
-                break
-            try:
-                if cmd == "collect":
-                    actor, n_steps = data
-                    if obs is None:
-                        raise RuntimeError("a rollout was asked for before the envs were reset")
-                    rollout = _collect(venv, actor, rng, obs, starts, n_steps)
-                    obs, starts = rollout.next_obs[-1], rollout.dones[-1].astype(np.float32)
-                    remote.send(("ok", rollout))
-                elif cmd == "reset":
-                    seeds, options = data
-                    venv._seeds, venv._options = list(seeds), list(options)
-                    obs = venv.reset()
-                    starts = np.ones(venv.num_envs, np.float32)
-                    remote.send(("ok", (obs, venv.reset_infos)))
-                elif cmd == "step":
-                    obs, rewards, dones, infos = venv.step(data)
-                    starts = dones.astype(np.float32)
-                    remote.send(("ok", (obs, rewards, dones, infos, venv.reset_infos)))
-                elif cmd == "call":
-                    name, args, kwargs = data
-                    remote.send(("ok", getattr(venv, name)(*args, **kwargs)))
-                elif cmd == "close":
-                    break
-            except Exception as e:  # noqa: BLE001 - the learner raises it, with the worker's traceback
-                remote.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc()}"))
+        _serve(remote, venv, rng)
+    except KeyboardInterrupt:  # Ctrl-C reaches the workers too: the learner reports it, once
+        pass
     finally:
         venv.close()
         remote.close()
+
+
+def _serve(remote, venv: LeanDummyVecEnv, rng: np.random.Generator) -> None:
+    """The worker's loop: one command at a time until ``close`` or the learner is gone."""
+    obs: np.ndarray | None = None
+    starts = np.ones(venv.num_envs, np.float32)
+    while True:
+        try:
+            cmd, data = remote.recv()
+        except (EOFError, KeyboardInterrupt):
+            break
+        try:
+            if cmd == "collect":
+                actor, n_steps = data
+                if obs is None:
+                    raise RuntimeError("a rollout was asked for before the envs were reset")
+                rollout = _collect(venv, actor, rng, obs, starts, n_steps)
+                obs, starts = rollout.next_obs[-1], rollout.dones[-1].astype(np.float32)
+                remote.send(("ok", rollout))
+            elif cmd == "reset":
+                seeds, options = data
+                venv._seeds, venv._options = list(seeds), list(options)
+                obs = venv.reset()
+                starts = np.ones(venv.num_envs, np.float32)
+                remote.send(("ok", (obs, venv.reset_infos)))
+            elif cmd == "step":
+                obs, rewards, dones, infos = venv.step(data)
+                starts = dones.astype(np.float32)
+                remote.send(("ok", (obs, rewards, dones, infos, venv.reset_infos)))
+            elif cmd == "call":
+                name, args, kwargs = data
+                remote.send(("ok", getattr(venv, name)(*args, **kwargs)))
+            elif cmd == "close":
+                break
+        except Exception as e:  # noqa: BLE001 - the learner raises it, with the worker's traceback
+            remote.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc()}"))
 
 
 class RolloutWorkers(VecEnv):
