@@ -36,7 +36,9 @@ of the fast rollout path (``study.learning.rollout``) is timed against SB3's own
 which says what each part saves.
 
 Usage: ``python bench/training_speed.py [--seconds 10] [--rounds 2] [--n-envs 2] [--workers N]
-[--no-local] [--numpy-rollouts] [--methods ppo,gailhf] [--breakdown] [--lean-parts]``
+[--no-local] [--numpy-rollouts] [--methods ppo,gailhf] [--rollouts sync,pipelined] [--n-steps N]
+[--breakdown] [--lean-parts]``. ``--rollouts`` times each method with each ``TrainConfig.rollout``
+in the same rounds (``pipelined``: rollouts collected in workers while the learner learns).
 (``--seconds 3 --rounds 1`` is the short run; beside the timed parts it records the
 demonstrations and runs each train's BC warm start, a few minutes on a busy 2-core machine).
 """
@@ -450,6 +452,14 @@ def main() -> None:
         help="TrainConfig.rollout values to time each method with, comma-separated "
         "(default sync,pipelined; also workers)",
     )
+    parser.add_argument(
+        "--n-steps",
+        type=int,
+        default=None,
+        help="PPO's rollout length per env (default: the method's, 256); the anchor's, D's and H's "
+        "mini-batch steps stay per rollout, so a longer one spends fewer on each env step (this "
+        "changes what is learned: a diagnostic of their cost, not a setting the study uses)",
+    )
     parser.add_argument("--no-train", action="store_true", help="time the emulator and PongEnv only")
     parser.add_argument(
         "--lean-parts",
@@ -484,6 +494,11 @@ def main() -> None:
     }
     if args.numpy_rollouts:
         configs = {k: dataclasses.replace(c, numpy_rollouts=True) for k, c in configs.items()}
+    if args.n_steps is not None:
+        configs = {
+            k: dataclasses.replace(c, ppo=dataclasses.replace(c.ppo, n_steps=args.n_steps))
+            for k, c in configs.items()
+        }
     envs = {f"s1/s2, frame skip {k}": EnvConfig(opponents=("s1", "s2"), frame_skip=k) for k in (4, 1)}
     for (m, _), cfg in configs.items():
         env = cfg.env if m == "ppo" else dataclasses.replace(cfg.env, serve=serve_timing(demos))
@@ -521,11 +536,16 @@ def main() -> None:
         )
 
     shares = min(args.n_envs, args.workers or os.cpu_count() or 1)
-    layouts = {"workers": f"{shares} rollout workers, lag 0", "pipelined": f"{shares} rollout workers, lag 1"}
+    longer = f", rollouts of {args.n_steps}" if args.n_steps else ""
+    layouts = {
+        "workers": f"{shares} rollout workers, lag 0{longer}",
+        "pipelined": f"{shares} rollout workers, lag 1{longer}",
+    }
     layout = args.vec
     if args.vec == "subproc":
         layout = f"{shares} shares{'' if args.no_local else ', 1 local'}"
     layout += ", numpy rollouts" if args.numpy_rollouts else ""
+    layout += f", rollouts of {args.n_steps}" if args.n_steps else ""
     layouts["sync"] = layout
     for m, ro in configs:
         rates, layout = train_rates[m, ro], layouts[ro]
