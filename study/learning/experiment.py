@@ -169,6 +169,18 @@ def run_one(config: ExperimentConfig, name: str, method: str, seed: int, one_cor
     }
 
 
+# Budget fields added after run records were first written: a record without one ran its default
+ADDED_FIELDS: tuple[str, ...] = ("rollout",)
+
+
+def recorded_budget(run: dict) -> dict:
+    """A run record's budget, ``ADDED_FIELDS`` it lacks at their defaults (a record written before
+    ``rollout`` existed ran the synchronous rollout)."""
+    given = dict(run.get("config") or {})
+    fields = ExperimentConfig.__dataclass_fields__
+    return {**{k: fields[k].default for k in ADDED_FIELDS if k not in given}, **given}
+
+
 def _kept_runs(config: ExperimentConfig, out: Path) -> dict[str, dict]:
     """The finished runs of this same budget already in ``out/runs`` (what ``resume`` keeps)."""
     wanted = json.loads(json.dumps(config.as_kwargs()))
@@ -179,7 +191,7 @@ def _kept_runs(config: ExperimentConfig, out: Path) -> dict[str, dict]:
         if not record.exists() or not (out / "models" / f"{key}.zip").exists():
             continue
         run = json.loads(record.read_text())
-        if run.get("config") != wanted:
+        if recorded_budget(run) != wanted:
             raise ValueError(
                 f"--resume: {record} was run with another budget ({run.get('config')}); "
                 "give the same options or a new --out"
@@ -205,7 +217,7 @@ def _reuse_gail(config: ExperimentConfig, out: Path, source: Path, have: dict) -
             continue
         run = json.loads(record.read_text())
         free = ("teacher", "seeds")
-        theirs = {k: v for k, v in (run.get("config") or {}).items() if k not in free}
+        theirs = {k: v for k, v in recorded_budget(run).items() if k not in free}
         if theirs != {k: v for k, v in wanted.items() if k not in free}:
             raise ValueError(
                 f"--gail-from: {record} was run with another budget ({run.get('config')}); "
