@@ -9,3 +9,7 @@ haru experiment preliminary --out $OUT/skill --seeds 3 --teacher skill $COMMON
 for t in style mixed random; do
   haru experiment preliminary --out $OUT/$t --seeds 1 --teacher $t --gail-from $OUT/skill $COMMON
 done
+# What each teacher adds beyond the random null teacher: GAILHF against GAILHF, paired over players (seed 0)
+for t in skill style mixed; do
+  haru experiment vs-null $OUT/$t --null $OUT/random --out $OUT/vs_null_$t.json
+done

@@ -1,4 +1,5 @@
-"""`haru train` (its own room, ``study.cli.train``), `haru evaluate`, `haru experiment preliminary`."""
+"""`haru train` (its own room, ``study.cli.train``), `haru evaluate`, `haru experiment preliminary`
+and `haru experiment vs-null`."""
 
 from __future__ import annotations
 
@@ -142,6 +143,30 @@ def preliminary_cmd(
         config, out, engine=engine, resume=resume, gail_from=gail_from, progress=progress, log=typer.echo
     )
     _echo_summary(summary, out)
+
+
+@experiment_app.command("vs-null", cls=HaruCommand)
+def vs_null_cmd(
+    study: Path = typer.Argument(..., help="the --out folder of a preliminary study with a teacher"),
+    null: Path = typer.Option(
+        ..., "--null", help="the --out folder of the same study taught by the random teacher"
+    ),
+    out: Path | None = typer.Option(None, "--out", help="also write the test to this .json file"),
+) -> None:
+    """GAILHF with the study's teacher against GAILHF with the random null teacher, paired over
+    players on the seeds both ran (SIMULATED): what the teacher's verdicts add beyond feedback
+    of the same rate and size. The null study may take the GAIL runs (--gail-from)."""
+    from study.learning.experiment_outputs import teacher_vs_null
+
+    test = teacher_vs_null(study, null)
+    if out is not None:
+        out.write_text(json.dumps(test, indent=2) + "\n")
+    diff = "-" if test["mean_diff"] is None else f"{test['mean_diff']:+.2f}"
+    t, p = ("-" if v is None else f"{v:.3f}" for v in (test["t"], test["p"]))
+    typer.echo(
+        f"(SIMULATED) GAILHF taught by {test['teacher']} - GAILHF taught by random = {diff} over "
+        f"{test['n_players']} players on seeds {test['seeds']}, t = {t}, p = {p}"
+    )
 
 
 def _echo_summary(summary: dict, out: Path) -> None:

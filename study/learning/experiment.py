@@ -57,6 +57,7 @@ from study.learning.experiment_config import (
     ExperimentConfig,
     SimPlayer,
     plan,
+    recorded_budget,
     resolve_players,
     run_key,
     study_frame_skip,
@@ -167,18 +168,6 @@ def run_one(config: ExperimentConfig, name: str, method: str, seed: int, one_cor
         "model": model,
         "sidecar": sidecar,
     }
-
-
-# Budget fields added after run records were first written: a record without one ran its default
-ADDED_FIELDS: tuple[str, ...] = ("rollout",)
-
-
-def recorded_budget(run: dict) -> dict:
-    """A run record's budget, ``ADDED_FIELDS`` it lacks at their defaults (a record written before
-    ``rollout`` existed ran the synchronous rollout)."""
-    given = dict(run.get("config") or {})
-    fields = ExperimentConfig.__dataclass_fields__
-    return {**{k: fields[k].default for k in ADDED_FIELDS if k not in given}, **given}
 
 
 def _kept_runs(config: ExperimentConfig, out: Path) -> dict[str, dict]:

@@ -12,6 +12,8 @@ from study.learning.teachers import teacher_class
 from study.tables import TRAINED
 
 __all__ = [
+    "ADDED_FIELDS",
+    "recorded_budget",
     "SimPlayer",
     "ExperimentConfig",
     "resolve_players",
@@ -150,3 +152,15 @@ def plan(config: ExperimentConfig) -> list[tuple[str, str, int]]:
 
 def plan_of(config: ExperimentConfig, name: str) -> list[tuple[str, str, int]]:
     return [p for p in plan(config) if p[0] == name]
+
+
+# Budget fields added after run records were first written: a record without one ran its default
+ADDED_FIELDS: tuple[str, ...] = ("rollout",)
+
+
+def recorded_budget(run: dict) -> dict:
+    """A run record's budget, ``ADDED_FIELDS`` it lacks at their defaults (a record written before
+    ``rollout`` existed ran the synchronous rollout)."""
+    given = dict(run.get("config") or {})
+    fields = ExperimentConfig.__dataclass_fields__
+    return {**{k: fields[k].default for k in ADDED_FIELDS if k not in given}, **given}

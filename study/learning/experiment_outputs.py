@@ -4,6 +4,7 @@ What ``summary.json`` holds is said in ``study.learning.experiment``."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ from study.learning.experiment_config import (
     METHODS,
     ExperimentConfig,
     plan_of,
+    recorded_budget,
     resolve_players,
     run_key,
     study_frame_skip,
@@ -20,7 +22,7 @@ from study.learning.measures import measure_name
 from study.tables import write_curves, write_scores
 from study.ttest import t_test
 
-__all__ = ["paired_test", "write_tables", "summarise", "brief"]
+__all__ = ["paired_test", "write_tables", "summarise", "brief", "teacher_vs_null"]
 
 
 def paired_test(gailhf: list[float], gail: list[float]) -> dict:
@@ -159,4 +161,56 @@ def brief(diagnostics: dict) -> dict:
         "weighted_human_reward_sd_normalized": rewards.get("weighted_human_reward_sd_normalized"),
         "weighted_human_sd_to_disc_sd": rewards.get("weighted_human_sd_to_disc_sd"),
         "explained_variance_last_quarter": critic.get("explained_variance_last_quarter"),
+    }
+
+
+def _study(folder: Path, flag: str) -> dict:
+    """A finished study's summary, or one line saying what is missing."""
+    path = Path(folder) / "summary.json"
+    if not path.is_file():
+        raise ValueError(f"{flag}: no {path}; give the --out folder of a 'haru experiment preliminary' run")
+    return json.loads(path.read_text())
+
+
+def _gailhf_means(folder: Path, players: list[str], seeds: list[int]) -> dict[str, float]:
+    """Each player's GAILHF mean score over ``seeds`` from the run records (a seed with no complete
+    test round is left out; a player with none is absent)."""
+    means = {}
+    for name in players:
+        scores = []
+        for seed in seeds:
+            record = Path(folder) / "runs" / f"{run_key(name, 'gailhf', seed)}.json"
+            score = json.loads(record.read_text())["mean_score"] if record.is_file() else None
+            if score is not None and score == score:
+                scores.append(float(score))
+        if scores:
+            means[name] = float(np.mean(scores))
+    return means
+
+
+def teacher_vs_null(study: Path, null: Path) -> dict:
+    """GAILHF taught by ``study``'s teacher against GAILHF taught by the ``random`` null teacher
+    (``null``, a study of the same budget but the teacher and the seeds), paired over players on
+    the seeds both ran: what the teacher's verdicts add beyond feedback of the same rate and size.
+    Refused in one line: a ``null`` of another teacher, or of another budget."""
+    mine, theirs = _study(study, "the study"), _study(null, "--null")
+    if theirs.get("teacher") != "random":
+        raise ValueError(
+            f"--null: {null} was taught by {theirs.get('teacher')!r}; give a study of the random teacher"
+        )
+    free = ("teacher", "seeds")
+    a, b = recorded_budget(mine), recorded_budget(theirs)
+    if {k: v for k, v in a.items() if k not in free} != {k: v for k, v in b.items() if k not in free}:
+        raise ValueError(f"--null: {null} was run with another budget; give a study of the same options")
+    seeds = list(range(min(a["seeds"], b["seeds"])))
+    players = list(a["players"])
+    x, y = _gailhf_means(study, players, seeds), _gailhf_means(null, players, seeds)
+    both = [name for name in players if name in x and name in y]
+    out = paired_test([x[n] for n in both], [y[n] for n in both])
+    return {
+        "teacher": mine.get("teacher"),
+        "null": str(null),
+        "seeds": seeds,
+        "players": {n: {"teacher": x[n], "null": y[n]} for n in both},
+        **out,
     }
