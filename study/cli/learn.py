@@ -119,7 +119,7 @@ def preliminary_cmd(
         "sync",
         "--rollout",
         help="sync, or pipelined: each run's rollouts collected in a worker process while it learns "
-        "(faster; haru train --help)",
+        "(faster for one run, little gain where --workers already fills the cores; haru train --help)",
     ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="show a progress bar on stderr"),
 ) -> None:
