@@ -422,27 +422,9 @@ class PipelinedPPO(LeanPPO):
                 new_obs, rewards, dones, infos = wrapper.record_step(actions, new_obs, rewards, dones, infos)
             self.num_timesteps += n_envs
             values, log_probs = torch.as_tensor(got.values[t][:, None]), torch.as_tensor(got.log_probs[t])
-            callback.update_locals(
-                {
-                    "self": self,
-                    "env": env,
-                    "callback": callback,
-                    "rollout_buffer": buf,
-                    "n_rollout_steps": got.steps,
-                    "n_steps": t,
-                    "actions": actions,
-                    "clipped_actions": actions,
-                    "values": values,
-                    "log_probs": log_probs,
-                    "new_obs": new_obs,
-                    "rewards": rewards,
-                    "dones": dones,
-                    "infos": infos,
-                }
-            )
-            if not callback.on_step():
+            step = (actions, values, log_probs, new_obs, rewards, dones, infos)
+            if not self._on_step(env, callback, buf, got.steps, t, *step):
                 return False
-            self._update_info_buffer(infos, dones)
             if later is None:
                 cut = ~np.isnan(got.bootstrap[t])
                 rewards = np.where(cut, rewards + self.gamma * np.nan_to_num(got.bootstrap[t]), rewards)

@@ -369,6 +369,46 @@ class LeanPPO(PPO):
         buf.pos = pos + 1
         buf.full = buf.pos == buf.buffer_size
 
+    def _on_step(
+        self,
+        env,
+        callback,
+        buf,
+        n_rollout_steps,
+        n_steps,
+        actions,
+        values,
+        log_probs,
+        new_obs,
+        rewards,
+        dones,
+        infos,
+    ) -> bool:
+        """One step's callbacks with the locals SB3's loop gives them, then the episode-info buffer;
+        False when a callback stops training."""
+        callback.update_locals(
+            {
+                "self": self,
+                "env": env,
+                "callback": callback,
+                "rollout_buffer": buf,
+                "n_rollout_steps": n_rollout_steps,
+                "n_steps": n_steps,
+                "actions": actions,
+                "clipped_actions": actions,
+                "values": values,
+                "log_probs": log_probs,
+                "new_obs": new_obs,
+                "rewards": rewards,
+                "dones": dones,
+                "infos": infos,
+            }
+        )
+        if not callback.on_step():
+            return False
+        self._update_info_buffer(infos, dones)
+        return True
+
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
         if (
             self.use_sde
@@ -398,27 +438,9 @@ class LeanPPO(PPO):
             actions = actions.numpy()
             new_obs, rewards, dones, infos = env.step(actions)
             self.num_timesteps += n_envs
-            callback.update_locals(
-                {
-                    "self": self,
-                    "env": env,
-                    "callback": callback,
-                    "rollout_buffer": buf,
-                    "n_rollout_steps": n_rollout_steps,
-                    "n_steps": n_steps,
-                    "actions": actions,
-                    "clipped_actions": actions,
-                    "values": values,
-                    "log_probs": log_probs,
-                    "new_obs": new_obs,
-                    "rewards": rewards,
-                    "dones": dones,
-                    "infos": infos,
-                }
-            )
-            if not callback.on_step():
+            step = (actions, values, log_probs, new_obs, rewards, dones, infos)
+            if not self._on_step(env, callback, buf, n_rollout_steps, n_steps, *step):
                 return False
-            self._update_info_buffer(infos, dones)
             n_steps += 1
             for idx in np.flatnonzero(dones):  # a time limit: bootstrap with the value, as SB3 does
                 info = infos[idx]
