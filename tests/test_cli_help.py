@@ -48,7 +48,8 @@ def test_help_shows_no_bool_and_explains_every_option(path):
 
 
 BENCH_DIR = Path(__file__).resolve().parents[1] / "bench"
-BENCH = sorted(p for p in BENCH_DIR.glob("*.py") if p.name != "machine.py")  # machine.py is a helper
+HELPERS = {"machine.py", "speed_parts.py"}  # imported by the benchmarks, not run
+BENCH = sorted(p for p in BENCH_DIR.glob("*.py") if p.name not in HELPERS)
 
 
 @pytest.mark.slow
