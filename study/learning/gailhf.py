@@ -42,7 +42,8 @@ class Anchor:
 
     ``steps`` mini-batch steps of its own Adam (``lr``) at the start, fading linearly to 0 at
     ``until`` (a fraction of ``total`` steps; ``inf``: never). ``on="returns"`` holds only the
-    pairs with the ball coming towards Haru (``pong.ball_coming``); ``"all"`` holds every pair."""
+    pairs with the ball coming towards Haru (``pong.ball_coming``), ``"between"`` the others (the
+    play between returns, serves included); ``"all"`` holds every pair."""
 
     def __init__(
         self,
@@ -80,7 +81,8 @@ class Anchor:
         """Anchor to these demonstrated pairs (of them, those ``on`` holds) from now on (live
         teaching: new rounds came in)."""
         obs = np.asarray(obs, np.float32)
-        self.held = ball_coming(obs) if self.on == "returns" else np.ones(len(obs), bool)
+        coming = ball_coming(obs)
+        self.held = {"returns": coming, "between": ~coming}.get(self.on, np.ones(len(obs), bool))
         if not self.held.any():
             raise ValueError(f"the anchor on {self.on!r} holds none of the {len(obs)} demonstrated pairs")
         self.obs = torch.as_tensor(obs[self.held])

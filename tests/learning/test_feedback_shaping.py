@@ -189,7 +189,7 @@ def test_the_opt_in_anchor_release_lets_go_where_h_has_an_opinion():
     np.testing.assert_allclose(anchor._weights().numpy(), [0, 0, 0, 0, 1, 1, 1, 1])
 
 
-def test_the_opt_in_anchor_on_returns_holds_only_the_pairs_with_the_ball_coming():
+def test_the_opt_in_anchor_on_returns_or_between_holds_the_pairs_with_the_ball_coming_or_not():
     from study.game.pong import observation
     from study.learning.config import BCConfig
     from study.learning.gailhf import Anchor
@@ -205,6 +205,12 @@ def test_the_opt_in_anchor_on_returns_holds_only_the_pairs_with_the_ball_coming(
     )
     np.testing.assert_array_equal(held.obs.numpy(), obs[0::3])
     np.testing.assert_array_equal(held.actions.numpy(), actions[0::3])
+    between = Anchor(
+        (obs, actions), steps=1, lr=1e-3, until=float("inf"), total=0, batch_size=4, seed=0, on="between"
+    )
+    others = np.arange(len(obs)) % 3 != 0
+    np.testing.assert_array_equal(between.obs.numpy(), obs[others])
+    np.testing.assert_array_equal(between.actions.numpy(), actions[others])
     every = Anchor((obs, actions), steps=1, lr=1e-3, until=float("inf"), total=0, batch_size=4, seed=0)
     assert len(every.obs) == len(obs)
     with pytest.raises(ValueError, match="holds none"):
