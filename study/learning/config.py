@@ -125,7 +125,8 @@ class BCConfig:
     # is 1 - |H(s')| / 0.1, so the anchor lets go where the teacher has spoken (gailhf.Anchor)
     anchor_on: str = "all"  # which demonstrated pairs the anchor holds: "all", or opt-in "returns" (the
     # ball coming towards Haru: the skill of returning it, leaving the play between returns to D and H)
-    # or "between" (the other pairs: the style between returns, leaving the returns to D and H)
+    # or "between" (the other pairs, leaving the returns to D and H: both lost the skill in
+    # results/teacher_outcomes_50k_between)
 
     def __post_init__(self) -> None:
         if self.anchor_on not in ANCHOR_ON:
@@ -150,13 +151,6 @@ PRESETS: dict[str, Preset] = {
     "teachable": Preset(
         ppo={"learning_rate": 1e-3, "ent_coef": 0.01},
         bc={"anchor_on": "returns", "anchor_until": None},
-        human={"weight": 10.0},
-    ),
-    # A trial: the same, but the anchor holds the play between returns and leaves the returns to D
-    # and H, for a teacher judging outcomes (results/teacher_outcomes_50k_between/README.md)
-    "outcomes": Preset(
-        ppo={"learning_rate": 1e-3, "ent_coef": 0.01},
-        bc={"anchor_on": "between", "anchor_until": None},
         human={"weight": 10.0},
     ),
 }
