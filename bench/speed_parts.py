@@ -17,6 +17,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from study.game.pong import OBS_DIM
 from study.learning.config import TrainConfig
 from study.learning.env import EnvConfig, PongEnv
 from study.learning.rollout import LeanDummyVecEnv, LeanPolicy, LeanPPO
@@ -194,7 +195,7 @@ def lean_parts(seconds: float) -> list[tuple[str, float, float]]:
         rows.append((f"env step, 2 envs at frame skip {skip} (DummyVecEnv / LeanDummyVecEnv)", *times))
 
     class Idle(gym.Env):
-        observation_space = gym.spaces.Box(-1.0, 1.0, (12,), np.float32)
+        observation_space = gym.spaces.Box(-1.0, 1.0, (OBS_DIM,), np.float32)
         action_space = gym.spaces.Discrete(4)
 
         def reset(self, *, seed=None, options=None):
@@ -203,7 +204,7 @@ def lean_parts(seconds: float) -> list[tuple[str, float, float]]:
         def step(self, action):
             return np.zeros(12, np.float32), 0.0, False, False, {}
 
-    obs = torch.as_tensor(np.random.default_rng(0).uniform(-4, 4, (2, 12)), dtype=torch.float32)
+    obs = torch.as_tensor(np.random.default_rng(0).uniform(-4, 4, (2, OBS_DIM)), dtype=torch.float32)
     models = [
         PPO(p, DummyVecEnv([Idle]), n_steps=64, device="cpu", seed=0)
         for p in ("MlpPolicy", LeanPolicy, LeanPolicy)

@@ -141,6 +141,15 @@ FrameSkip = Annotated[
     ),
 ]
 Points = Annotated[int, typer.Option("--points", help="points that end a training episode")]
+ObserveOpponent = Annotated[
+    bool,
+    typer.Option(
+        "--observe-opponent",
+        help="opt-in: the observation's 13th feature, the opponent paddle's offset, so a strategy that "
+        "watches the opponent can be imitated (a clone then meets opponents its demonstrations never "
+        "showed: models/README.md)",
+    ),
+]
 NEpochs = Annotated[
     int | None,
     typer.Option("--n-epochs", min=1, help="PPO's passes over each rollout (default: PPOConfig's)"),
@@ -208,6 +217,7 @@ def train_cmd(
     n_envs: NEnvs = 2,
     frame_skip: FrameSkip = None,
     points: Points = 5,
+    observe_opponent: ObserveOpponent = False,
     n_epochs: NEpochs = None,
     batch_size: BatchSize = None,
     init: Init = None,
@@ -241,6 +251,7 @@ def train_cmd(
                 "opponents": tuple(opponent) if opponent else None,
                 "frame_skip": frame_skip,
                 "points": points,
+                "observe_opponent": observe_opponent or None,
             },
             ppo={"n_epochs": n_epochs, "batch_size": batch_size},
             steps=steps,

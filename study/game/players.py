@@ -25,7 +25,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from study.game.model_file import ModelFileError, sidecar_path, verified_sidecar
-from study.game.pong import COAST_FRAMES, HOME_Y, PADDLE_HEIGHT, Action, intercept_one, observation
+from study.game.pong import COAST_FRAMES, HOME_Y, OBS_DIM, PADDLE_HEIGHT, Action, intercept_one, observation
 from study.game.serve import SERVE_LIMIT_FRAMES, ServeTiming, Serving
 
 __all__ = [
@@ -250,6 +250,7 @@ class PolicyActor:
         self.serving = Serving(serve or ServeTiming(), seed)
         self.count, self.action = 0, int(Action.NOOP)
         self.prev = self.prev2 = None
+        self.opponent: bool | None = None  # whether the model observes the opponent (known at its first act)
 
     @property
     def model(self):
@@ -269,7 +270,9 @@ class PolicyActor:
 
     def act(self, state: np.ndarray) -> int:
         if self.count % self.frame_skip == 0:
-            obs = observation(state, self.prev, self.prev2)
+            if self.opponent is None:
+                self.opponent = observes_opponent(self.model)
+            obs = observation(state, self.prev, self.prev2, opponent=self.opponent)
             action, _ = self.model.predict(obs, deterministic=self.deterministic)
             self.action = int(action)
         self.count += 1
@@ -279,6 +282,12 @@ class PolicyActor:
         if self.action == Action.FIRE:  # only the serve clock serves
             return int(Action.NOOP)
         return self.action
+
+
+def observes_opponent(model) -> bool:
+    """Whether a policy's observation holds the opt-in opponent's offset (13 features, not 12)."""
+    space = getattr(model, "observation_space", None)
+    return space is not None and space.shape[0] > OBS_DIM
 
 
 _LOADING = threading.Lock()  # one model load (and its first imports) at a time
@@ -316,6 +325,7 @@ class PolicyPlayer(PolicyActor):
         self._error: BaseException | None = None
         self.count, self.action = 0, int(Action.NOOP)
         self.prev = self.prev2 = None
+        self.opponent = None  # PolicyActor's: known at the first act
         # ``background=True`` loads in a thread (torch takes seconds to import). Off by default:
         # two threads importing torch, gymnasium or stable-baselines3 at once can fail with
         # "partially initialized module" (seen in 'haru evaluate' on a loaded machine), so loads

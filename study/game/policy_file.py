@@ -27,7 +27,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from study.game.mlp import Layers, actor_decision, actor_layers
 from study.game.model_file import FIX, PolicyFileError, net_arch
-from study.game.pong import ACTION_SPACE, OBS_DIM, OBSERVATION_SPACE
+from study.game.pong import ACTION_SPACE, OBS_DIM, obs_dim, observation_space
 
 __all__ = ["load_policy", "LoadedPolicy", "WEIGHTS_MEMBER"]
 
@@ -78,13 +78,20 @@ def load_policy(path: str | Path, meta: dict[str, Any]) -> ActorCriticPolicy:
             path, f"its {WEIGHTS_MEMBER} is not plain weights, refused unrun ({_one_line(exc)}); {FIX}"
         ) from None
     first = state.get("mlp_extractor.policy_net.0.weight") if isinstance(state, dict) else None
-    if isinstance(first, torch.Tensor) and first.ndim == 2 and first.shape[1] != OBS_DIM:
+    width = first.shape[1] if isinstance(first, torch.Tensor) and first.ndim == 2 else OBS_DIM
+    if width not in (obs_dim(False), obs_dim(True)):
         raise PolicyFileError(
             path,
-            f"it was trained on an observation of {first.shape[1]} features and this version observes "
-            f"{OBS_DIM} features (study.game.pong.observation); retrain it with 'haru train'",
+            f"it was trained on an observation of {width} features and this version observes "
+            f"{obs_dim(False)} or {obs_dim(True)} features (study.game.pong.observation); retrain it with "
+            "'haru train'",
         )
-    policy = LoadedPolicy(OBSERVATION_SPACE, ACTION_SPACE, lambda _: 0.0, net_arch=list(arch))
+    opponent = width == obs_dim(True)  # the opt-in 13th feature (EnvConfig.observe_opponent)
+    if bool(meta.get("config", {}).get("env", {}).get("observe_opponent", False)) != opponent:
+        raise PolicyFileError(
+            path, f"its sidecar's observe_opponent disagrees with its {width} input features; {FIX}"
+        )
+    policy = LoadedPolicy(observation_space(opponent), ACTION_SPACE, lambda _: 0.0, net_arch=list(arch))
     try:
         policy.load_state_dict(state, strict=True)
     except Exception as exc:

@@ -59,6 +59,8 @@ __all__ = [
     "STATE_FIELDS",
     "STATE_DIM",
     "OBS_DIM",
+    "obs_dim",
+    "observation_space",
     "OBSERVATION_SPACE",
     "ACTION_SPACE",
     "PongGame",
@@ -108,9 +110,20 @@ RAM_PADDLE = {"left": 50, "right": 51}
 PADDLE_OFFSET = {"left": 14, "right": 13}
 RAM_SCORE = {"left": 13, "right": 14}
 
-OBS_DIM = 12
-# The spaces every policy is trained (``PongEnv``) and loaded (``policy_file``) with.
-OBSERVATION_SPACE = gym.spaces.Box(-4.0, 4.0, shape=(OBS_DIM,), dtype=np.float32)  # ``observation``
+OBS_DIM = 12  # ``observation``'s features; one more with the opt-in opponent's offset (``obs_dim``)
+
+
+def obs_dim(opponent: bool = False) -> int:
+    """The width of ``observation``: 12 features, 13 with the opponent paddle's offset."""
+    return OBS_DIM + int(opponent)
+
+
+def observation_space(opponent: bool = False) -> gym.spaces.Box:
+    """The space of ``observation``, as policies are trained (``PongEnv``) and loaded (``policy_file``)."""
+    return gym.spaces.Box(-4.0, 4.0, shape=(obs_dim(opponent),), dtype=np.float32)
+
+
+OBSERVATION_SPACE = observation_space()  # the default observation's
 ACTION_SPACE = gym.spaces.Discrete(len(ACTIONS))
 PADDLE_FACE_X = PADDLE_X["left"] + 4.0  # ego frame: the own paddle's face
 COAST_FRAMES = 2.0  # a released paddle keeps moving about this many frames' worth
@@ -216,7 +229,11 @@ def ball_coming(obs: np.ndarray) -> np.ndarray:
 
 
 def observation(
-    state: np.ndarray, prev: np.ndarray | None = None, prev2: np.ndarray | None = None
+    state: np.ndarray,
+    prev: np.ndarray | None = None,
+    prev2: np.ndarray | None = None,
+    *,
+    opponent: bool = False,
 ) -> np.ndarray:
     """The policy features of an ego state: the ball's motion and where things are *relative to
     the own paddle*, never absolute positions.
@@ -227,7 +244,10 @@ def observation(
     (``prev`` and ``prev2`` are the ego states one and two frames earlier; zero when not
     given). ``stop`` is where the paddle comes to rest if no key is pressed (it coasts about
     ``COAST_FRAMES`` frames' worth), ``intercept`` where the ball will cross the paddle's face
-    (``intercept_y``), ``home`` the middle of the field. Offsets are in paddle heights,
+    (``intercept_y``), ``home`` the middle of the field. ``opponent=True`` appends ``opponent -
+    own``, the opponent paddle's offset (opt-in, ``EnvConfig.observe_opponent``: a strategy that
+    watches the opponent can be imitated, but a clone then meets opponents its demonstrations
+    never showed, models/README.md). Offsets are in paddle heights,
     clipped to +-4; motions in 4-pixel units. Relative features make a cloned policy meet
     rallies its demonstrations never showed (a Strategy 1 clone scored +4.6 against
     Strategy 2 instead of +1.3 with absolute positions, 16 rounds each). One definition
@@ -238,16 +258,18 @@ def observation(
     p1 = s if prev is None else np.asarray(prev, dtype=np.float32)
     p2 = p1 if prev2 is None else np.asarray(prev2, dtype=np.float32)
     if s.ndim == 1 and p1.ndim == 1 and p2.ndim == 1:
-        return _observation_one(s, p1, p2)
+        return _observation_one(s, p1, p2, opponent)
     own = s[..., 4]
     own_dy = own - p1[..., 4]
     stop = own + COAST_FRAMES * own_dy
     in_play = s[..., 6] >= 0.5
     ball = np.where(in_play, s[..., 1], HOME_Y)
     meet = np.where(in_play, intercept_y(s), HOME_Y)
+    relative = [ball - own, ball - stop, meet - own, meet - stop, HOME_Y - own, HOME_Y - stop]
+    if opponent:
+        relative.append(s[..., 5] - own)
     offsets = np.clip(
-        np.stack([ball - own, ball - stop, meet - own, meet - stop, HOME_Y - own, HOME_Y - stop], -1)
-        / PADDLE_HEIGHT,
+        np.stack(relative, -1) / PADDLE_HEIGHT,
         -4.0,
         4.0,
     )
@@ -265,7 +287,7 @@ def observation(
     return np.concatenate([motion, offsets], axis=-1).astype(np.float32)
 
 
-def _observation_one(s: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+def _observation_one(s: np.ndarray, p1: np.ndarray, p2: np.ndarray, opponent: bool) -> np.ndarray:
     """``observation`` of one state (float32 arrays) on scalars, every step in the array version's
     precision: float32 for the state's arithmetic, float64 for the crossing point and the offsets.
     The env and ``PolicyActor`` call it every decision, so it avoids the arrays' per-call overhead.
@@ -278,23 +300,23 @@ def _observation_one(s: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarra
     else:
         ball, meet = np.float32(HOME_Y), HOME_Y
     own64, stop64 = float(own), float(stop)
-    return np.array(
-        (
-            (s[0] - SCREEN_WIDTH / 2) / (SCREEN_WIDTH / 2),
-            s[2] / 4.0,
-            s[3] / 4.0,
-            s[6],
-            own_dy / 4.0,
-            (own_before - p2[4]) / 4.0,
-            _offset(float(ball - own)),
-            _offset(float(ball - stop)),
-            _offset(meet - own64),
-            _offset(meet - stop64),
-            _offset(float(HOME_Y - own)),
-            _offset(float(HOME_Y - stop)),
-        ),
-        dtype=np.float32,
+    features = (
+        (s[0] - SCREEN_WIDTH / 2) / (SCREEN_WIDTH / 2),
+        s[2] / 4.0,
+        s[3] / 4.0,
+        s[6],
+        own_dy / 4.0,
+        (own_before - p2[4]) / 4.0,
+        _offset(float(ball - own)),
+        _offset(float(ball - stop)),
+        _offset(meet - own64),
+        _offset(meet - stop64),
+        _offset(float(HOME_Y - own)),
+        _offset(float(HOME_Y - stop)),
     )
+    if opponent:
+        features += (_offset(float(s[5] - own)),)
+    return np.array(features, dtype=np.float32)
 
 
 def _offset(pixels: float) -> float:

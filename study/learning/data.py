@@ -112,14 +112,20 @@ def decision_pairs(demos: Demonstrations, frame_skip: int) -> tuple[np.ndarray, 
     return demos.states[index].astype(np.float32), actions
 
 
-def decision_observations(demos: Demonstrations, frame_skip: int) -> tuple[np.ndarray, np.ndarray]:
-    """Policy observations (with the two frames before) and actions at the decision frames."""
+def decision_observations(
+    demos: Demonstrations, frame_skip: int, *, opponent: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """Policy observations (with the two frames before; ``opponent``: with the opponent's offset,
+    ``pong.observation``) and actions at the decision frames."""
     index, actions, firsts = _decisions(demos, frame_skip)
     prev, prev2 = np.maximum(index - 1, firsts), np.maximum(index - 2, firsts)
-    return observation(demos.states[index], demos.states[prev], demos.states[prev2]), actions
+    states = demos.states
+    return observation(states[index], states[prev], states[prev2], opponent=opponent), actions
 
 
-def decision_next_observations(demos: Demonstrations, frame_skip: int) -> np.ndarray:
+def decision_next_observations(
+    demos: Demonstrations, frame_skip: int, *, opponent: bool = False
+) -> np.ndarray:
     """The observation each decision led to (``frame_skip`` frames on, at most the round's last
     frame), aligned with ``decision_observations``: H's s' of the demonstrated pairs."""
     index, _, firsts = _decisions(demos, frame_skip)
@@ -127,7 +133,7 @@ def decision_next_observations(demos: Demonstrations, frame_skip: int) -> np.nda
     ends = np.append(starts[1:], len(demos.states))[np.searchsorted(starts, firsts, side="right") - 1]
     nxt = np.minimum(index + frame_skip, ends - 1)
     prev, prev2 = np.maximum(nxt - 1, firsts), np.maximum(nxt - 2, firsts)
-    return observation(demos.states[nxt], demos.states[prev], demos.states[prev2])
+    return observation(demos.states[nxt], demos.states[prev], demos.states[prev2], opponent=opponent)
 
 
 def serve_timing(demos: Demonstrations) -> ServeTiming:
@@ -209,20 +215,22 @@ def feedback_samples(
     presses: Iterable[tuple[int, float]],
     window: CreditWindow,
     human_inputs,
+    *,
+    opponent: bool = False,
 ) -> list[LabelSamples]:
     """H's samples of presses on one recorded round, by the rule training uses: each press
     ``(frame, value)`` credits the frames of its delay window (every frame a step); a frame's
     H input is ``human_inputs(obs, actions, next_obs)`` (``HumanReward.features``) with ``obs``
     the observation Haru acted on at that frame and ``next_obs`` that of the frame after, each
-    with the paddle's motion over the frames before it. Presses whose window holds no recorded
-    frame are left out."""
+    with the paddle's motion over the frames before it (``opponent``: and the opponent's offset).
+    Presses whose window holds no recorded frame are left out."""
     s = np.asarray(states, np.float32).reshape(-1, STATE_DIM)
     if not len(s):
         return []
     prev = np.concatenate([s[:1], s[:-1]])
-    obs = observation(s, prev, np.concatenate([prev[:1], prev[:-1]]))
+    obs = observation(s, prev, np.concatenate([prev[:1], prev[:-1]]), opponent=opponent)
     nxt = np.concatenate([s[1:], s[-1:]])  # the last frame's s' is itself (the round ended there)
-    next_obs = observation(nxt, s, prev)
+    next_obs = observation(nxt, s, prev, opponent=opponent)
     inputs = human_inputs(obs, np.asarray(actions, np.int64), next_obs)
     frames = np.arange(len(s))
     out = []

@@ -81,10 +81,10 @@ def one_hot(actions: np.ndarray | torch.Tensor) -> torch.Tensor:
 class Discriminator(nn.Module):
     """Logit of D(s, a) from observation features and a one-hot action."""
 
-    def __init__(self, hidden: int = 64) -> None:
+    def __init__(self, hidden: int = 64, obs_dim: int = OBS_DIM) -> None:
         super().__init__()
         self.net = nn.Sequential(
-            nn.Linear(OBS_DIM + N_ACTIONS, hidden),
+            nn.Linear(obs_dim + N_ACTIONS, hidden),
             nn.Tanh(),
             nn.Linear(hidden, hidden),
             nn.Tanh(),
@@ -108,7 +108,8 @@ class DiscriminatorTrainer:
         self.config = config or DiscConfig()
         torch.manual_seed(self.config.seed)
         self.rng = np.random.default_rng(self.config.seed)
-        self.net = Discriminator(self.config.hidden)
+        self.obs_dim = np.shape(demo_obs)[-1]  # the observation's width (``pong.obs_dim``)
+        self.net = Discriminator(self.config.hidden, self.obs_dim)
         # foreach: one kernel per step for all parameters, the same numbers as the per-tensor loop
         self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr, foreach=True)
         self.set_demonstrations(demo_obs, demo_actions)
@@ -122,6 +123,8 @@ class DiscriminatorTrainer:
         """
         if len(demo_obs) == 0:
             raise ValueError("the discriminator needs at least one demonstrated pair")
+        if np.shape(demo_obs)[-1] != self.obs_dim:
+            raise ValueError(f"demonstrations of {np.shape(demo_obs)[-1]} features for a D of {self.obs_dim}")
         n_held = int(len(demo_obs) * self.config.holdout) if len(demo_obs) >= 20 else 0
         cut = len(demo_obs) - n_held
         self.demo_obs = torch.as_tensor(demo_obs[:cut], dtype=torch.float32)
@@ -134,7 +137,7 @@ class DiscriminatorTrainer:
     ) -> dict[str, float]:
         """``steps`` mini-batch BCE updates on demonstrated vs generated pairs; loss and accuracy."""
         cfg = self.config
-        g_obs = torch.as_tensor(gen_obs, dtype=torch.float32).reshape(-1, OBS_DIM)
+        g_obs = torch.as_tensor(gen_obs, dtype=torch.float32).reshape(-1, self.obs_dim)
         g_act = one_hot(gen_actions)
         half = cfg.batch_size // 2
         eps = cfg.label_smoothing
@@ -172,7 +175,7 @@ class DiscriminatorTrainer:
         """
         if not len(self.held_obs) or not len(gen_obs):
             return {}
-        g_obs = np.asarray(gen_obs, np.float32).reshape(-1, OBS_DIM)
+        g_obs = np.asarray(gen_obs, np.float32).reshape(-1, self.obs_dim)
         with torch.no_grad():  # one forward a set: D(s, a) = sigmoid(logit), the reward softplus(logit)
             l_demo, l_gen = self._logit(self.held_obs, self.held_act), self._logit(g_obs, gen_actions)
         p_demo, p_gen = torch.sigmoid(l_demo).numpy(), torch.sigmoid(l_gen).numpy()
@@ -204,7 +207,7 @@ class DiscriminatorTrainer:
         rewards, then ``heldout`` before ``update``): ``remember`` keeps this call's pairs and logits,
         and a later call for equal pairs while no weight has changed (their versions) gets those
         logits, the numbers a second forward of the same batch would give."""
-        obs = np.asarray(obs, np.float32).reshape(-1, OBS_DIM)
+        obs = np.asarray(obs, np.float32).reshape(-1, self.obs_dim)
         actions = np.asarray(actions).reshape(-1).astype(np.int64)
         version = sum(p._version for p in self.net.parameters())
         last = self._last

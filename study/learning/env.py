@@ -32,7 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 from study.game.players import Player, ScriptedConfig, make_player
-from study.game.pong import ACTION_SPACE, OBSERVATION_SPACE, Action, PongGame, observation
+from study.game.pong import ACTION_SPACE, Action, PongGame, observation, observation_space
 from study.game.serve import ServeTiming, Serving
 
 __all__ = ["ENV_ID", "EnvConfig", "PongEnv", "make_vec_env", "opponent_factory"]
@@ -51,6 +51,8 @@ class EnvConfig:
     reaction_frames: int = 4  # skill of scripted opponents
     noise: float = 0.05
     serve: ServeTiming = field(default_factory=ServeTiming)  # when Haru serves
+    observe_opponent: bool = False  # opt-in: the observation's 13th feature, the opponent's offset
+    # (``pong.observation``; models/README.md: what it cost the imitated Haru against other opponents)
 
     def __post_init__(self) -> None:
         if not 1 <= self.frame_skip <= 16:
@@ -75,7 +77,9 @@ class PongEnv(gym.Env):
     def __init__(self, config: EnvConfig | None = None, *, seed: int = 0) -> None:
         self.config = config or EnvConfig()
         # its own copies: a space carries its own random stream (``seed``, ``sample``)
-        self.observation_space, self.action_space = copy.deepcopy((OBSERVATION_SPACE, ACTION_SPACE))
+        self.observation_space = observation_space(self.config.observe_opponent)
+        self.action_space = copy.deepcopy(ACTION_SPACE)
+        self.opponent_feature = self.config.observe_opponent
         self.game = PongGame(seed=seed)
         self.base_seed = seed
         self.rng = np.random.default_rng(seed)
@@ -100,7 +104,8 @@ class PongEnv(gym.Env):
         self.score = (0, 0)
         state = self._state = self.game.state("left")
         self.prev = self.prev2 = state
-        return observation(state), {"state": state.copy()}  # infos are the caller's: never ours again
+        obs = observation(state, opponent=self.opponent_feature)
+        return obs, {"state": state.copy()}  # infos are the caller's: never ours again
 
     def step(self, action):
         decided_on = self._state
@@ -140,7 +145,8 @@ class PongEnv(gym.Env):
             "state_frame": self.frames - frames,  # the episode's frame of ``state``
             "frame": self.frames,  # ... and of ``next_state``
         }
-        return observation(state, self.prev, self.prev2), reward, terminated, truncated, info
+        obs = observation(state, self.prev, self.prev2, opponent=self.opponent_feature)
+        return obs, reward, terminated, truncated, info
 
     def close(self) -> None:
         self.game.close()

@@ -61,10 +61,9 @@ class HumanRewardConfig:
         if self.inputs not in H_INPUTS:
             raise ValueError(f"H inputs {self.inputs!r} unknown; use {' or '.join(H_INPUTS)}")
 
-    @property
-    def width(self) -> int:
-        """H's input width."""
-        return OBS_DIM + (len(ACTIONS) if self.inputs == "state_action" else 0)
+    def width(self, obs_dim: int = OBS_DIM) -> int:
+        """H's input width on observations of ``obs_dim`` features (``pong.obs_dim``)."""
+        return obs_dim + (len(ACTIONS) if self.inputs == "state_action" else 0)
 
 
 class HumanRewardNet(nn.Module):
@@ -83,16 +82,17 @@ class HumanRewardNet(nn.Module):
 class HumanReward:
     """Weighted feedback samples plus H, with the raw-then-predicted switch (module docstring)."""
 
-    def __init__(self, config: HumanRewardConfig | None = None) -> None:
+    def __init__(self, config: HumanRewardConfig | None = None, *, obs_dim: int = OBS_DIM) -> None:
         self.config = config or HumanRewardConfig()
+        self.obs_dim, self.width = obs_dim, self.config.width(obs_dim)
         self.rng = np.random.default_rng(self.config.seed)
         outer = torch.get_rng_state()  # H's own seed: the caller's torch stream does not move
         torch.manual_seed(self.config.seed)
-        self.net = HumanRewardNet(self.config.hidden, self.config.width)
+        self.net = HumanRewardNet(self.config.hidden, self.width)
         torch.set_rng_state(outer)
         # foreach: one kernel per step for all parameters, the same numbers as the per-tensor loop
         self.opt = torch.optim.Adam(self.net.parameters(), lr=self.config.lr, foreach=True)
-        width = self.config.width
+        width = self.width
         self.inputs = np.zeros((0, width), np.float32)  # one row per sample
         self.values = np.zeros(0, np.float32)
         self.weights = np.zeros(0, np.float32)
@@ -114,13 +114,13 @@ class HumanReward:
     def features(self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         """H's input rows for steps: ``next_obs`` (H(s')), or ``obs`` and the one-hot action (H(s, a))."""
         if self.config.inputs == "next_state":
-            return np.asarray(next_obs, np.float32).reshape(-1, OBS_DIM)
+            return np.asarray(next_obs, np.float32).reshape(-1, self.obs_dim)
         hot = np.eye(len(ACTIONS), dtype=np.float32)[np.asarray(actions, np.int64).reshape(-1)]
-        return np.concatenate([np.asarray(obs, np.float32).reshape(-1, OBS_DIM), hot], axis=1)
+        return np.concatenate([np.asarray(obs, np.float32).reshape(-1, self.obs_dim), hot], axis=1)
 
     def add_label(self, inputs: np.ndarray, value: float, weights: np.ndarray) -> None:
         """One press: its credited steps' H inputs, its value, their credits (``CreditWindow.weights``)."""
-        x = np.asarray(inputs, np.float32).reshape(-1, self.config.width)
+        x = np.asarray(inputs, np.float32).reshape(-1, self.width)
         w = np.asarray(weights, np.float32).reshape(-1)
         if len(x) != len(w) or not len(x):
             raise ValueError(f"a label needs one weight per credited step: {len(x)} inputs, {len(w)} weights")
@@ -128,7 +128,7 @@ class HumanReward:
 
     def add(self, inputs: np.ndarray, values: np.ndarray) -> None:
         """Labels of one sample each at weight 1 (labels stored without their window)."""
-        x = np.asarray(inputs, np.float32).reshape(-1, self.config.width)
+        x = np.asarray(inputs, np.float32).reshape(-1, self.width)
         v = np.asarray(values, np.float32).reshape(-1)
         if len(x) != len(v):
             raise ValueError(f"{len(x)} feedback inputs but {len(v)} values")
@@ -138,7 +138,7 @@ class HumanReward:
         """Labels given as one ego state each (no motion known: ``observation(state)``), weight 1."""
         if self.config.inputs != "next_state":
             raise ValueError("labels stored as states have no action: H(s, a) needs them from their rounds")
-        self.add(observation(np.asarray(states, np.float32)), values)
+        self.add(observation(np.asarray(states, np.float32), opponent=self.obs_dim > OBS_DIM), values)
 
     def _extend(self, x: np.ndarray, v: np.ndarray, w: np.ndarray, label: np.ndarray) -> None:
         self.inputs = np.concatenate([self.inputs, x])
@@ -173,7 +173,7 @@ class HumanReward:
     @torch.no_grad()
     def predict(self, inputs: np.ndarray) -> np.ndarray:
         """H(x) for input rows (``features``)."""
-        x = torch.as_tensor(np.asarray(inputs, np.float32).reshape(-1, self.config.width))
+        x = torch.as_tensor(np.asarray(inputs, np.float32).reshape(-1, self.width))
         if type(self.net) is HumanRewardNet:
             return lean_forward(self.net.net, x).squeeze(-1).numpy().astype(np.float32)
         return self.net(x).numpy().astype(np.float32)
@@ -215,7 +215,9 @@ class HumanReward:
         predictions = np.zeros(n, np.float32)
         for k in range(folds):
             test = (self.label_of >= bounds[k]) & (self.label_of < bounds[k + 1])
-            fold = HumanReward(dataclasses.replace(self.config, seed=self.config.seed + 1 + k))
+            fold = HumanReward(
+                dataclasses.replace(self.config, seed=self.config.seed + 1 + k), obs_dim=self.obs_dim
+            )
             train_labels = self.label_of[~test]
             fold._extend(
                 self.inputs[~test],

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from study.game.model_file import read_sidecar, sidecar_path, verify_file, write_sidecar
+from study.game.pong import OBS_DIM
 from study.learning.data import Demonstrations, decision_observations, feedback_samples, serve_timing
 from study.learning.live_files import report_failure, save_once
 from study.state import STATE_FIELDS
@@ -255,7 +256,7 @@ class _Learner:
         self.spec = spec
         config = spec.config(init)
         config = dataclasses.replace(config, env=dataclasses.replace(config.env, serve=serve_timing(demos)))
-        pairs = decision_observations(demos, config.env.frame_skip)
+        pairs = decision_observations(demos, config.env.frame_skip, opponent=config.env.observe_opponent)
         self.venv = make_vec_env(config.env, n_envs=config.n_envs, seed=config.seed, subproc=False)
         self.trainer = build_trainer(self.venv, config, pairs, None)
         self.config = config
@@ -288,7 +289,8 @@ class _Learner:
         """Take in the rounds and labels stored since the last call."""
 
         if demos is not None and ids != self.round_ids:
-            pairs = decision_observations(demos, self.spec.frame_skip)
+            env = self.config.env
+            pairs = decision_observations(demos, env.frame_skip, opponent=env.observe_opponent)
             self.trainer.reward_env.discriminator.set_demonstrations(*pairs)
             if self.trainer.learner.anchor is not None:
                 self.trainer.learner.anchor.set_demonstrations(*pairs)
@@ -361,7 +363,8 @@ def _label_samples(spec: LearnerSpec, presses: list[tuple[int, int, float]], hum
         rows = table[table["round_id"] == round_id].sort_values("frame")
         states = rows[[f"haru_{name}" for name in STATE_FIELDS]].to_numpy(np.float32)
         mine = [(f, v) for r, f, v in presses if r == round_id]
-        out += feedback_samples(states, rows["action_haru"].to_numpy(), mine, window, human.features)
+        actions, opponent = rows["action_haru"].to_numpy(), human.obs_dim > OBS_DIM
+        out += feedback_samples(states, actions, mine, window, human.features, opponent=opponent)
     return out
 
 

@@ -23,7 +23,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from study.game.match import MatchConfig, play_match
-from study.game.players import PolicyActor, PolicyPlayer
+from study.game.players import PolicyActor, PolicyPlayer, observes_opponent
+from study.game.pong import obs_dim
 from study.learning.adversarial import LearnedRewardVecEnv, ReturnNormalizer, bc_step
 from study.learning.config import TrainConfig, lag_of
 from study.learning.data import (
@@ -186,9 +187,10 @@ def train(
     demo_pairs = None
     if config.method != "ppo":
         assert demos is not None
-        demo_pairs = decision_observations(demos, config.env.frame_skip)
+        skip, opponent = config.env.frame_skip, config.env.observe_opponent
+        demo_pairs = decision_observations(demos, skip, opponent=opponent)
         if config.bc is not None and config.bc.anchor_release:  # H's s' of the pairs, for the anchor
-            demo_pairs = (*demo_pairs, decision_next_observations(demos, config.env.frame_skip))
+            demo_pairs = (*demo_pairs, decision_next_observations(demos, skip, opponent=opponent))
         # Serving is learned apart from steering: the demonstrator's own serve delays.
         config = dataclasses.replace(config, env=dataclasses.replace(config.env, serve=serve_timing(demos)))
     venv = make_vec_env(
@@ -337,7 +339,7 @@ def _reward_env(venv, config: TrainConfig, demo_pairs, feedback: Feedback | None
     disc = DiscriminatorTrainer(demo_pairs[0], demo_pairs[1], config.disc)
     human = sources = None
     if config.method == "gailhf":
-        human = HumanReward(config.human)
+        human = HumanReward(config.human, obs_dim=obs_dim(config.env.observe_opponent))
         if feedback is not None and len(feedback.values):
             human.add_states(feedback.states, feedback.values)
             if len(human) >= config.human.threshold:
@@ -427,4 +429,7 @@ def start_from(model: PPO, config: TrainConfig) -> None:
             f"{list(config.ppo.net_arch)} at frame skip {config.env.frame_skip}"
             "; give a model of the same method"
         )
+    if observes_opponent(source.model) != config.env.observe_opponent:
+        flag = "with" if observes_opponent(source.model) else "without"
+        raise ValueError(f"--init {config.init} was trained {flag} --observe-opponent; train this run so too")
     model.policy.load_state_dict(source.model.state_dict())

@@ -24,7 +24,7 @@ from study.game.match import MatchConfig, play_match
 from study.game.model_file import ModelFileError, file_sha256
 from study.game.players import PolicyPlayer, ScriptedConfig, Strategy1
 from study.game.policy_file import load_policy
-from study.game.pong import ACTION_SPACE, OBSERVATION_SPACE, observation
+from study.game.pong import ACTION_SPACE, OBS_DIM, OBSERVATION_SPACE, observation
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ("haru_gailhf_s1", "haru_ppo")
@@ -148,7 +148,11 @@ def test_broken_files_give_one_model_file_error_naming_the_file(tmp_path):
         (bare, meta, "policy.pth is not plain weights, refused unrun"),
         (ROOT / "models" / "haru_ppo.zip", wrong_arch, re.escape("do not fit net_arch [32]")),
         (ROOT / "models" / "haru_ppo.zip", bad_arch, "is not layer sizes"),
-        (older, old_meta, "trained on an observation of 11 features and this version observes 12 features"),
+        (
+            older,
+            old_meta,
+            "trained on an observation of 11 features and this version observes 12 or 13 features",
+        ),
     ]
     for path, side, what in cases:
         with pytest.raises(ModelFileError, match=what) as err:
@@ -195,7 +199,7 @@ def test_the_numpy_actor_chooses_what_sb3_chooses(model: str):
     whole match (the same frames as SB3's own predict)."""
     path = Path(__file__).resolve().parents[2] / "models" / model
     fast = PolicyPlayer(path)
-    obs = np.random.default_rng(3).uniform(-4, 4, (1000, 12)).astype(np.float32)
+    obs = np.random.default_rng(3).uniform(-4, 4, (1000, OBS_DIM)).astype(np.float32)
     policy = fast.model
     mine = [int(policy.predict(o, deterministic=True)[0]) for o in obs]
     sb3 = [int(ActorCriticPolicy.predict(policy, o, deterministic=True)[0]) for o in obs]

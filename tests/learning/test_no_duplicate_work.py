@@ -8,19 +8,20 @@ import numpy as np
 import pytest
 import torch
 
+from study.game.pong import OBS_DIM
 from study.learning.discriminator import DiscConfig, DiscriminatorTrainer
 
 
 def _trainer() -> DiscriminatorTrainer:
     rng = np.random.default_rng(0)
     return DiscriminatorTrainer(
-        rng.normal(size=(200, 12)).astype(np.float32), rng.integers(0, 4, 200), DiscConfig()
+        rng.normal(size=(200, OBS_DIM)).astype(np.float32), rng.integers(0, 4, 200), DiscConfig()
     )
 
 
 def _rollout(seed: int = 1):
     rng = np.random.default_rng(seed)
-    return rng.normal(size=(64, 12)).astype(np.float32), rng.integers(0, 4, 64)
+    return rng.normal(size=(64, OBS_DIM)).astype(np.float32), rng.integers(0, 4, 64)
 
 
 def test_a_rollouts_d_forward_runs_once_and_gives_the_same_numbers(monkeypatch):
@@ -31,8 +32,8 @@ def test_a_rollouts_d_forward_runs_once_and_gives_the_same_numbers(monkeypatch):
     forwards = []
     lean = d.net.lean
     monkeypatch.setattr(d.net, "lean", lambda *a: forwards.append(len(a[0])) or lean(*a))
-    buffer = obs.reshape(16, 4, 12).copy()  # the rollout buffer's own copy, as gailhf passes it
-    assert d.heldout(buffer.reshape(-1, 12), actions.astype(np.float32)) == fresh
+    buffer = obs.reshape(16, 4, OBS_DIM).copy()  # the rollout buffer's own copy, as gailhf passes it
+    assert d.heldout(buffer.reshape(-1, OBS_DIM), actions.astype(np.float32)) == fresh
     assert forwards == [len(d.held_obs)]  # only the held-out demonstrations' forward ran
     np.testing.assert_array_equal(d.reward(obs, actions), reward)
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from study.game.pong import HOME_Y, Action, intercept_y
+from study.game.pong import HOME_Y, OBS_DIM, Action, intercept_y
 from study.learning.config import TrainConfig
 from study.learning.discriminator import DiscConfig, DiscriminatorTrainer
 from study.learning.human_reward import HumanReward, HumanRewardConfig
@@ -144,8 +144,8 @@ def test_human_reward_is_measured_on_held_out_labels():
 
 def test_discriminator_keeps_a_block_of_demonstrations_out_to_measure_on():
     rng = np.random.default_rng(0)
-    demo = rng.normal(1.0, 0.3, (400, 12)).astype(np.float32)
-    gen = rng.normal(-1.0, 0.3, (400, 12)).astype(np.float32)
+    demo = rng.normal(1.0, 0.3, (400, OBS_DIM)).astype(np.float32)
+    gen = rng.normal(-1.0, 0.3, (400, OBS_DIM)).astype(np.float32)
     acts = np.zeros(400, np.int64)
     disc = DiscriminatorTrainer(demo, acts, DiscConfig(seed=0, batch_size=32, holdout=0.1, lr=3e-3))
     assert len(disc.demo_obs) == 360 and len(disc.held_obs) == 40

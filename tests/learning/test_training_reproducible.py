@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from reference_runs import _gailhf, _ppo, assert_same_within_kernels, in_other_kernels, max_difference, run
 
+from study.game.pong import OBS_DIM
 from study.learning.config import PPOConfig, TrainConfig
 from study.learning.env import EnvConfig
 
@@ -78,7 +79,7 @@ def test_lean_policy_forward_is_sb3s_bit_for_bit():
 
     lean, sb3 = _model(LeanPolicy), _model("MlpPolicy")
     lean.policy.load_state_dict(sb3.policy.state_dict())
-    obs = torch.as_tensor(np.random.default_rng(0).uniform(-4, 4, (500, 12)), dtype=torch.float32)
+    obs = torch.as_tensor(np.random.default_rng(0).uniform(-4, 4, (500, OBS_DIM)), dtype=torch.float32)
     out = []
     for model in (lean, sb3):
         torch.manual_seed(5)
