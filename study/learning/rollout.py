@@ -319,6 +319,11 @@ class NumpyActor:
         ):
             self.layers = mlp.actor_layers({k: v.detach().numpy() for k, v in policy.state_dict().items()})
 
+    @property
+    def observation_space(self):
+        """The model's (``players.observes_opponent`` reads it)."""
+        return getattr(self.model, "observation_space", None)
+
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         obs = np.asarray(observation, np.float32)
         if not deterministic or self.layers is None or obs.ndim != 1:

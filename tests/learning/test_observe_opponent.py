@@ -19,6 +19,7 @@ from study.learning.config import PPOConfig, TrainConfig
 from study.learning.data import decision_observations, feedback_samples
 from study.learning.env import EnvConfig, PongEnv
 from study.learning.human_reward import HumanReward
+from study.learning.rollout import NumpyActor
 from study.learning.saved import save_model
 from study.learning.train import train
 
@@ -91,8 +92,9 @@ def test_a_model_made_with_the_feature_is_played_with_it_and_its_sidecar_must_ag
     loaded = PolicyPlayer(path)
     assert observes_opponent(loaded.model)
     live = PolicyActor(result.model, 4, serve=result.config.env.serve, seed=0)
+    fast = PolicyActor(NumpyActor(result.model), 4, serve=result.config.env.serve, seed=0)  # quick_eval's
     for s in s1_demos.states[::7][:200]:
-        assert loaded.act(s) == live.act(s)
+        assert loaded.act(s) == live.act(s) == fast.act(s)
     t = play_match(PolicyPlayer(path), make_player("s1", seed=1), config=MatchConfig(points=1, seed=0))
     assert t.status == "complete"
     side["config"]["env"]["observe_opponent"] = False  # the zip's sha256 still holds: only the sidecar lies
