@@ -11,17 +11,18 @@ is classed as mirroring at ``MIRRORS`` or more. A ball-follower or Strategy 1 or
 the demonstrator about 0.8.
 
 Each seed trains GAIL (the imitation methods' defaults, frame skip 1) three times: from 4 recorded
-rounds of the demonstrator (2 against Strategy 1, whose paddle follows the ball, and 2 against
-Strategy 2, whose paddle stays where it hit, so that watching the opponent and watching the ball
-differ) with the opponent's feature and without it (the default 12 features),
-and, as the plain ball-follower to tell it from, from 4 rounds of Strategy 1 with the feature. Each
+rounds of the demonstrator (``--demo-rounds``, half against Strategy 1, whose paddle follows the
+ball, and half against Strategy 2, whose paddle stays where it hit, so that watching the opponent
+and watching the ball differ) with the opponent's feature and without it (the default 12
+features), and, as the plain ball-follower to tell it from, from as many rounds of Strategy 1 with
+the feature. Each
 model plays ``--test-rounds`` rounds against each opponent. Fidelity is the share of its rounds
 classed as mirroring (the target: 0.9 or more for the demonstrator's GAIL with the feature, near 0
 for Strategy 1's).
 
 Everything is simulated: the demonstrators and the opponents.
 
-Usage: ``python bench/opponent_imitation.py [--seeds 3] [--steps 20000] [--test-rounds 6]
+Usage: ``python bench/opponent_imitation.py [--seeds 3] [--steps 20000] [--demo-rounds 4] [--test-rounds 6]
 [--opponents s1,s2] [--jobs 2] [--out DIR]``. Prints one line per model and a summary; with
 ``--out``, writes ``runs.csv`` and ``summary.json`` there.
 """
@@ -95,10 +96,9 @@ def run(job) -> dict:
     from study.learning.simulated import record_demonstrations
     from study.learning.train import train
 
-    spec = DEMONSTRATORS[
-        demonstrator
-    ]  # 2 rounds against each opponent: one that follows the ball, one that does not
-    rounds = [record_demonstrations(spec, rounds=2, seed=seed, opponent=o) for o in ("s1", "s2")]
+    # half the rounds against an opponent that follows the ball, half against one that does not
+    spec, half = DEMONSTRATORS[demonstrator], args.demo_rounds // 2
+    rounds = [record_demonstrations(spec, rounds=half, seed=seed, opponent=o) for o in ("s1", "s2")]
     demos = from_trajectories(rounds[0] + rounds[1])
     env = {"observe_opponent": opponent_feature}
     config = TrainConfig.for_method(
@@ -132,6 +132,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--steps", type=int, default=20_000, help="GAIL's env steps per run")
+    parser.add_argument(
+        "--demo-rounds", type=int, default=4, help="demonstration rounds, half against s1 and half against s2"
+    )
     parser.add_argument("--test-rounds", type=int, default=6, help="test rounds per model and opponent")
     parser.add_argument("--opponents", default="s1,s2", help="comma-separated test opponents")
     parser.add_argument("--jobs", type=int, default=1, help="runs at once, each in one process")
