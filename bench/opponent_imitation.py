@@ -125,7 +125,7 @@ def run(job) -> dict:
 
 
 def _arm(demonstrator: str, opponent_feature: bool) -> str:
-    return f"{demonstrator}, {'13 features' if opponent_feature else '12 features'}"
+    return f"{demonstrator} ({13 if opponent_feature else 12} features)"  # no comma: a runs.csv field
 
 
 def main() -> None:
