@@ -39,6 +39,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # this file is the teacher's module too
 
+from run_files import read_runs, write_outputs  # noqa: E402
+
 from study.game.pong import PADDLE_HEIGHT, PLAY_HEIGHT  # noqa: E402
 from study.learning.config import ANCHOR_ON, BCConfig  # noqa: E402
 from study.learning.measures import waits_high  # noqa: E402, F401 (the waits_high teacher's measure)
@@ -178,11 +180,8 @@ def _gail_from(args) -> list[dict]:
     if ours != theirs:
         diff = {k: (ours[k], theirs[k]) for k in ours if ours[k] != theirs[k]}
         raise SystemExit(f"--gail-from {args.gail_from}: its settings differ from these: {diff}")
-    lines = (args.gail_from / "runs.csv").read_text().splitlines()
-    keys = lines[0].split(",")
     rows = []
-    for line in lines[1:]:
-        row = dict(zip(keys, line.split(","), strict=True))
+    for row in read_runs(args.gail_from):
         if row["method"] == "gail" and int(row["seed"]) < args.seeds:
             rows.append({k: _value(v) for k, v in row.items()} | {"method": "gail", "seed": int(row["seed"])})
     return rows
@@ -290,11 +289,7 @@ def main() -> None:
     }
     print(json.dumps(summary, indent=1))
     if args.out:
-        args.out.mkdir(parents=True, exist_ok=True)
-        keys = list(rows[0])
-        lines = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
-        (args.out / "runs.csv").write_text("\n".join(lines) + "\n")
-        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        write_outputs(args.out, rows, summary)
 
 
 if __name__ == "__main__":

@@ -39,6 +39,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # this file is the demonstrator's module too
 
+from run_files import write_outputs  # noqa: E402
+
 from study.game.players import Strategy1  # noqa: E402
 from study.game.pong import HOME_Y, PADDLE_HEIGHT, PLAY_HEIGHT, SCREEN_WIDTH  # noqa: E402
 
@@ -172,11 +174,7 @@ def main() -> None:
     }
     print(json.dumps(summary, indent=1))
     if args.out:
-        args.out.mkdir(parents=True, exist_ok=True)
-        keys = list(rows[0])
-        lines = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
-        (args.out / "runs.csv").write_text("\n".join(lines) + "\n")
-        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        write_outputs(args.out, rows, summary)
 
 
 def _mean(rows: list[dict], arm: str, key: str) -> float:

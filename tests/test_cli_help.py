@@ -48,7 +48,7 @@ def test_help_shows_no_bool_and_explains_every_option(path):
 
 
 BENCH_DIR = Path(__file__).resolve().parents[1] / "bench"
-HELPERS = {"machine.py", "speed_parts.py"}  # imported by the benchmarks, not run
+HELPERS = {"machine.py", "run_files.py", "speed_parts.py"}  # imported by the benchmarks, not run
 BENCH = sorted(p for p in BENCH_DIR.glob("*.py") if p.name not in HELPERS)
 
 
